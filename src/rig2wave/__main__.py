@@ -1,0 +1,3 @@
+from rig2wave.cli import main
+
+raise SystemExit(main())

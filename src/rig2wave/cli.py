@@ -1,0 +1,69 @@
+"""The ``rig2wave`` command: one entry point and a table of subcommands.
+
+Each subcommand lives in ``rig2wave.commands.<module>`` and exposes
+``add_arguments(parser)`` and ``run(args) -> int``. Modules are imported lazily, so
+``rig2wave env`` works without torch and a broken optional stack affects only its command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from rig2wave import __version__
+from rig2wave.errors import Rig2WaveError
+
+#: name -> (module under rig2wave.commands, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "build": ("build", "turn one drawing into a rigged, layered 3D character"),
+    "animate": ("animate", "animate a drawing or character with a motion; write guidance and video"),
+    "demo": ("demo", "run the bundled example end to end"),
+    "motions": ("motions", "list the built-in motions"),
+    "refine": ("refine", "refine an animation with the diffusion stage (SDI)"),
+    "dataset": ("dataset", "build a domain-adaptation dataset"),
+    "train": ("train", "fine-tune the video model"),
+    "evaluate": ("evaluate", "compute metrics on animations"),
+    "env": ("env", "print versions and available backends"),
+}
+
+
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quiet", action="store_true", help="no progress bars or info messages")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every random step (default 0)")
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rig2wave", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"rig2wave {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module, help_) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_, description=help_)
+        add_common_arguments(p)
+        if only is None or only == name:
+            mod = importlib.import_module(f"rig2wave.commands.{module}")
+            mod.add_arguments(p)
+            p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    chosen = next((a for a in argv if a in COMMANDS), None)
+    try:
+        parser = build_parser(only=chosen)
+        args = parser.parse_args(argv)
+        if getattr(args, "_run", None) is None:
+            parser.print_help()
+            return 0 if not argv else 2
+        return int(args._run(args) or 0)
+    except Rig2WaveError as exc:
+        print(f"rig2wave: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rig2wave: interrupted; outputs written so far are complete files", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

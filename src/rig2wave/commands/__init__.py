@@ -1,0 +1,1 @@
+"""Subcommands of the ``rig2wave`` CLI (see rig2wave.cli.COMMANDS)."""

@@ -1,0 +1,1 @@
+"""File IO shared by every stage: atomic writes, checked image reading."""

@@ -1,0 +1,175 @@
+"""Atomic file and directory writes, and checked image reading.
+
+Every output of rig2wave goes through these helpers, so a failed run never leaves a
+half-written file: data is written to a temporary sibling and renamed into place.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from rig2wave.errors import InputError
+
+#: Largest accepted image side in pixels; larger inputs are refused with a resize hint.
+MAX_IMAGE_SIDE = 8192
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success it is renamed onto ``path``.
+
+    The temporary name keeps the suffix, so libraries that dispatch on it still work.
+    On an exception the temporary file is removed and ``path`` is left untouched.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def _json_default(obj: Any):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def write_json(path: str | os.PathLike, obj: Any) -> Path:
+    return write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
+
+
+def write_image(path: str | os.PathLike, img: np.ndarray) -> Path:
+    """Write a uint8 (H, W), (H, W, 3) or (H, W, 4) array, or a uint16 (H, W) array, as PNG."""
+    from PIL import Image
+
+    img = np.ascontiguousarray(img)
+    if img.dtype == np.bool_:
+        img = img.astype(np.uint8) * 255
+    if img.dtype not in (np.uint8, np.uint16):
+        raise TypeError(f"write_image expects uint8/uint16, got {img.dtype}")
+    with atomic_path(path) as tmp:
+        Image.fromarray(img).save(tmp, format="PNG", compress_level=1)
+    return Path(path)
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a fresh temporary directory beside ``path``; on success it replaces ``path``.
+
+    An existing ``path`` is kept until the new content is complete, so a failed run
+    leaves the earlier output intact.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp.", dir=path.parent))
+    try:
+        yield tmp
+        if path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old.", dir=path.parent))
+            old.rmdir()
+            os.replace(path, old)
+            os.replace(tmp, path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def check_writable_dir(path: str | os.PathLike) -> Path:
+    """Make sure ``path`` can be created/written, or raise an InputError naming it."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=path, prefix=".probe.", delete=True)
+        probe.close()
+    except OSError as exc:
+        raise InputError(
+            f"output directory '{path}' is not writable ({exc.strerror}); choose another --out"
+        ) from None
+    return path
+
+
+def read_image(path: str | os.PathLike, mode: str | None = None, what: str = "image") -> np.ndarray:
+    """Read an image file into a uint8 array with clear errors.
+
+    ``mode``: None keeps the file's channels (L -> (H, W), RGB -> (H, W, 3), RGBA -> (H, W, 4));
+    "L", "RGB" or "RGBA" converts. Refuses unreadable files and sides above MAX_IMAGE_SIDE.
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{what} '{path}' does not exist; check the path")
+    Image.MAX_IMAGE_PIXELS = None  # we check the size ourselves, with a better message
+    try:
+        with Image.open(path) as im:
+            w, h = im.size
+            if max(w, h) > MAX_IMAGE_SIDE:
+                raise InputError(
+                    f"{what} '{path}' is {w}x{h} pixels, larger than the {MAX_IMAGE_SIDE}-pixel limit; "
+                    f"resize it (e.g. to 1024 pixels on the long side) and try again"
+                )
+            if w < 16 or h < 16:
+                raise InputError(f"{what} '{path}' is only {w}x{h} pixels; give an image of at least 64x64")
+            im.load()
+            if mode is None:
+                if im.mode in ("L", "RGB", "RGBA"):
+                    out = im
+                elif im.mode in ("1", "I", "I;16", "F"):
+                    out = im.convert("L")
+                elif "A" in im.mode or (im.mode == "P" and "transparency" in im.info):
+                    out = im.convert("RGBA")
+                else:
+                    out = im.convert("RGB")
+            else:
+                out = im.convert(mode)
+            return np.asarray(out, dtype=np.uint8).copy()
+    except InputError:
+        raise
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
+        raise InputError(
+            f"{what} '{path}' cannot be read as an image ({exc}); give a PNG or JPEG file"
+        ) from None
+
+
+def read_mask(path: str | os.PathLike, what: str = "mask") -> np.ndarray:
+    """Read a mask image as (H, W) bool: alpha if the file has one and it is not all opaque,
+    else luminance > 127."""
+    img = read_image(path, what=what)
+    if img.ndim == 3 and img.shape[2] == 4 and img[..., 3].min() < 255:
+        return img[..., 3] > 127
+    if img.ndim == 3:
+        img = img[..., :3].mean(axis=2)
+    return img > 127

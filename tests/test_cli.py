@@ -1,0 +1,35 @@
+import subprocess
+import sys
+
+from rig2wave.cli import COMMANDS, main
+
+
+def test_env_runs(capsys):
+    assert main(["env"]) == 0
+    out = capsys.readouterr().out
+    assert "rig2wave" in out and "numpy" in out
+
+
+def test_every_command_module_exists():
+    import importlib
+
+    for name, (module, _) in COMMANDS.items():
+        mod = importlib.import_module(f"rig2wave.commands.{module}")
+        assert callable(mod.add_arguments) and callable(mod.run), name
+
+
+def test_help_lists_commands():
+    out = subprocess.run([sys.executable, "-m", "rig2wave", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0
+    for name in COMMANDS:
+        assert name in out.stdout
+
+
+def test_geometry_half_imports_without_torch():
+    code = (
+        "import sys; sys.modules['torch'] = None\n"
+        "import rig2wave.domain, rig2wave.io.files, rig2wave.cli\n"
+        "from rig2wave.cli import main; assert main(['env']) == 0\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
