@@ -1,0 +1,83 @@
+height: 512
+skeleton:
+- loc:
+  - 256
+  - 342
+  name: root
+  parent: null
+- loc:
+  - 256
+  - 342
+  name: hip
+  parent: root
+- loc:
+  - 256
+  - 240
+  name: torso
+  parent: hip
+- loc:
+  - 256
+  - 170
+  name: neck
+  parent: torso
+- loc:
+  - 202
+  - 200
+  name: right_shoulder
+  parent: torso
+- loc:
+  - 152
+  - 261
+  name: right_elbow
+  parent: right_shoulder
+- loc:
+  - 106
+  - 318
+  name: right_hand
+  parent: right_elbow
+- loc:
+  - 310
+  - 200
+  name: left_shoulder
+  parent: torso
+- loc:
+  - 360
+  - 261
+  name: left_elbow
+  parent: left_shoulder
+- loc:
+  - 406
+  - 318
+  name: left_hand
+  parent: left_elbow
+- loc:
+  - 229
+  - 344
+  name: right_hip
+  parent: root
+- loc:
+  - 213
+  - 402
+  name: right_knee
+  parent: right_hip
+- loc:
+  - 197
+  - 457
+  name: right_foot
+  parent: right_knee
+- loc:
+  - 283
+  - 344
+  name: left_hip
+  parent: root
+- loc:
+  - 299
+  - 402
+  name: left_knee
+  parent: left_hip
+- loc:
+  - 315
+  - 457
+  name: left_foot
+  parent: left_knee
+width: 512
