@@ -1,0 +1,304 @@
+"""``animate``: a character + a motion -> the 3D-guided animation and its guidance sequences.
+
+Pipeline (one readable loop per stage; shapes in the docstrings of the modules used):
+retarget (rig2wave.motion) -> forward kinematics -> skinning (LBS / DQS) -> secondary dynamics hook
+(rig2wave.dynamics, when ``cfg.dynamics.mode != "off"``) -> camera framing fixed over the clip ->
+rasterize every frame (one GL context) -> guidance sequences + frames + videos + animated GLB.
+Everything is staged in a temporary folder beside ``out_dir`` and renamed at the end, so a failed run
+leaves no partial output and keeps an earlier one intact. The folder layout is docs/conventions.md's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rig2wave import FORMAT_VERSION
+from rig2wave.config import check_range, to_dict, validate
+from rig2wave.domain import Character, Motion, forward_kinematics, skinning_transforms
+from rig2wave.errors import ConfigError, InputError
+from rig2wave.io.files import atomic_dir, check_writable_dir, write_json
+from rig2wave.render.camera import Camera, CameraConfig
+from rig2wave.render.guidance import GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, PngPool, frame_guidance
+from rig2wave.render.openpose import draw_openpose, keypoints_from_world
+from rig2wave.render.skinning import SKINNING, vertex_normals
+from rig2wave.render.video import VideoWriter
+from rig2wave.runtime import Timings, info, progress, run_record
+
+#: Longest accepted clip (frames); longer motions are refused with a trimming hint.
+MAX_FRAMES = 10_000
+
+#: Output format -> file or folder name in the animation folder.
+VIDEO_FORMATS = {"mp4": "video.mp4", "gif": "video.gif", "png": "frames"}
+
+
+def _optional_config(module: str, name: str, fallback: type) -> type:
+    """A config class of a stage that may not be installed in this version yet."""
+    if importlib.util.find_spec(module) is None:
+        return fallback
+    return getattr(importlib.import_module(module), name, fallback)
+
+
+@dataclass
+class _MotionConfigFallback:
+    """Stand-in for rig2wave.motion.MotionConfig (fps None = source fps; start/end in output frames)."""
+
+    fps: float | None = None
+    start: int | None = None
+    end: int | None = None
+
+    def validate(self) -> None:
+        if self.fps is not None:
+            check_range("motion", "fps", self.fps, 1.0, 240.0)
+
+
+@dataclass
+class _DynamicsOff:
+    """Stand-in for rig2wave.dynamics.DynamicsConfig: only mode "off" without the dynamics stage."""
+
+    mode: str = "off"
+
+    def validate(self) -> None:
+        if self.mode != "off":
+            raise ConfigError(f"dynamics.mode = {self.mode!r}, but rig2wave.dynamics is not available; use 'off'")
+
+
+MotionConfig = _optional_config("rig2wave.motion", "MotionConfig", _MotionConfigFallback)
+DynamicsConfig = _optional_config("rig2wave.dynamics", "DynamicsConfig", _DynamicsOff)
+
+
+@dataclass
+class AnimateConfig:
+    """size: "WxH" pixels; fps: output frame rate (None: the motion's own; overrides motion.fps);
+    skinning: "lbs" | "dqs"; formats: subset of mp4, gif, png (png = the frames/ folder);
+    transparent: RGBA frames in png/gif (mp4 is composited on white); guidance: write guidance/;
+    glb: also write the animated character.glb (needs rig2wave.io.gltf)."""
+
+    size: str = "512x512"
+    fps: float | None = None
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    skinning: str = "lbs"
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    formats: tuple[str, ...] = ("png", "mp4", "gif")
+    transparent: bool = False
+    write_guidance: bool = True
+    glb: bool = True
+
+    def validate(self) -> None:
+        self.resolution()
+        if self.fps is not None:
+            check_range("animate", "fps", self.fps, 1.0, 240.0)
+        if self.skinning not in SKINNING:
+            raise ConfigError(f"animate.skinning = {self.skinning!r}; choose one of {sorted(SKINNING)}")
+        bad = [f for f in self.formats if f not in VIDEO_FORMATS]
+        if bad:
+            raise ConfigError(f"animate.formats: unknown {bad}; choose from {sorted(VIDEO_FORMATS)}")
+
+    def resolution(self) -> tuple[int, int]:
+        """(W, H) from ``size``."""
+        try:
+            w, h = (int(s) for s in str(self.size).lower().split("x"))
+        except ValueError:
+            raise ConfigError(f"animate.size = {self.size!r}; write it as WIDTHxHEIGHT, e.g. 512x512") from None
+        if not (16 <= w <= 4096 and 16 <= h <= 4096):
+            raise ConfigError(f"animate.size = {self.size!r}; each side must be in 16..4096 pixels")
+        return w, h
+
+
+# ------------------------------------------------------------------------------------------ motion
+def load_motion(motion: str | Path | Motion, character: Character, cfg: AnimateConfig) -> Motion:
+    """Retarget a built-in clip name or BVH path (rig2wave.motion) onto the character, or take a
+    ready domain.Motion; then check it (frames, finite values, length)."""
+    if isinstance(motion, Motion):
+        m = motion
+        what = m.meta.get("source", "the given motion")
+    else:
+        from rig2wave.errors import require
+
+        mot = require("rig2wave.motion", "motion")
+        mcfg = cfg.motion if cfg.fps is None else dataclasses.replace(cfg.motion, fps=cfg.fps)
+        m = mot.retarget(mot.load_source(motion), character.skeleton, mcfg)
+        what = f"motion '{motion}'"
+    if m.num_frames == 0:
+        raise InputError(f"{what} has no frames (after trimming); check the file or --start/--end")
+    if m.num_frames > MAX_FRAMES:
+        raise InputError(f"{what} has {m.num_frames} frames, more than {MAX_FRAMES}; trim it with --start/--end")
+    if not (np.isfinite(m.rotations).all() and np.isfinite(m.root_positions).all()):
+        raise InputError(f"{what} contains NaN or infinite values; fix or re-export the motion")
+    if m.rotations.shape[1] != character.skeleton.num_joints:
+        raise InputError(f"{what} has {m.rotations.shape[1]} joints but the character "
+                         f"{character.skeleton.num_joints}; retarget it onto the character's skeleton")
+    return m
+
+
+def deform(character: Character, motion: Motion, cfg: AnimateConfig) -> tuple[np.ndarray, np.ndarray]:
+    """World transforms (F, J, 4, 4) and deformed vertices (F, V, 3) float32 metres, after the
+    secondary-dynamics hook."""
+    world = forward_kinematics(character.skeleton, motion)
+    S = skinning_transforms(character.skeleton, world)
+    skinned = SKINNING[cfg.skinning](character.mesh.vertices, character.skin_joints, character.skin_weights, S)
+    if getattr(cfg.dynamics, "mode", "off") != "off":
+        from rig2wave import dynamics
+
+        skinned = dynamics.simulate(character, world, skinned, motion.fps, cfg.dynamics)
+    return world, skinned
+
+
+# ------------------------------------------------------------------------------------------ output
+def _final_frame(buffers: dict[str, np.ndarray], character: Character, cfg: AnimateConfig) -> np.ndarray:
+    """The frame users watch: the coarse render (RGBA when transparent)."""
+    if cfg.transparent:
+        return np.dstack([buffers["color"], buffers["alpha"].astype(np.uint8) * 255])
+    return buffers["color"]
+
+
+def _write_reference(stage: Path, raster, character: Character, world0: np.ndarray, camera: Camera,
+                     cfg: AnimateConfig, pool: PngPool) -> None:
+    """ref/: I_ref (the drawing, with contours), I_nc, P_ref (rest pose) and the rest silhouette, all
+    in the animation's camera framing (the rest pose rendered with the drawing as front texture)."""
+    ref = stage / "guidance" / "ref"
+    ref.mkdir(parents=True)
+    rest = character.mesh.vertices
+    rest_n = character.mesh.vertex_normals()
+    d = character.drawing
+    images = {"image.png": None, "image_nc.png": None}
+    if d is not None:
+        images = {"image.png": d.image, "image_nc.png": d.image_nc}
+    for name, tex in images.items():
+        if tex is not None:
+            raster.set_textures(tex, character.texture_back, character.framing)
+        b = raster.render(rest, rest_n, camera, 0, ("color", "alpha"), cfg.guidance.background)
+        pool.submit(ref / name, b["color"])
+    pool.submit(ref / "mask.png", b["alpha"].astype(np.uint8) * 255)
+    raster.set_textures(character.texture_front, character.texture_back, character.framing)
+    names = character.skeleton.names
+    rest_joints = character.skeleton.rest_positions
+    kp, dep, valid = keypoints_from_world(names, rest_joints, camera, 0)
+    pool.submit(ref / "pose.png", draw_openpose(kp, dep, valid, (camera.width, camera.height),
+                                                cfg.guidance.pose_channel_order))
+
+
+def _save_character(character: Character, source_dir: Path | None, dest: Path) -> str:
+    if source_dir is not None:
+        shutil.copytree(source_dir, dest)
+        return "copied"
+    if importlib.util.find_spec("rig2wave.build") is not None:
+        build = importlib.import_module("rig2wave.build")
+        if hasattr(build, "save_character"):
+            build.save_character(character, dest)
+            return "saved"
+    return "skipped: rig2wave.build.save_character is not available"
+
+
+def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path) -> str:
+    if importlib.util.find_spec("rig2wave.io.gltf") is None:
+        return "skipped: rig2wave.io.gltf is not available"
+    gltf = importlib.import_module("rig2wave.io.gltf")
+    gltf.export_glb(character, path, world_transforms=world, fps=fps)
+    return path.name
+
+
+def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfig | None, out_dir: str | Path,
+            character_dir: str | Path | None = None, timings: Timings | None = None) -> Path:
+    """Write the animation folder (docs/conventions.md) for ``character`` moved by ``motion`` (a
+    built-in name, a BVH path, or a domain.Motion on the character's skeleton) into ``out_dir``.
+    ``character_dir``: the saved build folder to copy into OUT/character (else it is saved anew)."""
+    from rig2wave.render.raster import Rasterizer
+
+    cfg = validate(cfg or AnimateConfig())
+    timings = timings or Timings()
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"output '{out_dir}' exists and is not a directory; choose another --out")
+    check_writable_dir(out_dir.parent)
+    W, H = cfg.resolution()
+
+    with timings("motion"):
+        m = load_motion(motion, character, cfg)
+    F = m.num_frames
+    with timings("skinning"):
+        world, verts = deform(character, m, cfg)
+        normals = vertex_normals(verts, character.mesh.faces)
+    camera = Camera.fit(W, H, character.mesh.vertices, verts, cfg.camera, F)
+
+    with atomic_dir(out_dir) as stage:
+        with timings("character"):
+            char_status = _save_character(character, None if character_dir is None else Path(character_dir),
+                                          stage / "character")
+        with timings("render"), Rasterizer(W, H) as raster:
+            raster.set_character(character)
+            pool = PngPool()
+            videos = [VideoWriter(stage / VIDEO_FORMATS[f], m.fps) for f in cfg.formats]
+            try:
+                if cfg.write_guidance:
+                    for s in SEQUENCES:
+                        (stage / "guidance" / s).mkdir(parents=True)
+                    _write_reference(stage, raster, character, world[0], camera, cfg, pool)
+                buffers_needed = GUIDANCE_BUFFERS if cfg.write_guidance else ("color", "alpha")
+                for f in progress(range(F), "rendering", total=F):
+                    b = raster.render(verts[f], normals[f], camera, f, buffers_needed, cfg.guidance.background)
+                    if cfg.write_guidance:
+                        kp, dep, valid = keypoints_from_world(character.skeleton.names, world[f, :, :3, 3],
+                                                              camera, f)
+                        pose = draw_openpose(kp, dep, valid, (W, H), cfg.guidance.pose_channel_order)
+                        g = frame_guidance(b, pose, camera.near, camera.far, cfg.guidance)
+                        for s in SEQUENCES:
+                            pool.submit(stage / "guidance" / s / f"{f:04d}.png", g[s])
+                    frame = _final_frame(b, character, cfg)
+                    for v in videos:
+                        v.append(frame)
+                pool.close()
+                for v in videos:
+                    v.close()
+            except BaseException:
+                pool.close(raise_errors=False)
+                for v in videos:
+                    v.abort()
+                raise
+        if cfg.write_guidance:
+            write_json(stage / "guidance" / "meta.json", guidance_meta(cfg, camera, m, F))
+        glb = "off"
+        if cfg.glb:
+            with timings("glb"):
+                glb = _export_glb(character, world, m.fps, stage / "character.glb")
+        record = run_record("animate", to_dict(cfg), timings, num_frames=F, fps=m.fps,
+                            motion=m.meta, character=char_status, glb=glb, camera=camera.to_dict())
+        write_json(stage / "run.json", record)
+    info(f"animation written to {out_dir} ({F} frames, {timings.total():.1f} s)")
+    return out_dir
+
+
+def guidance_meta(cfg: AnimateConfig, camera: Camera, motion: Motion, num_frames: int) -> dict:
+    """Content of guidance/meta.json: everything a reader needs to interpret the PNGs."""
+    return {
+        "format_version": FORMAT_VERSION,
+        "fps": motion.fps,
+        "size": [camera.width, camera.height],
+        "num_frames": num_frames,
+        "sequences": list(SEQUENCES),
+        "background": list(cfg.guidance.background),
+        "pose_format": "openpose18",
+        "pose_channel_order": cfg.guidance.pose_channel_order,
+        "conventions": {
+            "mask": "L uint8, 255 = regenerate (SDI region, sdi_weight >= %.2f); background 0, see silhouette/"
+                    % cfg.guidance.sdi_threshold,
+            "coarse_masked": "coarse * (1 - mask): regenerate pixels are 0",
+            "pose_channel_order": "unianimate = red/blue swapped relative to the nominal OpenPose palette "
+                                  "(as UniAnimate stores its training poses); rgb = nominal palette",
+            "depth": "uint16, 0 = background, d = far - (v - 1) / 65534 * (far - near) metres from the camera",
+            "silhouette": "L uint8, 255 = character",
+        },
+        "depth_near_m": camera.near,
+        "depth_far_m": camera.far,
+        "camera": camera.to_dict(),
+        "skinning": cfg.skinning,
+        "motion": motion.meta,
+    }

@@ -1,0 +1,116 @@
+"""Guidance sequences for the diffusion stage (paper: "Guidance Sequence Rendering"), in the layout
+of docs/conventions.md (``guidance/``):
+
+* ``coarse/`` C_n: RGB uint8, the textured render composited on ``background`` (white by default).
+* ``mask/`` M_n: L uint8, 255 = regenerate. ``character.sdi_weight`` is rendered as the per-vertex
+  attribute, interpolated, and thresholded at ``sdi_threshold`` (0.5); background = 0 (the
+  silhouette is stored separately, the diffusion stage adds the background to its model mask).
+* ``coarse_masked/`` C_n * (1 - M_n): regenerate pixels set to 0 (black), background kept.
+* ``pose/`` P_n: OpenPose-18 (rig2wave.render.openpose), channel order in meta.json.
+* ``depth/``: uint16, 0 = background; value v >= 1 encodes camera distance
+  d = far - (v - 1) / 65534 * (far - near), near/far in meta.json (larger v = nearer).
+* ``silhouette/``: L uint8, 255 = character.
+
+PNGs are encoded by a small thread pool (:class:`PngPool`, zlib level 1): encoding, not rendering,
+is the bottleneck of this stage.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+import numpy as np
+
+from rig2wave.config import check_range
+from rig2wave.errors import ConfigError
+from rig2wave.render.openpose import CHANNEL_ORDERS
+
+#: Folder name per guidance sequence, in the order they are written.
+SEQUENCES = ("coarse", "mask", "coarse_masked", "pose", "depth", "silhouette")
+
+#: Buffers the rasterizer must return for the guidance sequences.
+GUIDANCE_BUFFERS = ("color", "alpha", "depth", "attr")
+
+
+@dataclass
+class GuidanceConfig:
+    """pose_channel_order: "unianimate" (R/B swapped as UniAnimate stores its poses; default) or "rgb";
+    background: RGB of C_n outside the character; sdi_threshold: M_n = attr >= threshold."""
+
+    pose_channel_order: str = "unianimate"
+    background: tuple[int, int, int] = (255, 255, 255)
+    sdi_threshold: float = 0.5
+
+    def validate(self) -> None:
+        if self.pose_channel_order not in CHANNEL_ORDERS:
+            raise ConfigError(f"guidance.pose_channel_order = {self.pose_channel_order!r}; "
+                              f"choose one of {sorted(CHANNEL_ORDERS)}")
+        if len(self.background) != 3 or not all(0 <= int(c) <= 255 for c in self.background):
+            raise ConfigError(f"guidance.background = {self.background!r}; give three values in 0..255")
+        check_range("guidance", "sdi_threshold", self.sdi_threshold, 0.0, 1.0)
+
+
+def sdi_mask(attr: np.ndarray, alpha: np.ndarray, threshold: float = 0.5) -> np.ndarray:
+    """M_n (H, W) bool, True = regenerate: rendered sdi_weight >= threshold on the character, False on
+    the background."""
+    return alpha & (attr >= threshold)
+
+
+def masked_coarse(color: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """C_n * (1 - M_n) for color (H, W, 3) uint8 and M (H, W) bool."""
+    return np.where(M[..., None], np.uint8(0), color)
+
+
+def depth_to_uint16(depth: np.ndarray, near: float, far: float) -> np.ndarray:
+    """(H, W) camera distance (inf background) -> uint16, 0 background, 1..65535 far..near."""
+    finite = np.isfinite(depth)
+    v = np.zeros(depth.shape, np.uint16)
+    q = np.clip((far - depth[finite]) / (far - near), 0.0, 1.0) * 65534 + 1
+    v[finite] = np.rint(q).astype(np.uint16)
+    return v
+
+
+def frame_guidance(buffers: dict[str, np.ndarray], pose: np.ndarray, near: float, far: float,
+                   cfg: GuidanceConfig) -> dict[str, np.ndarray]:
+    """The guidance images of one frame from the rasterizer buffers and the pose image."""
+    M = sdi_mask(buffers["attr"], buffers["alpha"], cfg.sdi_threshold)
+    C = buffers["color"]
+    return {"coarse": C, "mask": M.astype(np.uint8) * 255, "coarse_masked": masked_coarse(C, M),
+            "pose": pose, "depth": depth_to_uint16(buffers["depth"], near, far),
+            "silhouette": buffers["alpha"].astype(np.uint8) * 255}
+
+
+def _save_png(path: Path, img: np.ndarray) -> None:
+    from PIL import Image
+
+    Image.fromarray(np.ascontiguousarray(img)).save(path, format="PNG", compress_level=1)
+
+
+class PngPool:
+    """Encode PNGs on worker threads (zlib releases the GIL). Paths go into a staging folder that
+    the caller renames atomically; ``close`` waits and re-raises the first error."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.pool = ThreadPoolExecutor(max_workers=workers or min(4, (os.cpu_count() or 2)))
+        self.futures: list[Future] = []
+
+    def submit(self, path: Path, img: np.ndarray) -> None:
+        self.futures.append(self.pool.submit(_save_png, Path(path), np.asarray(img)))
+        if len(self.futures) > 256:  # bound memory: wait for the oldest
+            done, self.futures = self.futures[:128], self.futures[128:]
+            for f in done:
+                f.result()
+
+    def close(self, raise_errors: bool = True) -> None:
+        try:
+            for f in self.futures:
+                if raise_errors:
+                    f.result()
+                else:
+                    f.exception()
+        finally:
+            self.futures = []
+            self.pool.shutdown(wait=True)
+

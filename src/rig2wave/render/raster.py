@@ -1,0 +1,298 @@
+"""Headless rasterizer: moderngl on an EGL context (Mesa llvmpipe on the CPU), real depth buffer.
+
+One :class:`Rasterizer` owns one GL context and its framebuffer and is reused for every frame.
+A draw takes the deformed vertices of one frame and returns per-pixel buffers:
+
+* ``color`` (H, W, 3) uint8 — the texture rule of :class:`rig2wave.domain.Character`: the front
+  texture where the *rest* normal faces the camera (n_z >= 0), else the back texture, both indexed
+  by the *rest* position through ``character.framing``; evaluated per fragment from the interpolated
+  rest position / rest normal vertex attributes. Background is ``background`` (default white).
+* ``alpha`` (H, W) bool; ``depth`` (H, W) float32 camera-space metres, +inf on the background;
+  ``normal`` (H, W, 3) float32 camera-space unit normal (interpolated deformed vertex normals);
+  ``part`` (H, W) int16 ``mesh.part``, -1 background; ``face_id`` (H, W) int32, -1 background;
+  ``attr`` (H, W) float32 a per-vertex scalar (e.g. ``character.sdi_weight``), 0 background.
+
+:func:`reference_render` is a slow numpy rasteriser with the same conventions (pixel centres, depth
+test, attribute interpolation) used by the tests to check the fast path on tiny scenes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rig2wave.errors import MissingDependencyError, Rig2WaveError
+from rig2wave.render.camera import Camera
+
+BUFFERS = ("color", "alpha", "depth", "normal", "part", "face_id", "attr")
+
+_VERT = """
+#version 330
+uniform mat4 u_view;
+uniform mat4 u_proj;
+in vec3 in_pos;
+in vec3 in_normal;
+in vec3 in_rest;
+in vec3 in_rest_normal;
+in float in_part;
+in float in_attr;
+out vec3 v_cam;
+out vec3 v_normal;
+out vec3 v_rest;
+out vec3 v_rest_normal;
+flat out float v_part;
+out float v_attr;
+void main() {
+    vec4 cam = u_view * vec4(in_pos, 1.0);
+    v_cam = cam.xyz;
+    v_normal = mat3(u_view) * in_normal;
+    v_rest = in_rest;
+    v_rest_normal = in_rest_normal;
+    v_part = in_part;
+    v_attr = in_attr;
+    gl_Position = u_proj * cam;
+}
+"""
+
+_FRAG = """
+#version 330
+uniform sampler2D u_front;
+uniform sampler2D u_back;
+uniform vec2 u_origin_px;     // Framing.origin_px
+uniform float u_metres_per_px;
+uniform vec2 u_tex_size;      // (W, H) of the textures
+in vec3 v_cam;
+in vec3 v_normal;
+in vec3 v_rest;
+in vec3 v_rest_normal;
+flat in float v_part;
+in float v_attr;
+layout(location = 0) out vec4 out_color;
+layout(location = 1) out vec4 out_geom;   // camera normal xyz, depth
+layout(location = 2) out vec4 out_ids;    // attr, part, face id, 1
+void main() {
+    // Framing.to_pixels of the rest position, then texel centres -> uv (row 0 = top = v 0).
+    vec2 px = vec2(v_rest.x / u_metres_per_px + u_origin_px.x, u_origin_px.y - v_rest.y / u_metres_per_px);
+    vec2 uv = (px + 0.5) / u_tex_size;
+    vec3 c = v_rest_normal.z >= 0.0 ? texture(u_front, uv).rgb : texture(u_back, uv).rgb;
+    out_color = vec4(c, 1.0);
+    out_geom = vec4(normalize(v_normal), -v_cam.z);
+    out_ids = vec4(v_attr, v_part, float(gl_PrimitiveID), 1.0);
+}
+"""
+
+
+def _moderngl():
+    try:
+        import moderngl
+    except ImportError as exc:
+        raise MissingDependencyError("moderngl is not installed; pip install moderngl") from exc
+    return moderngl
+
+
+class Rasterizer:
+    """A reusable headless GL context of size (width, height) pixels.
+
+    ``set_mesh`` uploads the static per-vertex data of a character once; ``render(vertices, camera,
+    frame)`` draws one frame. ``texture_filter``: "linear" or "nearest" (exact texel look-up).
+    """
+
+    def __init__(self, width: int, height: int, texture_filter: str = "linear") -> None:
+        mgl = _moderngl()
+        self.width, self.height = int(width), int(height)
+        try:
+            self.ctx = mgl.create_standalone_context(backend="egl")
+        except Exception as exc:  # noqa: BLE001 - any EGL failure gets the same advice
+            raise Rig2WaveError(
+                f"cannot create a headless OpenGL context through EGL ({type(exc).__name__}: {exc}); "
+                "install Mesa's EGL and llvmpipe (Debian: apt-get install libegl1 libgl1-mesa-dri) "
+                "and check with 'rig2wave env'"
+            ) from None
+        self._filter = {"linear": mgl.LINEAR, "nearest": mgl.NEAREST}[texture_filter]
+        self._triangles = mgl.TRIANGLES
+        ctx = self.ctx
+        self.prog = ctx.program(vertex_shader=_VERT, fragment_shader=_FRAG)
+        size = (self.width, self.height)
+        self._targets = [ctx.texture(size, 4, dtype="f1"), ctx.texture(size, 4, dtype="f4"),
+                         ctx.texture(size, 4, dtype="f4")]
+        self._depth = ctx.depth_renderbuffer(size)
+        self.fbo = ctx.framebuffer(color_attachments=self._targets, depth_attachment=self._depth)
+        self.vao = None
+        self._textures: list = []
+
+    # ------------------------------------------------------------------ setup
+    def set_mesh(self, faces: np.ndarray, rest_vertices: np.ndarray, rest_normals: np.ndarray,
+                 part: np.ndarray | None = None, attr: np.ndarray | None = None) -> None:
+        """Upload the static data: faces (T, 3) int, rest vertices / normals (V, 3), part (V,), attr (V,)."""
+        ctx = self.ctx
+        V = len(rest_vertices)
+        part = np.zeros(V, np.float32) if part is None else np.asarray(part, np.float32)
+        attr = np.zeros(V, np.float32) if attr is None else np.asarray(attr, np.float32)
+        if self.vao is not None:
+            self.vao.release()
+            for b in self._buffers:
+                b.release()
+        self.num_vertices = V
+        static = np.concatenate([np.asarray(rest_vertices, np.float32), np.asarray(rest_normals, np.float32),
+                                 part[:, None]], 1)
+        self._vbo_dyn = ctx.buffer(reserve=V * 24)
+        self._vbo_static = ctx.buffer(np.ascontiguousarray(static, np.float32).tobytes())
+        self._vbo_attr = ctx.buffer(np.ascontiguousarray(attr, np.float32).tobytes())
+        self._ibo = ctx.buffer(np.ascontiguousarray(faces, np.int32).tobytes())
+        self._buffers = [self._vbo_dyn, self._vbo_static, self._vbo_attr, self._ibo]
+        self.vao = ctx.vertex_array(self.prog, [(self._vbo_dyn, "3f 3f", "in_pos", "in_normal"),
+                                                (self._vbo_static, "3f 3f 1f", "in_rest", "in_rest_normal",
+                                                 "in_part"),
+                                                (self._vbo_attr, "1f", "in_attr")],
+                                    index_buffer=self._ibo, index_element_size=4)
+
+    def set_attr(self, attr: np.ndarray) -> None:
+        """Replace the per-vertex scalar attribute (V,)."""
+        self._vbo_attr.write(np.ascontiguousarray(attr, np.float32).tobytes())
+
+    def set_textures(self, front: np.ndarray, back: np.ndarray, framing) -> None:
+        """front/back (H, W, 3) uint8 in the drawing's framing (domain.Framing)."""
+        for t in self._textures:
+            t.release()
+        self._textures = []
+        for unit, img in enumerate((front, back)):
+            img = np.ascontiguousarray(img[..., :3], np.uint8)
+            t = self.ctx.texture((img.shape[1], img.shape[0]), 3, img.tobytes())
+            t.filter = (self._filter, self._filter)
+            t.repeat_x = t.repeat_y = False
+            t.use(unit)
+            self._textures.append(t)
+        self.prog["u_front"].value, self.prog["u_back"].value = 0, 1
+        self.prog["u_origin_px"].value = tuple(float(x) for x in framing.origin_px)
+        self.prog["u_metres_per_px"].value = float(framing.metres_per_px)
+        self.prog["u_tex_size"].value = (float(front.shape[1]), float(front.shape[0]))
+
+    def set_character(self, character, attr: np.ndarray | None = None) -> None:
+        """Mesh, rest normals, parts, textures of a domain.Character; attr defaults to sdi_weight."""
+        mesh = character.mesh
+        if attr is None:
+            attr = character.sdi_weight
+        self.set_mesh(mesh.faces, mesh.vertices, mesh.vertex_normals(), mesh.part, attr)
+        self.set_textures(character.texture_front, character.texture_back, character.framing)
+
+    # ------------------------------------------------------------------ drawing
+    def render(self, vertices: np.ndarray, normals: np.ndarray, camera: Camera, frame: int = 0,
+               buffers: tuple[str, ...] = BUFFERS, background=(255, 255, 255)) -> dict[str, np.ndarray]:
+        """Draw one frame. vertices/normals (V, 3) deformed world positions/normals -> dict of buffers."""
+        if self.vao is None:
+            raise RuntimeError("Rasterizer.render: call set_mesh/set_character first")
+        unknown = set(buffers) - set(BUFFERS)
+        if unknown:
+            raise ValueError(f"unknown buffers {sorted(unknown)}; valid: {BUFFERS}")
+        for unit, tex in enumerate(self._textures):
+            tex.use(unit)
+        dyn = np.concatenate([np.asarray(vertices, np.float32), np.asarray(normals, np.float32)], 1)
+        self._vbo_dyn.write(np.ascontiguousarray(dyn).tobytes())
+        self.prog["u_view"].write(camera.view_matrix(frame).T.astype("f4").tobytes())
+        self.prog["u_proj"].write(camera.projection_matrix().T.astype("f4").tobytes())
+        ctx = self.ctx
+        self.fbo.use()
+        ctx.viewport = (0, 0, self.width, self.height)
+        ctx.enable(ctx.DEPTH_TEST)
+        ctx.disable(ctx.CULL_FACE)
+        self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self.vao.render(self._triangles)
+        return self._read(buffers, background)
+
+    def _read_target(self, i: int, dtype: str) -> np.ndarray:
+        comp = 4
+        raw = self.fbo.read(components=comp, attachment=i, dtype=dtype)
+        arr = np.frombuffer(raw, dtype=np.uint8 if dtype == "f1" else np.float32)
+        return arr.reshape(self.height, self.width, comp)[::-1]
+
+    def _read(self, buffers, background) -> dict[str, np.ndarray]:
+        out: dict[str, np.ndarray] = {}
+        c = self._read_target(0, "f1")
+        alpha = c[..., 3] > 0
+        if "color" in buffers:
+            col = np.empty((self.height, self.width, 3), np.uint8)
+            col[:] = np.asarray(background, np.uint8)
+            col[alpha] = c[..., :3][alpha]
+            out["color"] = col
+        if "alpha" in buffers:
+            out["alpha"] = alpha.copy()
+        if "depth" in buffers or "normal" in buffers:
+            g = self._read_target(1, "f4")
+            if "depth" in buffers:
+                out["depth"] = np.where(alpha, g[..., 3], np.inf).astype(np.float32)
+            if "normal" in buffers:
+                out["normal"] = np.where(alpha[..., None], g[..., :3], 0).astype(np.float32)
+        if {"part", "face_id", "attr"} & set(buffers):
+            ids = self._read_target(2, "f4")
+            if "attr" in buffers:
+                out["attr"] = np.where(alpha, ids[..., 0], 0).astype(np.float32)
+            if "part" in buffers:
+                out["part"] = np.where(alpha, np.rint(ids[..., 1]), -1).astype(np.int16)
+            if "face_id" in buffers:
+                out["face_id"] = np.where(alpha, np.rint(ids[..., 2]), -1).astype(np.int32)
+        return out
+
+    def release(self) -> None:
+        self.ctx.release()
+
+    def __enter__(self) -> "Rasterizer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def reference_render(vertices, normals, faces, rest_vertices, rest_normals, part, attr, front, back,
+                     framing, camera: Camera, frame: int = 0, background=(255, 255, 255)) -> dict[str, np.ndarray]:
+    """Slow numpy rasteriser with the conventions of :class:`Rasterizer` (nearest texel look-up,
+    orthographic or perspective-correct interpolation, less-than depth test in face order).
+    For tests on tiny meshes only: a Python loop over triangles, vectorised over each bounding box."""
+    W, H = camera.width, camera.height
+    px, depth_v = camera.project(vertices, frame)
+    persp = camera.projection == "perspective"
+    color = np.empty((H, W, 3), np.uint8)
+    color[:] = background
+    zbuf = np.full((H, W), np.inf)
+    out = {"color": color, "alpha": np.zeros((H, W), bool), "depth": np.full((H, W), np.inf, np.float32),
+           "normal": np.zeros((H, W, 3), np.float32), "part": np.full((H, W), -1, np.int16),
+           "face_id": np.full((H, W), -1, np.int32), "attr": np.zeros((H, W), np.float32)}
+    Vm = camera.view_matrix(frame)
+    cam_n = np.asarray(normals, np.float64) @ Vm[:3, :3].T
+    for t, (a, b, c) in enumerate(np.asarray(faces)):
+        p = px[[a, b, c]].astype(np.float64)
+        x0, y0 = np.floor(p.min(0)).astype(int)
+        x1, y1 = np.ceil(p.max(0)).astype(int)
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, W - 1), min(y1, H - 1)
+        if x0 > x1 or y0 > y1:
+            continue
+        ys, xs = np.mgrid[y0:y1 + 1, x0:x1 + 1]
+        area = (p[1, 0] - p[0, 0]) * (p[2, 1] - p[0, 1]) - (p[2, 0] - p[0, 0]) * (p[1, 1] - p[0, 1])
+        if area == 0:
+            continue
+        def edge(i, j):
+            return ((p[j, 0] - p[i, 0]) * (ys - p[i, 1]) - (p[j, 1] - p[i, 1]) * (xs - p[i, 0])) / area
+        l0, l1, l2 = edge(1, 2), edge(2, 0), edge(0, 1)
+        inside = (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
+        lam = np.stack([l0, l1, l2], -1)
+        if persp:  # perspective-correct weights from the screen-space ones
+            lam = lam / depth_v[[a, b, c]]
+            lam = lam / lam.sum(-1, keepdims=True)
+        d = lam @ depth_v[[a, b, c]].astype(np.float64)
+        yy, xx = ys[inside], xs[inside]
+        closer = d[inside] < zbuf[yy, xx]
+        yy, xx = yy[closer], xx[closer]
+        L = lam[inside][closer]
+        zbuf[yy, xx] = d[inside][closer]
+        rest = L @ np.asarray(rest_vertices, np.float64)[[a, b, c]]
+        rn = L @ np.asarray(rest_normals, np.float64)[[a, b, c]]
+        tp = framing.to_pixels(rest)
+        tx = np.clip(np.floor(tp[:, 0] + 0.5).astype(int), 0, front.shape[1] - 1)
+        ty = np.clip(np.floor(tp[:, 1] + 0.5).astype(int), 0, front.shape[0] - 1)
+        color[yy, xx] = np.where((rn[:, 2] >= 0)[:, None], front[ty, tx], back[ty, tx])
+        n = L @ cam_n[[a, b, c]]
+        out["normal"][yy, xx] = n / np.linalg.norm(n, axis=1, keepdims=True)
+        out["alpha"][yy, xx] = True
+        out["depth"][yy, xx] = zbuf[yy, xx]
+        out["part"][yy, xx] = int(part[c])  # GL flat attributes: last (provoking) vertex
+        out["face_id"][yy, xx] = t
+        out["attr"][yy, xx] = L @ np.asarray(attr, np.float64)[[a, b, c]]
+    return out

@@ -1,0 +1,168 @@
+"""Video files from frame sequences, written atomically: frames stream into a temporary sibling
+that is renamed into place on :meth:`VideoWriter.close`; :meth:`VideoWriter.abort` (or an exception
+inside ``with``) removes it, so a failure leaves no partial video and keeps an earlier file intact.
+
+The format follows the suffix of ``path`` (dispatch table :data:`FORMATS`):
+
+* ``.mp4``: H.264 (libx264, yuv420p, CRF 18) through imageio-ffmpeg, streamed; odd sizes are padded
+  to even by repeating the last row/column (yuv420p needs even sizes); RGBA is composited on white.
+* ``.gif``: Pillow; each frame quantised with FASTOCTREE (fast, per-frame palette); RGBA frames keep
+  their transparency (alpha < 128 -> the transparent palette index 255).
+* no suffix: a folder of ``0000.png`` ... (RGB or RGBA), low compression.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+
+from rig2wave.errors import InputError
+
+
+def _as_rgb(frame: np.ndarray) -> np.ndarray:
+    if frame.ndim == 3 and frame.shape[2] == 4:
+        a = frame[..., 3:4].astype(np.uint16)
+        return ((frame[..., :3] * a + 255 * (255 - a)) // 255).astype(np.uint8)
+    return frame
+
+
+class _Mp4:
+    def __init__(self, tmp: Path, fps: float) -> None:
+        self.tmp, self.fps, self.gen = tmp, fps, None
+
+    def append(self, frame: np.ndarray) -> None:
+        import imageio_ffmpeg
+
+        rgb = _as_rgb(frame)
+        h, w = rgb.shape[:2]
+        if h % 2 or w % 2:
+            rgb = np.pad(rgb, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+        if self.gen is None:
+            self.gen = imageio_ffmpeg.write_frames(
+                str(self.tmp), (rgb.shape[1], rgb.shape[0]), fps=self.fps, codec="libx264",
+                pix_fmt_out="yuv420p", quality=None, macro_block_size=1, ffmpeg_log_level="error",
+                output_params=["-crf", "18", "-preset", "veryfast", "-movflags", "+faststart"])
+            self.gen.send(None)
+        self.gen.send(np.ascontiguousarray(rgb))
+
+    def finish(self) -> None:
+        if self.gen is not None:
+            self.gen.close()
+
+    abort = finish
+
+
+class _Gif:
+    def __init__(self, tmp: Path, fps: float) -> None:
+        self.tmp, self.fps, self.images = tmp, fps, []
+
+    def append(self, frame: np.ndarray) -> None:
+        from PIL import Image
+
+        if frame.ndim == 3 and frame.shape[2] == 4:
+            p = Image.fromarray(np.ascontiguousarray(frame[..., :3])).quantize(255, method=Image.Quantize.FASTOCTREE)
+            idx = np.asarray(p).copy()
+            idx[frame[..., 3] < 128] = 255
+            q = Image.fromarray(idx, mode="P")
+            pal = p.getpalette()[: 255 * 3]
+            q.putpalette(pal + [0] * (768 - len(pal)))
+            q.info["transparency"] = 255
+            self.images.append(q)
+        else:
+            self.images.append(Image.fromarray(np.ascontiguousarray(frame)).quantize(
+                256, method=Image.Quantize.FASTOCTREE))
+
+    def finish(self) -> None:
+        if not self.images:
+            return
+        extra = {"transparency": 255, "disposal": 2} if "transparency" in self.images[0].info else {}
+        self.images[0].save(self.tmp, format="GIF", save_all=True, append_images=self.images[1:], loop=0,
+                            duration=max(20, int(round(1000 / self.fps))), optimize=False, **extra)
+
+    def abort(self) -> None:
+        self.images = []
+
+
+class _PngFolder:
+    def __init__(self, tmp: Path, fps: float) -> None:
+        from rig2wave.render.guidance import PngPool
+
+        tmp.mkdir()
+        self.tmp, self.pool, self.n = tmp, PngPool(), 0
+
+    def append(self, frame: np.ndarray) -> None:
+        self.pool.submit(self.tmp / f"{self.n:04d}.png", frame)
+        self.n += 1
+
+    def finish(self) -> None:
+        self.pool.close()
+
+    def abort(self) -> None:
+        self.pool.close(raise_errors=False)
+
+
+FORMATS = {".mp4": _Mp4, ".gif": _Gif, "": _PngFolder}
+
+
+class VideoWriter:
+    """Stream (H, W, 3|4) uint8 frames into ``path`` (.mp4, .gif or a folder), atomically."""
+
+    def __init__(self, path: str | os.PathLike, fps: float) -> None:
+        self.path = Path(path)
+        suffix = self.path.suffix.lower()
+        if suffix not in FORMATS:
+            raise InputError(f"video '{self.path}': unknown format {suffix!r}; use .mp4, .gif or a folder name")
+        if not fps > 0:
+            raise InputError(f"video '{self.path}': fps must be positive, got {fps}")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.tmp.", dir=self.path.parent))
+        self._tmpdir = tmpdir
+        self._tmp = tmpdir / f"video{suffix}"
+        self._sink = FORMATS[suffix](self._tmp, fps)
+        self.num_frames = 0
+
+    def append(self, frame: np.ndarray) -> None:
+        self._sink.append(np.asarray(frame, np.uint8))
+        self.num_frames += 1
+
+    def close(self) -> Path:
+        """Finish the file and rename it onto ``path``; an empty sequence is an InputError."""
+        try:
+            if self.num_frames == 0:
+                raise InputError(f"video '{self.path}': no frames to write")
+            self._sink.finish()
+            if self.path.is_dir():
+                old = self._tmpdir / "old"
+                os.replace(self.path, old)
+            os.replace(self._tmp, self.path)
+        finally:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+        return self.path
+
+    def abort(self) -> None:
+        try:
+            self._sink.abort()
+        finally:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+
+    def __enter__(self) -> "VideoWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float) -> Path:
+    """Write (H, W, 3|4) uint8 frames to ``path`` (.mp4 H.264, .gif, or a folder of PNGs), atomically."""
+    with VideoWriter(path, fps) as w:
+        for f in frames:
+            w.append(f)
+    return Path(path)
