@@ -1,0 +1,305 @@
+"""Binary glTF 2.0 (GLB) export and import of a rigged character, optionally animated.
+
+The file holds one skinned, textured mesh and the joint nodes of the skeleton:
+
+* nodes 0..J-1 are the joints (names, rest translations relative to their parent, identity
+  rotations, as in domain.Skeleton); node J is the mesh node, which carries the skin.
+* the skin's inverseBindMatrices are inv([I | rest_position_j]) = [I | -rest_position_j], so a
+  glTF viewer that computes ``global_j @ IBM_j`` gets the domain's skinning transform S_j.
+* JOINTS_0 (UNSIGNED_BYTE, or UNSIGNED_SHORT beyond 255 joints) and WEIGHTS_0 (FLOAT) are the
+  character's skin_joints / skin_weights.
+* the texture is an atlas [texture_front | texture_back] (H, 2W). Each face samples the front half
+  when it faces the camera in the rest pose (its vertices' normals have n_z >= 0; the face normal
+  decides mixed faces), else the back half, at framing.to_pixels(p) (the back image is indexed
+  with the same (x, y), not mirrored).
+* **vertex split, in the file only**: a vertex used by both front- and back-facing faces gets one
+  copy per side, so that each copy has a single UV. The in-memory mesh stays welded. The extra
+  attributes ``_ORIG_INDEX`` (welded vertex index), ``_PART`` (mesh.part) and ``_SDI_WEIGHT`` (all
+  FLOAT, exact for integers below 2^24) let ``import_glb`` weld it back exactly.
+* with world transforms (F, J, 4, 4), one animation with per-joint translation and rotation
+  channels (local TRS: L_j = inv(G_parent) G_j, rotations as unit quaternions xyzw, sign-continuous).
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rig2wave.domain import Character
+from rig2wave.errors import InputError
+from rig2wave.io.files import atomic_path
+
+# glTF component types and accessor types
+_FLOAT, _UBYTE, _USHORT, _UINT = 5126, 5121, 5123, 5125
+_DTYPE = {_FLOAT: np.float32, _UBYTE: np.uint8, _USHORT: np.uint16, _UINT: np.uint32}
+_NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+
+
+def texture_atlas(character: Character) -> np.ndarray:
+    """(H, 2W, 3) uint8: [texture_front | texture_back]."""
+    return np.concatenate([character.texture_front, character.texture_back], axis=1)
+
+
+def split_by_side(character: Character) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The file's vertex split. Returns (orig (V', ) int64 welded index of each exported vertex,
+    side (V',) int8 0 front / 1 back, faces (F, 3) int64 into the exported vertices)."""
+    mesh = character.mesh
+    n_z = mesh.vertex_normals()[:, 2]
+    vside = (n_z < 0).astype(np.int64)  # 1 = back
+    fs = vside[mesh.faces]
+    face_side = np.where(fs.min(axis=1) == fs.max(axis=1), fs[:, 0], (mesh.face_normals()[:, 2] < 0).astype(np.int64))
+    key = mesh.faces.astype(np.int64) * 2 + face_side[:, None]
+    uniq, inv = np.unique(key.ravel(), return_inverse=True)
+    return uniq // 2, (uniq % 2).astype(np.int8), inv.reshape(-1, 3)
+
+
+def _uv(character: Character, p: np.ndarray, side: np.ndarray) -> np.ndarray:
+    H, W = character.texture_front.shape[:2]
+    px = character.framing.to_pixels(p).astype(np.float64)
+    u = ((px[:, 0] + 0.5) / W + side) * 0.5
+    v = (px[:, 1] + 0.5) / H
+    return np.stack([u, v], axis=1).astype(np.float32)
+
+
+def local_trs(parents: np.ndarray, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(F, J, 4, 4) world transforms -> local translations (F, J, 3) and quaternions xyzw (F, J, 4)."""
+    from scipy.spatial.transform import Rotation
+
+    world = np.asarray(world, np.float64)
+    F, J = world.shape[:2]
+    local = world.copy()
+    has = parents >= 0
+    local[:, has] = np.linalg.inv(world[:, parents[has]]) @ world[:, has]
+    t = local[..., :3, 3]
+    q = Rotation.from_matrix(local[..., :3, :3].reshape(-1, 3, 3)).as_quat().reshape(F, J, 4)
+    # sign continuity over time, so viewers' slerp takes the short way
+    for f in range(1, F):
+        flip = (q[f] * q[f - 1]).sum(axis=1) < 0
+        q[f, flip] *= -1
+    return t.astype(np.float32), q.astype(np.float32)
+
+
+class _Blob:
+    """Collects buffer views and accessors for one GLB binary chunk."""
+
+    def __init__(self, gltf) -> None:
+        self.gltf = gltf
+        self.data = io.BytesIO()
+
+    def view(self, raw: bytes, target: int | None = None) -> int:
+        import pygltflib as g
+
+        pad = (-self.data.tell()) % 4
+        self.data.write(b"\0" * pad)
+        off = self.data.tell()
+        self.data.write(raw)
+        self.gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=off, byteLength=len(raw), target=target))
+        return len(self.gltf.bufferViews) - 1
+
+    def accessor(self, arr: np.ndarray, ctype: int, atype: str, target: int | None = None,
+                 minmax: bool = False) -> int:
+        import pygltflib as g
+
+        arr = np.ascontiguousarray(arr, dtype=_DTYPE[ctype])
+        bv = self.view(arr.tobytes(), target)
+        flat = arr.reshape(len(arr), -1)
+        acc = g.Accessor(bufferView=bv, componentType=ctype, count=len(arr), type=atype)
+        if minmax:
+            acc.min = flat.min(axis=0).tolist()
+            acc.max = flat.max(axis=0).tolist()
+        self.gltf.accessors.append(acc)
+        return len(self.gltf.accessors) - 1
+
+
+def export_glb(character: Character, path: str | Path, world_transforms: np.ndarray | None = None,
+               fps: float = 30.0) -> Path:
+    """Write ``character`` as a skinned GLB at ``path`` (atomically); animated when
+    ``world_transforms`` (F, J, 4, 4) float, metres, are given, sampled at ``fps``."""
+    import pygltflib as g
+    from PIL import Image
+
+    mesh, skel = character.mesh, character.skeleton
+    J = skel.num_joints
+    if world_transforms is not None:
+        world_transforms = np.asarray(world_transforms)
+        if world_transforms.ndim != 4 or world_transforms.shape[1:] != (J, 4, 4) or len(world_transforms) == 0:
+            raise InputError(f"world transforms have shape {world_transforms.shape}; expected (F, {J}, 4, 4)")
+        if not np.isfinite(world_transforms).all():
+            raise InputError("world transforms contain NaN or infinite values; check the motion")
+    orig, side, faces = split_by_side(character)
+    pos = mesh.vertices[orig]
+    gl = g.GLTF2(asset=g.Asset(version="2.0", generator="rig2wave"))
+    gl.extensionsUsed = ["KHR_materials_unlit"]
+    blob = _Blob(gl)
+    jt = _UBYTE if J <= 256 else _USHORT
+    sdi = character.sdi_weight if character.sdi_weight is not None else np.zeros(mesh.num_vertices, np.float32)
+    attrs = g.Attributes(
+        POSITION=blob.accessor(pos, _FLOAT, "VEC3", _ARRAY_BUFFER, minmax=True),
+        NORMAL=blob.accessor(mesh.vertex_normals()[orig], _FLOAT, "VEC3", _ARRAY_BUFFER),
+        TEXCOORD_0=blob.accessor(_uv(character, pos, side), _FLOAT, "VEC2", _ARRAY_BUFFER),
+        JOINTS_0=blob.accessor(character.skin_joints[orig], jt, "VEC4", _ARRAY_BUFFER),
+        WEIGHTS_0=blob.accessor(character.skin_weights[orig], _FLOAT, "VEC4", _ARRAY_BUFFER),
+    )
+    for name, values in (("_ORIG_INDEX", orig), ("_PART", mesh.part[orig]), ("_SDI_WEIGHT", sdi[orig])):
+        setattr(attrs, name, blob.accessor(values.astype(np.float32), _FLOAT, "SCALAR", _ARRAY_BUFFER))
+    indices = blob.accessor(faces.reshape(-1), _UINT, "SCALAR", _ELEMENT_ARRAY_BUFFER)
+
+    png = io.BytesIO()
+    Image.fromarray(texture_atlas(character)).save(png, format="PNG", compress_level=6)
+    gl.images = [g.Image(bufferView=blob.view(png.getvalue()), mimeType="image/png", name="atlas_front_back")]
+    gl.samplers = [g.Sampler(magFilter=9729, minFilter=9729, wrapS=33071, wrapT=33071)]
+    gl.textures = [g.Texture(sampler=0, source=0)]
+    gl.materials = [g.Material(
+        name="drawing", doubleSided=False, extensions={"KHR_materials_unlit": {}},
+        pbrMetallicRoughness=g.PbrMetallicRoughness(baseColorTexture=g.TextureInfo(index=0),
+                                                    metallicFactor=0.0, roughnessFactor=1.0))]
+    gl.meshes = [g.Mesh(name="character", primitives=[g.Primitive(attributes=attrs, indices=indices, material=0)])]
+
+    offsets = skel.offsets()
+    for j, name in enumerate(skel.names):
+        gl.nodes.append(g.Node(name=name, translation=offsets[j].astype(float).tolist(), children=skel.children(j)))
+    gl.nodes.append(g.Node(name="character_mesh", mesh=0, skin=0))
+    ibm = np.tile(np.eye(4, dtype=np.float32), (J, 1, 1))
+    ibm[:, :3, 3] = -skel.rest_positions
+    gl.skins = [g.Skin(name="skeleton", joints=list(range(J)), skeleton=0,
+                       inverseBindMatrices=blob.accessor(ibm.transpose(0, 2, 1).reshape(J, 16), _FLOAT, "MAT4"))]
+    roots = [j for j in range(J) if skel.parents[j] < 0]
+    gl.scenes = [g.Scene(name="character", nodes=roots + [J])]
+    gl.scene = 0
+
+    if world_transforms is not None:
+        t, q = local_trs(skel.parents, world_transforms)
+        times = (np.arange(len(t)) / float(fps)).astype(np.float32)
+        tin = blob.accessor(times, _FLOAT, "SCALAR", minmax=True)
+        samplers, channels = [], []
+        for j in range(J):
+            for prop, arr, atype in (("translation", t[:, j], "VEC3"), ("rotation", q[:, j], "VEC4")):
+                samplers.append(g.AnimationSampler(input=tin, output=blob.accessor(arr, _FLOAT, atype),
+                                                   interpolation="LINEAR"))
+                channels.append(g.AnimationChannel(sampler=len(samplers) - 1,
+                                                   target=g.AnimationChannelTarget(node=j, path=prop)))
+        gl.animations = [g.Animation(name="motion", samplers=samplers, channels=channels)]
+
+    data = blob.data.getvalue()
+    data += b"\0" * ((-len(data)) % 4)
+    gl.buffers = [g.Buffer(byteLength=len(data))]
+    gl.set_binary_blob(data)
+    with atomic_path(path) as tmp:
+        gl.save_binary(str(tmp))
+    return Path(path)
+
+
+@dataclass
+class ImportedGlb:
+    """What import_glb reads back. File-level arrays (after the seam split) and welded ones.
+
+    positions (V', 3), faces (F, 3) into them, texcoords (V', 2), orig_index (V',);
+    vertices (V, 3), welded_faces (F, 3), part (V,), sdi_weight (V,), skin_joints (V, 4) int32,
+    skin_weights (V, 4) float32; names, parents (J,), translations (J, 3), rotations (J, 4) xyzw,
+    inverse_bind (J, 4, 4); texture (H, 2W, 3); times (F,), anim_translations (F, J, 3) and
+    anim_rotations (F, J, 4) (empty when the file has no animation)."""
+
+    positions: np.ndarray
+    faces: np.ndarray
+    texcoords: np.ndarray
+    orig_index: np.ndarray
+    vertices: np.ndarray
+    welded_faces: np.ndarray
+    part: np.ndarray
+    sdi_weight: np.ndarray
+    skin_joints: np.ndarray
+    skin_weights: np.ndarray
+    names: list[str]
+    parents: np.ndarray
+    translations: np.ndarray
+    rotations: np.ndarray
+    inverse_bind: np.ndarray
+    texture: np.ndarray
+    times: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    anim_translations: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3), np.float32))
+    anim_rotations: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 4), np.float32))
+
+    def global_rest(self) -> np.ndarray:
+        """(J, 4, 4) float64 global node transforms from the file's rest TRS."""
+        from scipy.spatial.transform import Rotation
+
+        J = len(self.names)
+        G = np.zeros((J, 4, 4))
+        for j in range(J):
+            L = np.eye(4)
+            L[:3, :3] = Rotation.from_quat(self.rotations[j].astype(np.float64)).as_matrix()
+            L[:3, 3] = self.translations[j]
+            G[j] = L if self.parents[j] < 0 else G[self.parents[j]] @ L
+        return G
+
+
+def import_glb(path: str | Path) -> ImportedGlb:
+    """Read a GLB written by export_glb (InputError for unreadable or foreign files)."""
+    import pygltflib as g
+    from PIL import Image
+
+    path = Path(path)
+    try:
+        gl = g.GLTF2.load_binary(str(path))
+        blob = gl.binary_blob()
+        prim = gl.meshes[0].primitives[0]
+        skin = gl.skins[0]
+    except Exception as exc:  # pygltflib raises assorted errors on foreign/corrupt files
+        raise InputError(f"'{path}' is not a readable rig2wave GLB ({exc}); re-export it with rig2wave build") from None
+
+    def read(i: int) -> np.ndarray:
+        acc = gl.accessors[i]
+        bv = gl.bufferViews[acc.bufferView]
+        n = _NCOMP[acc.type]
+        dt = np.dtype(_DTYPE[acc.componentType])
+        start = (bv.byteOffset or 0) + (acc.byteOffset or 0)
+        arr = np.frombuffer(blob, dtype=dt, count=acc.count * n, offset=start)
+        return arr.reshape(acc.count, n) if n > 1 else arr.copy()
+
+    a = prim.attributes
+    orig = getattr(a, "_ORIG_INDEX", None)
+    if orig is None:
+        raise InputError(f"'{path}' lacks rig2wave's _ORIG_INDEX attribute; it was not written by rig2wave")
+    positions = read(a.POSITION).copy()
+    faces = read(prim.indices).astype(np.int64).reshape(-1, 3)
+    orig_index = read(orig).astype(np.int64)
+    V = int(orig_index.max()) + 1
+    first = np.unique(orig_index, return_index=True)[1]
+
+    def weld(x):
+        return x[first]
+
+    joints_nodes = list(skin.joints)
+    node_parent = {c: i for i, n in enumerate(gl.nodes) for c in (n.children or [])}
+    parents = np.array([joints_nodes.index(node_parent[n]) if n in node_parent else -1 for n in joints_nodes], np.int32)
+    nodes = [gl.nodes[n] for n in joints_nodes]
+    ibm = read(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1).copy()
+    img = gl.images[0]
+    bv = gl.bufferViews[img.bufferView]
+    texture = np.asarray(Image.open(io.BytesIO(blob[bv.byteOffset:bv.byteOffset + bv.byteLength])).convert("RGB"))
+    out = ImportedGlb(
+        positions=positions, faces=faces, texcoords=read(a.TEXCOORD_0).copy(), orig_index=orig_index,
+        vertices=weld(positions), welded_faces=orig_index[faces], part=weld(read(a._PART)).astype(np.uint8),
+        sdi_weight=weld(read(a._SDI_WEIGHT)), skin_joints=weld(read(a.JOINTS_0)).astype(np.int32),
+        skin_weights=weld(read(a.WEIGHTS_0)).copy(), names=[n.name for n in nodes], parents=parents,
+        translations=np.array([n.translation or [0, 0, 0] for n in nodes], np.float32),
+        rotations=np.array([n.rotation or [0, 0, 0, 1] for n in nodes], np.float32),
+        inverse_bind=ibm, texture=texture)
+    if len(out.vertices) != V:
+        raise InputError(f"'{path}': _ORIG_INDEX skips welded vertices; the file is damaged, re-export it")
+    if gl.animations:
+        anim = gl.animations[0]
+        J = len(joints_nodes)
+        F = gl.accessors[anim.samplers[0].input].count
+        out.times = read(anim.samplers[0].input)
+        out.anim_translations = np.zeros((F, J, 3), np.float32)
+        out.anim_rotations = np.tile(np.array([0, 0, 0, 1], np.float32), (F, J, 1))
+        for ch in anim.channels:
+            j = joints_nodes.index(ch.target.node)
+            vals = read(anim.samplers[ch.sampler].output)
+            (out.anim_translations if ch.target.path == "translation" else out.anim_rotations)[:, j] = vals
+    return out

@@ -1,0 +1,117 @@
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "rig"))
+import rig_doubles as dbl  # noqa: E402
+
+from rig2wave.domain import Motion, forward_kinematics  # noqa: E402
+from rig2wave.errors import InputError  # noqa: E402
+from rig2wave.io.gltf import export_glb, import_glb  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def character():
+    return dbl.make_character(0.03)
+
+
+@pytest.fixture(scope="module")
+def motion(character):
+    skel = character.skeleton
+    F, J = 5, skel.num_joints
+    R = np.broadcast_to(np.eye(3, dtype=np.float32), (F, J, 3, 3)).copy()
+    for f in range(F):
+        a = 0.4 * f
+        R[f, skel.index("right_forearm")] = [[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]
+        R[f, skel.index("spine")] = [[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]]
+    root = skel.rest_positions[0] + np.outer(np.arange(F), [0.01, 0.02, 0.0])
+    return Motion(R, root, 30.0)
+
+
+def test_round_trip_is_exact(tmp_path, character):
+    path = export_glb(character, tmp_path / "c.glb")
+    r = import_glb(path)
+    m, s = character.mesh, character.skeleton
+    assert np.array_equal(r.vertices, m.vertices) and np.array_equal(r.welded_faces, m.faces)
+    assert np.array_equal(r.part, m.part) and np.array_equal(r.sdi_weight, character.sdi_weight)
+    assert np.array_equal(r.skin_joints, character.skin_joints)
+    assert np.array_equal(r.skin_weights, character.skin_weights)
+    assert r.names == s.names and np.array_equal(r.parents, s.parents)
+    assert np.allclose(r.global_rest()[:, :3, 3], s.rest_positions, atol=1e-6)
+    assert np.array_equal(r.inverse_bind[:, :3, 3], -s.rest_positions)
+    assert np.array_equal(r.texture, np.concatenate([character.texture_front, character.texture_back], 1))
+
+
+def test_glb_skinning_reproduces_rest_mesh(tmp_path, character):
+    r = import_glb(export_glb(character, tmp_path / "c.glb"))
+    S = r.global_rest() @ r.inverse_bind.astype(np.float64)  # what a viewer computes per joint
+    x = np.concatenate([r.positions, np.ones((len(r.positions), 1))], 1).astype(np.float64)
+    w = character.skin_weights[r.orig_index].astype(np.float64)
+    j = character.skin_joints[r.orig_index]
+    out = sum(w[:, k, None] * np.einsum("vab,vb->va", S[j[:, k]], x)[:, :3] for k in range(4))
+    assert np.abs(out - r.positions).max() < 1e-6
+
+
+def test_seam_split_only_in_file(tmp_path, character):
+    r = import_glb(export_glb(character, tmp_path / "c.glb"))
+    V = character.mesh.num_vertices
+    assert V < len(r.positions) < 1.5 * V  # split along the front/back seam only
+    assert np.array_equal(r.positions, character.mesh.vertices[r.orig_index])
+    back = r.texcoords[:, 0] >= 0.5
+    assert (back[r.faces].all(1) | (~back[r.faces]).all(1)).all()  # one texture half per face
+    # a front-facing vertex samples texture_front at its framing pixel
+    n_z = character.mesh.vertex_normals()[:, 2]
+    k = np.nonzero((n_z[r.orig_index] > 0.9) & ~back)[0][0]
+    H, W = character.texture_front.shape[:2]
+    col = int(np.floor(r.texcoords[k, 0] * 2 * W))
+    row = int(np.floor(r.texcoords[k, 1] * H))
+    px = character.framing.to_pixels(r.positions[k])
+    assert (col, row) == (int(np.floor(px[0] + 0.5)), int(np.floor(px[1] + 0.5)))
+
+
+def test_trimesh_parses_the_file(tmp_path, character):
+    import trimesh
+
+    scene = trimesh.load(export_glb(character, tmp_path / "c.glb"), process=False)
+    geom = list(scene.geometry.values())
+    assert len(geom) == 1 and len(geom[0].faces) == len(character.mesh.faces)
+
+
+def test_animation_channels_reproduce_world_transforms(tmp_path, character, motion):
+    G = forward_kinematics(character.skeleton, motion)
+    r = import_glb(export_glb(character, tmp_path / "a.glb", world_transforms=G, fps=30.0))
+    from scipy.spatial.transform import Rotation
+
+    assert np.allclose(r.times, np.arange(5) / 30.0)
+    J = len(r.names)
+    for f in range(5):
+        Gf = np.zeros((J, 4, 4))
+        for j in range(J):
+            L = np.eye(4)
+            L[:3, :3] = Rotation.from_quat(r.anim_rotations[f, j]).as_matrix()
+            L[:3, 3] = r.anim_translations[f, j]
+            Gf[j] = L if r.parents[j] < 0 else Gf[r.parents[j]] @ L
+        assert np.abs(Gf - G[f]).max() < 1e-5
+    q = r.anim_rotations
+    assert ((q[1:] * q[:-1]).sum(-1) >= 0).all()  # sign-continuous quaternions
+
+
+def test_bad_transforms_leave_earlier_file_intact(tmp_path, character, motion):
+    path = export_glb(character, tmp_path / "c.glb")
+    before = path.read_bytes()
+    G = forward_kinematics(character.skeleton, motion)
+    G[2, 3, 0, 0] = np.nan
+    with pytest.raises(InputError, match="NaN"):
+        export_glb(character, path, world_transforms=G)
+    with pytest.raises(InputError, match="shape"):
+        export_glb(character, path, world_transforms=G[:, :3])
+    assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["c.glb"]
+
+
+def test_foreign_file_is_a_clear_error(tmp_path):
+    p = tmp_path / "x.glb"
+    p.write_bytes(b"not a glb at all")
+    with pytest.raises(InputError, match="x.glb"):
+        import_glb(p)
