@@ -1,0 +1,87 @@
+"""Body colliders: capsules along the skeleton's bones, radius from the body mesh's thickness.
+
+Each capsule follows its bone (joint a -> joint b) in every frame.  Its radius is a low
+percentile of the distance of the body vertices skinned mainly to joint a from the bone, so
+the capsule stays inside the body; per region it is further shrunk so that the region's rest
+vertices and chain joints lie outside it (the rest pose is collision-free by construction).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rig2wave.domain import Character
+
+#: (joint a, joint b) of the capsules, canonical names; missing joints are skipped.
+CAPSULE_BONES = (
+    ("hips", "spine"), ("spine", "chest"), ("chest", "neck"), ("neck", "head"), ("head", "head_top"),
+    ("right_shoulder", "right_arm"), ("left_shoulder", "left_arm"),
+    ("right_arm", "right_forearm"), ("right_forearm", "right_hand"),
+    ("left_arm", "left_forearm"), ("left_forearm", "left_hand"),
+    ("right_up_leg", "right_leg"), ("right_leg", "right_foot"),
+    ("left_up_leg", "left_leg"), ("left_leg", "left_foot"),
+)
+
+
+@dataclass
+class Capsules:
+    """joints: (K, 2) joint indices (a, b); radius: (K,) body radius in metres."""
+
+    joints: np.ndarray
+    radius: np.ndarray
+
+    def endpoints(self, joint_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """joint_pos (..., J, 3) -> capsule ends A, B (..., K, 3)."""
+        return joint_pos[..., self.joints[:, 0], :], joint_pos[..., self.joints[:, 1], :]
+
+
+def body_capsules(character: Character, percentile: float = 30.0) -> Capsules:
+    from rig2wave.dynamics.chains import point_segment_distance
+
+    sk, mesh = character.skeleton, character.mesh
+    names = {n: i for i, n in enumerate(sk.names)}
+    sw = character.skin_weights
+    dom = character.skin_joints[np.arange(len(sw)), np.argmax(sw, axis=1)]
+    body = mesh.part == 0
+    joints, radius = [], []
+    P = sk.rest_positions.astype(np.float64)
+    for a, b in CAPSULE_BONES:
+        if a not in names or b not in names:
+            continue
+        ia, ib = names[a], names[b]
+        sel = body & (dom == ia)
+        if sel.sum() < 4:
+            continue
+        d, _ = point_segment_distance(mesh.vertices[sel].astype(np.float64), P[ia], P[ib])
+        joints.append((ia, ib))
+        radius.append(float(np.percentile(d, percentile)))
+    return Capsules(np.array(joints, np.int64).reshape(-1, 2), np.array(radius, np.float64))
+
+
+def fit_radii(capsules: Capsules, rest_joint_pos: np.ndarray, points: np.ndarray, margin: float) -> np.ndarray:
+    """(K,) capsule radii no larger than the body radius and leaving ``points`` (n, 3) at least
+    ``margin`` metres outside, in the rest pose (0 disables a capsule)."""
+    from rig2wave.dynamics.chains import point_segment_distance
+
+    if len(points) == 0 or len(capsules.radius) == 0:
+        return capsules.radius.copy()
+    A, B = capsules.endpoints(rest_joint_pos.astype(np.float64))
+    d, _ = point_segment_distance(points[:, None, :].astype(np.float64), A[None], B[None])
+    return np.clip(np.minimum(capsules.radius, d.min(0) - margin), 0.0, None)
+
+
+def push_out(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Push points p (N, 3) out of capsules A-B (K, 3) of radius (N, K) or (K,); returns (N, 3).
+
+    The pushes of all penetrated capsules are summed (capsules rarely overlap at a point)."""
+    from rig2wave.dynamics.chains import point_segment_distance
+
+    d, q = point_segment_distance(p[:, None, :], A[None], B[None])  # (N, K), (N, K, 3)
+    pen = radius - d
+    hit = pen > 0
+    if not hit.any():
+        return p
+    n = (p[:, None, :] - q) / np.maximum(d, 1e-12)[..., None]
+    return p + np.sum(np.where(hit[..., None], pen[..., None] * n, 0.0), axis=1)

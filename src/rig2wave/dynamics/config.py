@@ -1,0 +1,130 @@
+"""Configuration of the secondary dynamics (spring-bone chains), metric units.
+
+The spring model (see ``springbone.py``): every chain segment is a rigid rod of length L whose
+tail obeys   x'' = a_k - drag * x'   projected onto the sphere of radius L around its head, with
+
+    a_k = R_k(t) u_k + gravity,        u_k = stiffness * r_k  (- gravity_rest, if hold_shape)
+
+where r_k is the segment's rest direction in the frame of its parent (the anchor bone for the
+first segment, the parent segment for the others) and R_k(t) that frame's rotation.  Hence
+``stiffness`` is an acceleration (m/s^2) pulling the segment towards its rest direction, the
+segment swings like a pendulum in the field a_k (angular frequency sqrt(|a_k| / L)), and a
+horizontal segment without shape holding droops by exactly atan(|gravity| / stiffness).
+``drag`` (1/s) damps the tail velocity by exp(-drag * dt) per internal step, so the envelope of a
+swing decays like exp(-drag * t / 2), whatever the output frame rate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from rig2wave.config import check_range
+from rig2wave.errors import ConfigError
+
+MODES = ("auto", "on", "off")
+REGION_SOURCES = ("auto", "sdi", "suggested")
+
+
+@dataclass
+class RegionParams:
+    """Overrides of the preset for one region kind; ``None`` keeps the preset's value.
+
+    stiffness: m/s^2 (restoring acceleration towards the rest direction); drag: 1/s;
+    gravity: (3,) m/s^2 world vector; radius: hit radius of the chain joints in metres;
+    hold_shape: gravity is cancelled in the rest pose, so the drawn shape is the equilibrium.
+    """
+
+    stiffness: float | None = None
+    drag: float | None = None
+    gravity: tuple[float, float, float] | None = None
+    radius: float | None = None
+    hold_shape: bool | None = None
+
+    def validate(self, where: str = "dynamics.region") -> None:
+        if self.stiffness is not None:
+            check_range(where, "stiffness", self.stiffness, 0.0, 1e4)
+        if self.drag is not None:
+            check_range(where, "drag", self.drag, 0.0, 1e3)
+        if self.radius is not None:
+            check_range(where, "radius", self.radius, 0.0, 0.5)
+        if self.gravity is not None and len(self.gravity) != 3:
+            raise ConfigError(f"{where}.gravity must be 3 numbers (m/s^2), got {self.gravity!r}")
+
+
+@dataclass(frozen=True)
+class ResolvedParams:
+    stiffness: float
+    drag: float
+    gravity: tuple[float, float, float]
+    radius: float
+    hold_shape: bool
+
+
+_G = (0.0, -9.81, 0.0)
+#: Presets per region kind ("hair" chains hang from the head, "skirt" chains from the hips).
+PRESETS: dict[str, dict[str, ResolvedParams]] = {
+    "soft": {"hair": ResolvedParams(12.0, 3.0, _G, 0.015, True),
+             "skirt": ResolvedParams(18.0, 4.0, _G, 0.02, True)},
+    "bouncy": {"hair": ResolvedParams(20.0, 1.2, _G, 0.015, True),
+               "skirt": ResolvedParams(25.0, 1.8, _G, 0.02, True)},
+    "stiff": {"hair": ResolvedParams(60.0, 8.0, _G, 0.015, True),
+              "skirt": ResolvedParams(80.0, 10.0, _G, 0.02, True)},
+}
+
+
+@dataclass
+class DynamicsConfig:
+    """Secondary dynamics of hair/skirt regions.
+
+    mode: "auto" simulates when regions exist (given or suggested), "on" requires a region
+    (error otherwise), "off" returns the skinned vertices unchanged.
+    regions: "auto" = the SDI masks when given, else suggested regions (hair layer, skirt);
+    "sdi" = only the SDI masks; "suggested" = only the suggestions.
+    time_step: fixed internal step in seconds (frame-rate independent simulation).
+    preroll_s: seconds simulated holding the first pose before frame 0.
+    chains_hair / chains_skirt: chains per region; segments: segments per chain.
+    fade_m: width (metres, along the mesh) over which a region fades into the rigid parts.
+    max_speed: clamp of the tail speed relative to the world (m/s), for violent root motion.
+    collide: collide chains and region vertices with the body capsules.
+    """
+
+    mode: str = "auto"
+    preset: str = "soft"
+    hair: RegionParams = field(default_factory=RegionParams)
+    skirt: RegionParams = field(default_factory=RegionParams)
+    regions: str = "auto"
+    time_step: float = 1.0 / 120.0
+    preroll_s: float = 0.5
+    chains_hair: int = 12
+    chains_skirt: int = 12
+    segments: int = 5
+    fade_m: float = 0.08
+    max_speed: float = 15.0
+    collide: bool = True
+
+    def validate(self) -> None:
+        if self.mode not in MODES:
+            raise ConfigError(f"dynamics.mode = {self.mode!r}; use one of {list(MODES)}")
+        if self.preset not in PRESETS:
+            raise ConfigError(f"dynamics.preset = {self.preset!r}; use one of {sorted(PRESETS)} "
+                              "(override single values with dynamics.hair / dynamics.skirt)")
+        if self.regions not in REGION_SOURCES:
+            raise ConfigError(f"dynamics.regions = {self.regions!r}; use one of {list(REGION_SOURCES)}")
+        check_range("dynamics", "time_step", self.time_step, 1e-4, 1.0 / 30.0)
+        check_range("dynamics", "preroll_s", self.preroll_s, 0.0, 10.0)
+        check_range("dynamics", "chains_hair", self.chains_hair, 1, 256)
+        check_range("dynamics", "chains_skirt", self.chains_skirt, 1, 256)
+        check_range("dynamics", "segments", self.segments, 1, 32)
+        check_range("dynamics", "fade_m", self.fade_m, 0.0, 1.0)
+        check_range("dynamics", "max_speed", self.max_speed, 0.1, 1e3)
+        self.hair.validate("dynamics.hair")
+        self.skirt.validate("dynamics.skirt")
+
+    def params(self, kind: str) -> ResolvedParams:
+        """The preset's parameters for a region kind ("hair" | "skirt") with this config's overrides."""
+        base = PRESETS[self.preset][kind]
+        over = getattr(self, kind)
+        vals = {k: getattr(over, k) if getattr(over, k) is not None else getattr(base, k)
+                for k in ResolvedParams.__dataclass_fields__}
+        vals["gravity"] = tuple(float(g) for g in vals["gravity"])
+        return ResolvedParams(**vals)

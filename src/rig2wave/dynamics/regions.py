@@ -1,0 +1,174 @@
+"""Dynamic regions: which vertices swing, how strongly, and which bone they hang from.
+
+A region is a per-vertex weight w(v) in [0, 1] (0 = rigid skinning, bit-for-bit; 1 = fully
+driven by the chains) plus an anchor joint.  Sources, in order (``DynamicsConfig.regions``):
+
+* the user's SDI masks back-projected to vertices (``character.sdi_weight``, 1 = regenerate, the
+  paper's M_sdi): hair-layer vertices form a "hair" region, body vertices a "skirt" region
+  (several anchors are split by their dominant skinning joint near the region's top);
+* suggestions when no SDI mask is given: the hair layer (``mesh.part == 1``) below mid-head, and
+  a skirt, i.e. mesh that fills the gap between the legs below the hips.
+
+Binary weights are feathered by the mesh-graph distance to the rigid vertices over ``fade_m``
+metres, so nothing jumps at a region's border.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+
+from rig2wave.domain import Character
+
+HAIR, BODY = 1, 0
+
+
+@dataclass
+class Region:
+    """name: label for reports; kind: "hair" | "skirt" (parameter set); anchor: joint index the
+    chains hang from; weight: (V,) float32 in [0, 1]; source: "sdi" | "suggested"."""
+
+    name: str
+    kind: str
+    anchor: int
+    weight: np.ndarray
+    source: str
+
+    def describe(self) -> dict:
+        w = self.weight
+        return {"name": self.name, "kind": self.kind, "source": self.source,
+                "vertices": int((w > 0).sum()), "mean_weight": round(float(w[w > 0].mean()), 4) if (w > 0).any() else 0.0}
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _edge_graph(faces: np.ndarray, verts: np.ndarray) -> sp.csr_matrix:
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    length = np.linalg.norm(verts[e[:, 0]] - verts[e[:, 1]], axis=1).astype(np.float64)
+    n = len(verts)
+    g = sp.coo_matrix((np.maximum(length, 1e-9), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    return g.maximum(g.T)
+
+
+def feather(weight: np.ndarray, faces: np.ndarray, verts: np.ndarray, fade_m: float) -> np.ndarray:
+    """w * smoothstep(d / fade_m), d = mesh-graph distance (m) to the nearest vertex with w == 0
+    on the same connected component (no rigid vertex there: d = inf, no feathering)."""
+    w = np.asarray(weight, np.float32)
+    if fade_m <= 0 or not (w > 0).any():
+        return w.copy()
+    zero = np.nonzero(w == 0)[0]
+    if len(zero) == 0:
+        return w.copy()
+    d = dijkstra(_edge_graph(faces, verts), directed=False, indices=zero, min_only=True, limit=fade_m * 1.01)
+    return (w * smoothstep(d / fade_m)).astype(np.float32)
+
+
+def _joint(character: Character, name: str) -> int | None:
+    try:
+        return character.skeleton.index(name)
+    except KeyError:
+        return None
+
+
+def _dominant_joint(character: Character) -> np.ndarray:
+    sw = character.skin_weights
+    return character.skin_joints[np.arange(len(sw)), np.argmax(sw, axis=1)]
+
+
+def suggest_hair(character: Character) -> np.ndarray | None:
+    """Weights on the hair layer: 0 above mid-head, rising smoothly over one head height below."""
+    mesh, sk = character.mesh, character.skeleton
+    hair = mesh.part == HAIR
+    head, top = _joint(character, "head"), _joint(character, "head_top")
+    if not hair.any() or head is None:
+        return None
+    y_head = float(sk.rest_positions[head, 1])
+    head_h = float(sk.rest_positions[top, 1] - y_head) if top is not None else 0.2
+    head_h = max(head_h, 0.05)
+    y0 = y_head + 0.5 * head_h
+    y = mesh.vertices[:, 1]
+    w = np.where(hair, smoothstep((y0 - y) / head_h), 0.0).astype(np.float32)
+    return w if (w > 0).any() else None
+
+
+def suggest_skirt(character: Character) -> np.ndarray | None:
+    """Weights on a skirt: body mesh that fills the gap between the thighs well below the hip joints
+    (a plain pair of legs parts there). 0 at the hips, 1 at the hem; arms are excluded."""
+    mesh, sk = character.mesh, character.skeleton
+    idx = {n: _joint(character, n) for n in ("hips", "left_up_leg", "right_up_leg", "left_leg", "right_leg")}
+    if any(v is None for v in idx.values()):
+        return None
+    P = sk.rest_positions
+    body = mesh.part == BODY
+    v = mesh.vertices
+    x_mid = 0.5 * (P[idx["left_up_leg"], 0] + P[idx["right_up_leg"], 0])
+    half_gap = 0.5 * abs(P[idx["left_up_leg"], 0] - P[idx["right_up_leg"], 0])
+    y_hip = float(min(P[idx["left_up_leg"], 1], P[idx["right_up_leg"], 1]))
+    y_knee = float(max(P[idx["left_leg"], 1], P[idx["right_leg"], 1]))
+    thigh = y_hip - y_knee
+    if thigh <= 0 or half_gap <= 0:
+        return None
+    centre = body & (np.abs(v[:, 0] - x_mid) < 0.35 * half_gap) & (v[:, 1] < y_hip) & (v[:, 1] > y_knee - thigh)
+    if not centre.any():
+        return None
+    y_hem = float(v[centre, 1].min())
+    if y_hem > y_hip - 0.4 * thigh:  # the legs part close below the hips: no skirt
+        return None
+    names = character.skeleton.names
+    leg_or_trunk = {i for i, n in enumerate(names) if n in ("hips", "spine", "left_up_leg", "right_up_leg",
+                                                              "left_leg", "right_leg")}
+    dom = _dominant_joint(character)
+    y_top = float(P[idx["hips"], 1])
+    sel = body & (v[:, 1] <= y_top) & (v[:, 1] >= y_hem) & np.isin(dom, list(leg_or_trunk))
+    w = np.where(sel, smoothstep((y_top - v[:, 1]) / max(y_top - y_hem, 1e-3)), 0.0).astype(np.float32)
+    return w if (w > 0).any() else None
+
+
+def _anchor(character: Character, w: np.ndarray, default: str) -> int:
+    """Most common dominant skinning joint among the top fifth (by height) of the region."""
+    sel = np.nonzero(w > 0)[0]
+    y = character.mesh.vertices[sel, 1]
+    top = sel[y >= np.quantile(y, 0.8)]
+    dom = _dominant_joint(character)[top]
+    fallback = _joint(character, default)
+    if len(dom) == 0:
+        return int(fallback or 0)
+    return int(np.bincount(dom).argmax())
+
+
+def find_regions(character: Character, source: str, fade_m: float) -> tuple[list[Region], list[str]]:
+    """Regions for ``character`` (see module doc) and human-readable notes about them."""
+    mesh = character.mesh
+    notes: list[str] = []
+    regions: list[Region] = []
+    sdi = character.sdi_weight
+    have_sdi = sdi is not None and np.any(np.asarray(sdi) > 0)
+    if source in ("auto", "sdi") and have_sdi:
+        sdi = np.clip(np.asarray(sdi, np.float32), 0.0, 1.0)
+        for kind, part, default in (("hair", HAIR, "head"), ("skirt", BODY, "hips")):
+            w = np.where(mesh.part == part, sdi, 0.0).astype(np.float32)
+            if (w > 0).any():
+                w = feather(w, mesh.faces, mesh.vertices, fade_m)
+                regions.append(Region(f"sdi_{kind}", kind, _anchor(character, w, default), w, "sdi"))
+        notes.append(f"dynamics: {len(regions)} region(s) from the SDI masks")
+    elif source in ("auto", "suggested"):
+        for kind, fn, default in (("hair", suggest_hair, "head"), ("skirt", suggest_skirt, "hips")):
+            w = fn(character)
+            if w is not None:
+                w = feather(w, mesh.faces, mesh.vertices, fade_m)
+                regions.append(Region(kind, kind, _anchor(character, w, default), w, "suggested"))
+        if regions:
+            notes.append("dynamics: no SDI mask given; suggested region(s): "
+                         + ", ".join(f"{r.name} ({int((r.weight > 0).sum())} vertices)" for r in regions)
+                         + " (give --sdi-front/--sdi-back to choose them yourself)")
+        else:
+            notes.append("dynamics: no SDI mask, no hair layer and no skirt found: nothing to simulate")
+    else:
+        notes.append("dynamics: regions='sdi' but the character has no SDI mask")
+    return regions, notes

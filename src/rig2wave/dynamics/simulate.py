@@ -1,0 +1,228 @@
+"""``simulate``: secondary dynamics on top of skinning, pure numpy.
+
+Per call: find the regions (SDI masks or suggestions), build chains through them, bind the
+region vertices to the chains, fit the body capsules, then run the spring-bone chains at the
+fixed internal rate against the body motion (interpolated between frames), and move each region
+vertex by  fade(v) * (chain-driven position - skinned position).  Vertices outside every region
+are returned bit-for-bit as skinned.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rig2wave.domain import Character, skinning_transforms
+from rig2wave.dynamics.chains import Binding, Chains, bind_vertices, build_chains
+from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out
+from rig2wave.dynamics.config import DynamicsConfig
+from rig2wave.dynamics.regions import Region, find_regions
+from rig2wave.dynamics.springbone import ChainParams, equilibrium, step, swing
+from rig2wave.errors import ConfigError, InputError
+from rig2wave import runtime
+
+
+@dataclass
+class DynamicsResult:
+    """vertices: (F, V, 3) float32 metres; weight: (V,) float32 region weight (0 = rigid);
+    joints / kin_joints: (F, C, D+1, 3) simulated and rigid chain joints; report: JSON-able
+    summary (regions, whether they were suggested, notes, chain counts, seconds)."""
+
+    vertices: np.ndarray
+    weight: np.ndarray
+    joints: np.ndarray
+    kin_joints: np.ndarray
+    report: dict = field(default_factory=dict)
+
+
+@dataclass
+class Rig:
+    """Everything built once per character: regions, chains, binding, capsules, parameters."""
+
+    regions: list[Region]
+    notes: list[str]
+    chains: Chains
+    binding: Binding
+    capsules: Capsules
+    params: ChainParams
+    vertex_radius: np.ndarray  # (R, K) capsule radii for region vertices, per region
+
+
+def _check_inputs(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float) -> None:
+    J, V = character.skeleton.num_joints, character.mesh.num_vertices
+    if world.ndim != 4 or world.shape[1:] != (J, 4, 4):
+        raise InputError(f"dynamics: world transforms must be (F, {J}, 4, 4), got {world.shape}")
+    if skinned.shape != (world.shape[0], V, 3):
+        raise InputError(f"dynamics: skinned vertices must be ({world.shape[0]}, {V}, 3), got {skinned.shape}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise InputError(f"dynamics: fps must be a positive number, got {fps!r}")
+    if not (np.isfinite(world).all() and np.isfinite(skinned).all()):
+        raise InputError("dynamics: the motion holds NaN/inf values; check the motion file")
+
+
+def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
+    mesh, sk = character.mesh, character.skeleton
+    regions, notes = find_regions(character, cfg.regions, cfg.fade_m)
+    chains = build_chains(regions, mesh.vertices, sk.rest_positions,
+                          {"hair": cfg.chains_hair, "skirt": cfg.chains_skirt}, cfg.segments)
+    binding = bind_vertices(regions, chains, mesh.vertices)
+    capsules = body_capsules(character)
+    rest_joints = sk.rest_positions.astype(np.float64)
+    C, D = chains.num_chains, cfg.segments
+    u = np.zeros((C, D, 3))
+    grav = np.zeros((C, 3))
+    drag = np.zeros(C)
+    collide = np.zeros((C, len(capsules.radius)))
+    vertex_radius = np.zeros((len(regions), len(capsules.radius)))
+    rest_dir = np.diff(chains.rest, axis=1)
+    rest_dir /= np.maximum(np.linalg.norm(rest_dir, axis=-1, keepdims=True), 1e-12)
+    for i, r in enumerate(regions):
+        ci = chains.region == i
+        if not ci.any():
+            continue
+        prm = cfg.params(r.kind)
+        g = np.array(prm.gravity)
+        u[ci] = prm.stiffness * rest_dir[ci] - (g if prm.hold_shape else 0.0)
+        grav[ci], drag[ci] = g, prm.drag
+        pts = np.concatenate([mesh.vertices[binding.vertex[binding.region == i]], chains.rest[ci, 1:].reshape(-1, 3)])
+        rad = fit_radii(capsules, rest_joints, pts, margin=prm.radius) if cfg.collide else np.zeros_like(capsules.radius)
+        vertex_radius[i] = rad
+        collide[ci] = np.where(rad > 0, rad + prm.radius, 0.0)[None]
+    params = ChainParams(u, grav, drag, chains.lengths, collide)
+    return Rig(regions, notes, chains, binding, capsules, params, vertex_radius)
+
+
+def _chain_drivers(rig: Rig, S: np.ndarray, joint_pos: np.ndarray):
+    """Per-frame driver arrays: roots (F, C, 3), anchor rotations (F, C, 3, 3), rigid chain joints
+    (F, C, D+1, 3), capsule ends (F, K, 3) x 2."""
+    Sa = S[:, rig.chains.anchor]  # (F, C, 4, 4)
+    kin = np.einsum("fcab,cdb->fcda", Sa[..., :3, :3], rig.chains.rest) + Sa[:, :, None, :3, 3]
+    A, B = rig.capsules.endpoints(joint_pos)
+    return kin[:, :, 0], Sa[..., :3, :3], kin, A, B
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: DynamicsConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Simulated and rigid chain joints (F, C, D+1, 3) at the frame times f / fps.
+
+    The body drivers are interpolated linearly between frames at the internal steps n * dt;
+    the outputs are interpolated between the two steps around each frame time."""
+    roots, Rs, kin, A, B = _chain_drivers(rig, S, joint_pos)
+    F = S.shape[0]
+    dt = cfg.time_step
+    collide = cfg.collide and A.shape[1] > 0
+
+    def driver(t: float):
+        u = min(max(t * fps, 0.0), F - 1.0)
+        f0 = min(int(math.floor(u)), max(F - 2, 0))
+        a = u - f0 if F > 1 else 0.0
+        f1 = min(f0 + 1, F - 1)
+        lerp = lambda x: x[f0] * (1.0 - a) + x[f1] * a  # noqa: E731
+        d_kin = _unit(np.diff(lerp(kin), axis=1))
+        return lerp(roots), lerp(Rs), d_kin, (lerp(A) if collide else None), (lerp(B) if collide else None)
+
+    p = rig.params
+    root0, R0, dk0, A0, B0 = driver(0.0)
+    X = equilibrium(root0, R0, dk0, p)
+    X_prev = X.copy()
+    for _ in range(int(round(cfg.preroll_s / dt))):
+        X, X_prev = step(X, X_prev, root0, R0, dk0, A0, B0, p, dt, cfg.max_speed), X
+    X_prev = X.copy()  # the pre-roll holds the first pose: start at rest
+    out = np.empty_like(kin)
+    n = 0
+    for f in runtime.progress(range(F), "dynamics", total=F):
+        t_f = f / fps
+        while n * dt < t_f - 1e-9:
+            n += 1
+            X, X_prev = step(X, X_prev, *driver(n * dt), p, dt, cfg.max_speed), X
+        if n == 0:
+            out[f] = X
+        else:
+            alpha = (t_f - (n - 1) * dt) / dt
+            out[f] = X_prev + (X - X_prev) * alpha
+    return out, kin
+
+
+def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.ndarray,
+                   S: np.ndarray, joint_pos: np.ndarray, collide: bool, chunk: int = 32) -> np.ndarray:
+    """Region vertices moved by fade * (chain-driven - skinned), pushed out of the capsules.
+
+    A vertex bound to segment s with weight w_s goes to  sum_s w_s (h_s + swing(d_kin_s -> d_s)
+    (x - h_kin_s)),  x its skinned position, h / d the segment's head and direction."""
+    b = rig.binding
+    out = skinned.copy()
+    if len(b.vertex) == 0:
+        return out
+    F = skinned.shape[0]
+    C, D1 = joints.shape[1:3]
+    A_all, B_all = rig.capsules.endpoints(joint_pos)
+    rad = rig.vertex_radius[b.region]  # (n, K)
+    for f0 in range(0, F, chunk):
+        sl = slice(f0, min(F, f0 + chunk))
+        h_dyn = joints[sl, :, :-1].reshape(-1, C * (D1 - 1), 3)
+        d_dyn = _unit(np.diff(joints[sl], axis=2)).reshape(h_dyn.shape)
+        h_kin = kin[sl, :, :-1].reshape(h_dyn.shape)
+        d_kin = _unit(np.diff(kin[sl], axis=2)).reshape(h_dyn.shape)
+        x = skinned[sl][:, b.vertex].astype(np.float64)  # (f, n, 3)
+        rel = x[:, :, None, :] - h_kin[:, b.seg]  # (f, n, k, 3)
+        moved = h_dyn[:, b.seg] + swing(d_kin[:, b.seg], d_dyn[:, b.seg], rel)
+        disp = np.einsum("fnkc,nk->fnc", moved - x[:, :, None, :], b.w)
+        y = x + b.fade[None, :, None] * disp
+        if collide and A_all.shape[1]:
+            for i in range(y.shape[0]):
+                y[i] = push_out(y[i], A_all[f0 + i], B_all[f0 + i], rad)
+        out[sl, b.vertex] = y.astype(out.dtype)
+    return out
+
+
+def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float,
+                      cfg: DynamicsConfig, rig: Rig | None = None) -> DynamicsResult:
+    """Secondary dynamics: world (F, J, 4, 4) joint transforms, skinned (F, V, 3) vertices in
+    metres at ``fps`` -> DynamicsResult with (F, V, 3) vertices (see module doc)."""
+    t0 = time.perf_counter()
+    cfg.validate()
+    world = np.asarray(world)
+    skinned = np.asarray(skinned)
+    _check_inputs(character, world, skinned, fps)
+    V = character.mesh.num_vertices
+    empty = np.zeros((world.shape[0], 0, cfg.segments + 1, 3))
+    if cfg.mode == "off":
+        return DynamicsResult(skinned, np.zeros(V, np.float32), empty, empty,
+                              {"mode": "off", "regions": [], "suggested": False, "notes": ["dynamics: off"]})
+    rig = rig or build_rig(character, cfg)
+    report = {"mode": cfg.mode, "preset": cfg.preset, "regions": [r.describe() for r in rig.regions],
+              "suggested": any(r.source == "suggested" for r in rig.regions), "notes": list(rig.notes),
+              "chains": rig.chains.num_chains, "segments": cfg.segments, "time_step_s": cfg.time_step}
+    weight = np.zeros(V, np.float32)
+    weight[rig.binding.vertex] = rig.binding.fade
+    if rig.chains.num_chains == 0:
+        if cfg.mode == "on":
+            raise ConfigError("dynamics mode 'on' but no dynamic region was found: give SDI masks "
+                              "(--sdi-front/--sdi-back), draw a hair layer, or use --dynamics auto")
+        for note in rig.notes:
+            runtime.info(note)
+        return DynamicsResult(skinned, weight, empty, empty, report)
+    for note in rig.notes:
+        runtime.info(note)
+    S = skinning_transforms(character.skeleton, world).astype(np.float64)
+    joint_pos = world[..., :3, 3].astype(np.float64)
+    joints, kin = run_chains(rig, S, joint_pos, float(fps), cfg)
+    verts = drive_vertices(rig, skinned, joints, kin, S, joint_pos, cfg.collide)
+    report["seconds"] = round(time.perf_counter() - t0, 4)
+    return DynamicsResult(verts, weight, joints, kin, report)
+
+
+def simulate(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float,
+             cfg: DynamicsConfig, report: dict | None = None) -> np.ndarray:
+    """(F, V, 3) vertices with secondary dynamics (see ``simulate_detailed``); ``report``, when
+    given, is filled with the JSON-able summary (regions, suggested or not, notes, seconds)."""
+    res = simulate_detailed(character, world, skinned, fps, cfg)
+    if report is not None:
+        report.update(res.report)
+    return res.vertices
