@@ -22,7 +22,7 @@ import numpy as np
 from rig2wave import FORMAT_VERSION
 from rig2wave.config import check_range, to_dict, validate
 from rig2wave.domain import Character, Motion, forward_kinematics, skinning_transforms
-from rig2wave.errors import ConfigError, InputError
+from rig2wave.errors import ConfigError, InputError, Rig2WaveError
 from rig2wave.io.files import atomic_dir, check_writable_dir, write_json
 from rig2wave.render.camera import Camera, CameraConfig
 from rig2wave.render.guidance import GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, PngPool, frame_guidance
@@ -119,11 +119,12 @@ def load_motion(motion: str | Path | Motion, character: Character, cfg: AnimateC
     ready domain.Motion; then check it (frames, finite values, length)."""
     if isinstance(motion, Motion):
         m = motion
-        what = m.meta.get("source", "the given motion")
+        what = f"motion '{m.meta.get('source', 'given as data')}'"
     else:
-        from rig2wave.errors import require
-
-        mot = require("rig2wave.motion", "motion")
+        mot = importlib.import_module("rig2wave.motion") if importlib.util.find_spec("rig2wave.motion") else None
+        if mot is None or not hasattr(mot, "retarget"):
+            raise Rig2WaveError("the motion stage (rig2wave.motion) is not available in this installation; "
+                                "pass a domain.Motion or install a version with it")
         mcfg = cfg.motion if cfg.fps is None else dataclasses.replace(cfg.motion, fps=cfg.fps)
         m = mot.retarget(mot.load_source(motion), character.skeleton, mcfg)
         what = f"motion '{motion}'"

@@ -1,0 +1,90 @@
+import numpy as np
+import pytest
+
+from rig2wave.domain import Framing
+from rig2wave.errors import Rig2WaveError
+from rig2wave.render.camera import Camera, CameraConfig
+from rig2wave.render.raster import BUFFERS, Rasterizer, reference_render
+from synthetic import boxes_character
+
+# Two triangles: one facing the camera, one (nearer, overlapping) whose rest normal faces away, so
+# the front/back texture rule, the depth test and every attribute are exercised. Vertex positions
+# avoid pixel centres on edges, so coverage is unambiguous.
+V = np.array([[-0.4, 0.1, 0.0], [0.5, 0.2, 0.1], [0.05, 0.93, -0.2],
+              [-0.3, 0.0, 0.3], [0.6, 0.8, 0.3], [0.1, 0.6, 0.3]], np.float32)
+FACES = np.array([[0, 1, 2], [3, 4, 5]], np.int32)
+N = np.array([[0, 0, 1]] * 3 + [[0.3, 0, -1]] * 3, np.float32)
+N /= np.linalg.norm(N, axis=1, keepdims=True)
+PART = np.array([0, 0, 0, 1, 1, 1])
+ATTR = np.linspace(0, 1, 6).astype(np.float32)
+FRAMING = Framing((20, 16), (8.0, 19.0), 0.06)
+_rng = np.random.default_rng(0)
+FRONT = _rng.integers(0, 256, (20, 16, 3), dtype=np.uint8)
+BACK = _rng.integers(0, 256, (20, 16, 3), dtype=np.uint8)
+
+
+def _compare(cam):
+    with Rasterizer(cam.width, cam.height, texture_filter="nearest") as r:
+        r.set_mesh(FACES, V, N, PART, ATTR)
+        r.set_textures(FRONT, BACK, FRAMING)
+        fast = r.render(V, N, cam)
+    ref = reference_render(V, N, FACES, V, N, PART, ATTR, FRONT, BACK, FRAMING, cam)
+    assert set(fast) == set(BUFFERS)
+    a = ref["alpha"]
+    assert 30 < a.sum() < a.size and (fast["face_id"] == 1).any() and (fast["face_id"] == 0).any()
+    for k in ("alpha", "color", "part", "face_id"):
+        np.testing.assert_array_equal(fast[k], ref[k], err_msg=k)
+    np.testing.assert_allclose(fast["depth"][a], ref["depth"][a], atol=1e-5)
+    assert np.isinf(fast["depth"][~a]).all()
+    np.testing.assert_allclose(fast["attr"], ref["attr"], atol=1e-5)
+    np.testing.assert_allclose(fast["normal"], ref["normal"], atol=1e-5)
+
+
+def test_fast_path_matches_reference_orthographic():
+    _compare(Camera(24, 20, np.array([0.1, 0.5, 0.0]), 1.2))
+
+
+def test_fast_path_matches_reference_perspective_and_rotated():
+    cam = Camera.fit(24, 20, V, cfg=CameraConfig(projection="perspective", orbit_deg=120.0), num_frames=3)
+    cam.azimuth_deg = cam.azimuth_deg[1:2]  # 40 degrees: the back-facing triangle is seen obliquely
+    _compare(cam)
+
+
+def test_character_render_matches_reference_on_boxes():
+    c = boxes_character()
+    cam = Camera.fit(48, 48, c.mesh.vertices)
+    rn = c.mesh.vertex_normals()
+    with Rasterizer(48, 48, texture_filter="nearest") as r:
+        r.set_character(c)
+        fast = r.render(c.mesh.vertices, rn, cam)
+    ref = reference_render(c.mesh.vertices, rn, c.mesh.faces, c.mesh.vertices, rn, c.mesh.part, c.sdi_weight,
+                           c.texture_front, c.texture_back, c.framing, cam)
+    # boxes sit on a regular grid: allow the few pixel centres that land exactly on an edge
+    assert (fast["alpha"] != ref["alpha"]).mean() < 0.01
+    both = fast["alpha"] & ref["alpha"]
+    assert (fast["part"][both] == ref["part"][both]).mean() > 0.99
+    assert (np.abs(fast["color"][both].astype(int) - ref["color"][both]).max(1) == 0).mean() > 0.97
+
+
+def test_context_is_reused_across_frames():
+    c = boxes_character()
+    cam = Camera.fit(32, 32, c.mesh.vertices)
+    rn = c.mesh.vertex_normals()
+    with Rasterizer(32, 32) as r:
+        r.set_character(c)
+        a = r.render(c.mesh.vertices, rn, cam, buffers=("alpha",))["alpha"]
+        b = r.render(c.mesh.vertices + [0.3, 0, 0], rn, cam, buffers=("alpha",))["alpha"]
+        a2 = r.render(c.mesh.vertices, rn, cam, buffers=("alpha",))["alpha"]
+    np.testing.assert_array_equal(a, a2)
+    assert (a != b).any()
+
+
+def test_missing_egl_is_a_clear_error(monkeypatch):
+    import moderngl
+
+    def fail(**kw):
+        raise RuntimeError("eglGetDisplay failed")
+
+    monkeypatch.setattr(moderngl, "create_standalone_context", fail)
+    with pytest.raises(Rig2WaveError, match="EGL.*libegl1"):
+        Rasterizer(8, 8)
