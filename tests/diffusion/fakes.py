@@ -45,3 +45,60 @@ def make_inputs(F=3, H=16, W=16, mask=None, seed=0) -> SDIInputs:
     ref_nc = Reference(torch.full((1, 1, 1024), -0.3), torch.randn(1, 4, 1, H // 8, W // 8, generator=g))
     return SDIInputs(coarse=coarse, mask=mask, dwpose=torch.rand(1, 3, F + 1, H, W, generator=g), ref=ref,
                      ref_nc=ref_nc, prior=torch.randn(1, 4, F, H // 8, W // 8, generator=g))
+
+
+class FakeVAE:
+    """encode: 8x8 average pool of RGB + their mean as 4th channel; decode: nearest upsampling, tanh(z/8)."""
+
+    def encode_video(self, video, chunk=4):
+        pooled = torch.nn.functional.avg_pool3d(video, (1, 8, 8))
+        return torch.cat([pooled, pooled.mean(1, keepdim=True)], 1)
+
+    def decode_video(self, z, chunk=4):
+        return torch.tanh(z[:, :3] / 8).repeat_interleave(8, -2).repeat_interleave(8, -1)
+
+
+class FakeModels:
+    def __init__(self):
+        self.v_theta = FakeDenoiser(0.3)
+        self.u_theta = FakeDenoiser(-0.2)
+        self.vae = FakeVAE()
+        self.zero_text = torch.zeros(1, 77, 1024)
+
+    def encode_image(self, images):
+        return images.mean(dim=(1, 2, 3)).view(-1, 1, 1).expand(-1, 1, 1024)
+
+
+def write_guidance(root, num_frames=5, size=(64, 64), sdi=True, fps=10.0):
+    """A tiny animation folder in the layout of docs/conventions.md (guidance/ only)."""
+    import json
+    from pathlib import Path
+
+    from rig2wave.io.files import write_image
+
+    root = Path(root)
+    g = root / "guidance"
+    W, H = size
+    yy, xx = np.mgrid[0:H, 0:W]
+    for f in range(num_frames):
+        cx = W // 2 + f
+        sil = (np.abs(xx - cx) < W // 4) & (yy > H // 8)
+        hair = sil & (yy < H // 3) if sdi else np.zeros_like(sil)
+        coarse = np.full((H, W, 3), 255, np.uint8)
+        coarse[sil] = (40 + 10 * f, 120, 200)
+        coarse[hair] = (200, 60, 30)
+        pose = np.zeros((H, W, 3), np.uint8)
+        pose[H // 2 - 1:H // 2 + 1, cx - 8:cx + 8] = (255, 0, 0)
+        write_image(g / "coarse" / f"{f:04d}.png", coarse)
+        write_image(g / "mask" / f"{f:04d}.png", hair.astype(np.uint8) * 255)
+        write_image(g / "coarse_masked" / f"{f:04d}.png", np.where(hair[..., None], 0, coarse).astype(np.uint8))
+        write_image(g / "silhouette" / f"{f:04d}.png", sil.astype(np.uint8) * 255)
+        write_image(g / "pose" / f"{f:04d}.png", pose)
+    ref = np.full((H, W, 3), 255, np.uint8)
+    ref[(np.abs(xx - W // 2) < W // 4) & (yy > H // 8)] = (30, 30, 30)
+    write_image(g / "ref" / "image.png", ref)
+    write_image(g / "ref" / "image_nc.png", np.where(ref == 30, 90, ref).astype(np.uint8))
+    write_image(g / "ref" / "pose.png", np.zeros((H, W, 3), np.uint8))
+    (g / "meta.json").write_text(json.dumps({"format_version": 1, "fps": fps, "size": [W, H],
+                                             "num_frames": num_frames, "background": [255, 255, 255]}))
+    return root
