@@ -1,0 +1,78 @@
+"""`rig2wave refine` CLI: end to end with the tiny random models saved by save_pretrained, and its errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+weights = pytest.importorskip("rig2wave.diffusion.weights")
+
+from fakes import write_guidance  # noqa: E402
+
+from rig2wave.cli import main  # noqa: E402
+from rig2wave.io.files import read_image  # noqa: E402
+
+ARGS = ["--model-size", "64", "128", "--steps", "10", "--alpha", "0.9", "--beta", "0.5", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def tiny_weights(tmp_path_factory):
+    return weights.save_pretrained(weights.tiny_models(seed=0), tmp_path_factory.mktemp("w") / "tiny")
+
+
+def frames(out):
+    return [read_image(p) for p in sorted((out / "frames").glob("*.png"))]
+
+
+def test_refine_cli_end_to_end_deterministic(tmp_path, tiny_weights):
+    anim = write_guidance(tmp_path / "anim", num_frames=6)
+    argv = ["refine", str(anim), "--weights", str(tiny_weights), "--context", "4", "--overlap", "2", *ARGS]
+    assert main(argv + ["--seed", "5", "--out", str(tmp_path / "a")]) == 0
+    assert main(argv + ["--seed", "5", "--out", str(tmp_path / "b")]) == 0
+    assert main(argv + ["--seed", "6", "--out", str(tmp_path / "c")]) == 0
+    a, b, c = (frames(tmp_path / n) for n in "abc")
+    assert len(a) == 6 and a[0].shape == (64, 64, 3)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c))
+    assert len(list((tmp_path / "a" / "inpainted").glob("*.png"))) == 6
+    rec = json.loads((tmp_path / "a" / "run.json").read_text())
+    assert rec["command"] == "refine" and rec["variant"] == "bld_rs_rd"
+    assert [w["frames"] for w in rec["windows"]] == [[0, 4], [2, 6]]
+    assert rec["forwards_total"] == 2 * 2 * (2 * 10 + 9 - 2 * 5)
+    assert rec["config"]["refine"]["sdi"]["alpha"] == 0.9
+
+
+def test_refine_cli_errors(tmp_path, tiny_weights, capsys):
+    anim = write_guidance(tmp_path / "anim", num_frames=2)
+    assert main(["refine", str(anim), "--weights", str(tmp_path / "nope"), *ARGS]) == 2
+    assert "nope" in capsys.readouterr().err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["refine", str(anim), "--weights", str(empty), *ARGS]) == 2
+    err = capsys.readouterr().err
+    assert "rigging2waving_non_ema_00040000.pth" in err and "unianimate_16f_32f_non_ema_223000.pth" in err
+    assert main(["refine", str(anim), "--weights", str(tiny_weights), "--variant", "blend", *ARGS]) == 2
+    assert "variant" in capsys.readouterr().err
+    assert main(["refine", str(tmp_path), "--weights", str(tiny_weights), *ARGS]) == 2
+    assert "not an animation folder" in capsys.readouterr().err
+    assert not (anim / "refined").exists()  # nothing half-written
+
+
+def test_refine_cli_mismatching_weights(tmp_path, tiny_weights, capsys):
+    import shutil
+
+    from safetensors.torch import load_file, save_file
+
+    bad = tmp_path / "bad"
+    shutil.copytree(tiny_weights, bad)
+    state = load_file(str(bad / "v_theta.safetensors"))
+    dropped = sorted(state)[0]
+    del state[dropped]
+    save_file(state, str(bad / "v_theta.safetensors"))
+    anim = write_guidance(tmp_path / "anim", num_frames=2)
+    assert main(["refine", str(anim), "--weights", str(bad), *ARGS]) == 2
+    err = capsys.readouterr().err
+    assert "v_theta.safetensors" in err and dropped in err
