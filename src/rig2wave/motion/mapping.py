@@ -1,0 +1,199 @@
+"""Joint-name mapping from a source skeleton (BVH) onto the canonical joint set.
+
+Limbs and hips/head are matched by name through a table of naming profiles (CMU as converted
+by cgspeed, the AnimatedDrawings ``cmu1``/``fair1`` files, Mixamo with ``mixamorig:`` or
+``mixamorig_`` prefixes, Rokoko, Daz/Poser); the trunk (spine, chest, neck) and head_top are
+found from the hierarchy: chest is where the two arm chains and the head chain branch, spine
+and neck are the first joints on the way from hips to chest and from chest to head that are
+not at the same place as their start, head_top is the end of the head's single-child chain.
+A user YAML file (``canonical_name: source_joint``, ``null`` to unmap) overrides all of it.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from rig2wave.domain import CANONICAL_JOINTS, LANDMARK_JOINTS
+from rig2wave.errors import ConfigError, InputError
+
+CANONICAL_NAMES = tuple(n for n, _ in CANONICAL_JOINTS)
+LIMB = ("shoulder", "arm", "forearm", "hand", "up_leg", "leg", "foot")
+#: Canonical joints a source must provide (the rest are optional or follow their parent).
+REQUIRED = ("hips", "head") + tuple(f"{s}_{p}" for s in ("left", "right") for p in LIMB if p != "shoulder")
+
+#: Naming profiles tried in order: per limb part, candidate normalised names, "{S}" = side token.
+PROFILES: dict[str, dict] = {
+    # AnimatedDrawings cmu1 (and ASF-derived CMU BVHs): LeftShoulder is the shoulder *joint*.
+    "cmu_asf": {"sides": ("left", "right"), "hips": ["hips", "root"], "head": ["head"],
+                "shoulder": ["{S}collar", "{S}clavicle"], "arm": ["{S}shoulder", "{S}humerus"],
+                "forearm": ["{S}elbow", "{S}radius"], "hand": ["{S}wrist"],
+                "up_leg": ["{S}hip", "{S}femur"], "leg": ["{S}knee", "{S}tibia"], "foot": ["{S}ankle", "{S}foot"]},
+    # Mixamo, fair1, CMU (cgspeed), Rokoko, Unreal-like names.
+    "standard": {"sides": ("left", "right"), "hips": ["hips", "hip", "pelvis"], "head": ["head"],
+                 "shoulder": ["{S}shoulder", "{S}collar", "{S}clavicle"],
+                 "arm": ["{S}arm", "{S}upperarm", "{S}uparm"],
+                 "forearm": ["{S}forearm", "{S}lowerarm"], "hand": ["{S}hand", "{S}wrist"],
+                 "up_leg": ["{S}upleg", "{S}thigh", "{S}upperleg"],
+                 "leg": ["{S}leg", "{S}shin", "{S}lowerleg", "{S}calf", "{S}knee"],
+                 "foot": ["{S}foot", "{S}ankle"]},
+    # Daz / Poser (lShldr, rThigh, ...).
+    "daz": {"sides": ("l", "r"), "hips": ["hip", "hips", "pelvis"], "head": ["head"],
+            "shoulder": ["{S}collar"], "arm": ["{S}shldr", "{S}shoulder"], "forearm": ["{S}forearm"],
+            "hand": ["{S}hand"], "up_leg": ["{S}thigh"], "leg": ["{S}shin"], "foot": ["{S}foot"]},
+}
+_PROFILE_NEEDS = {"cmu_asf": ("left_forearm",)}  # only chosen when its distinctive names exist
+
+
+def normalize(name: str) -> str:
+    """'mixamorig:LeftUpLeg' / 'mixamorig_LeftUpLeg' / 'Left_Up_Leg' -> 'leftupleg'."""
+    n = name.rsplit(":", 1)[-1]
+    n = re.sub(r"^mixamorig\d*_", "", n, flags=re.IGNORECASE)
+    return re.sub(r"[^0-9a-z]", "", n.lower())
+
+
+def _by_name(names: list[str], profile: dict) -> dict[str, str]:
+    lookup: dict[str, str] = {}
+    for n in names:
+        lookup.setdefault(normalize(n), n)
+    out: dict[str, str] = {}
+    for key in ("hips", "head"):
+        hit = next((lookup[c] for c in profile[key] if c in lookup), None)
+        if hit:
+            out[key] = hit
+    for side, tok in zip(("left", "right"), profile["sides"]):
+        for part in LIMB:
+            hit = next((lookup[c.format(S=tok)] for c in profile[part] if c.format(S=tok) in lookup), None)
+            if hit and hit not in out.values():
+                out[f"{side}_{part}"] = hit
+    return out
+
+
+def _ancestors(parents: np.ndarray, j: int) -> list[int]:
+    out = []
+    while j >= 0:
+        out.append(j)
+        j = int(parents[j])
+    return out
+
+
+def _path(parents: np.ndarray, top: int, bottom: int) -> list[int] | None:
+    """Joints strictly between ``top`` and ``bottom`` (top-down), or None if not an ancestor."""
+    anc = _ancestors(parents, bottom)
+    if top not in anc:
+        return None
+    return anc[1:anc.index(top)][::-1]
+
+
+def _structural(names: list[str], parents: np.ndarray, rest: np.ndarray, m: dict[str, str]) -> dict[str, str]:
+    idx = {n: i for i, n in enumerate(names)}
+    height = float(np.ptp(rest, axis=0).max()) or 1.0
+    out = dict(m)
+    hips, head = idx[m["hips"]], idx[m["head"]]
+    la, ra = idx[m["left_arm"]], idx[m["right_arm"]]
+    common = set(_ancestors(parents, la)) & set(_ancestors(parents, ra)) & set(_ancestors(parents, head))
+    chest = max(common, key=lambda j: len(_ancestors(parents, j)))
+    out["chest"] = names[chest]
+
+    def first_distinct(a: int, b: int) -> int | None:
+        for k in _path(parents, a, b) or []:
+            if np.linalg.norm(rest[k] - rest[a]) > 0.01 * height and np.linalg.norm(rest[b] - rest[k]) > 0.01 * height:
+                return k
+        return None
+
+    sp = first_distinct(hips, chest) if chest != hips else None
+    if sp is not None:
+        out["spine"] = names[sp]
+    nk = first_distinct(chest, head)
+    if nk is not None:
+        out["neck"] = names[nk]
+    # head_top: end of the head's single-child chain
+    children = [[c for c in range(len(names)) if parents[c] == j] for j in range(len(names))]
+    j = head
+    while len(children[j]) == 1:
+        j = children[j][0]
+    if j != head and np.linalg.norm(rest[j] - rest[head]) > 0.01 * height:
+        out["head_top"] = names[j]
+    return out
+
+
+def load_mapping_file(path: str | Path) -> dict[str, str | None]:
+    """Read a user mapping YAML ``canonical_name: source_joint`` (null = leave unmapped)."""
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"mapping file '{path}' cannot be read: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"mapping file '{path}' must hold 'canonical_name: source_joint' lines")
+    bad = sorted(str(k) for k in data if k not in CANONICAL_NAMES)
+    if bad:
+        raise ConfigError(f"mapping file '{path}': unknown canonical joint(s) {bad}; valid names are "
+                          f"{', '.join(CANONICAL_NAMES)}")
+    return {str(k): (None if v is None else str(v)) for k, v in data.items()}
+
+
+def map_joints(names: list[str], parents: np.ndarray, rest: np.ndarray, source: str = "BVH",
+               user: dict[str, str | None] | None = None, user_file: str = "") -> tuple[dict[str, str], str]:
+    """Canonical name -> source joint name, and the profile used.
+
+    rest: (J, 3) rest positions in any consistent frame (only distances are used).
+    """
+    found = {}
+    profile_used = "user"
+    for pname, prof in PROFILES.items():
+        m = _by_name(names, prof)
+        if all(k in m for k in _PROFILE_NEEDS.get(pname, ())) and all(k in m for k in REQUIRED):
+            found, profile_used = m, pname
+            break
+    if user:
+        lookup = {normalize(n): n for n in names}
+        for k, v in user.items():
+            if v is None:
+                found.pop(k, None)
+                continue
+            hit = v if v in names else lookup.get(normalize(v))
+            if hit is None:
+                raise InputError(f"mapping file '{user_file}': {k} -> '{v}', but {source} has no joint '{v}'; "
+                                 f"its joints are: {', '.join(names)}")
+            found[k] = hit
+        profile_used = f"{profile_used}+{user_file or 'user'}" if profile_used != "user" else "user"
+    missing = [k for k in REQUIRED if k not in found]
+    if missing:
+        raise InputError(
+            f"{source}: unknown skeleton, rig2wave cannot find the joints {', '.join(missing)}.\n"
+            f"  joints found: {', '.join(names)}\n"
+            f"  joints needed: {', '.join(REQUIRED)} (optional: spine, chest, neck, head_top, "
+            f"left_shoulder, right_shoulder)\n"
+            f"  fix: write a mapping file (YAML, 'canonical_name: source_joint' per line, e.g. "
+            f"'left_arm: L_UpperArm') and pass it with --mapping FILE")
+    auto = _structural(names, parents, rest, found)
+    if user:
+        auto.update({k: v for k, v in found.items() if k in user})
+        for k, v in user.items():
+            if v is None:
+                auto.pop(k, None)
+    _check_chains(names, parents, auto, source)
+    return {k: auto[k] for k in CANONICAL_NAMES if k in auto}, profile_used
+
+
+def _check_chains(names: list[str], parents: np.ndarray, m: dict[str, str], source: str) -> None:
+    """Each mapped canonical joint must lie below its nearest mapped canonical ancestor."""
+    idx = {n: i for i, n in enumerate(names)}
+    parent_of = dict(CANONICAL_JOINTS)
+    for k, v in m.items():
+        if k in LANDMARK_JOINTS and k != "head_top":
+            continue
+        p = parent_of[k]
+        while p is not None and p not in m:
+            p = parent_of[p]
+        if p is None:
+            continue
+        a, b = idx[m[p]], idx[v]
+        if a != b and a not in _ancestors(parents, b):
+            raise InputError(f"{source}: joint mapping {k} -> '{v}' is not below {p} -> '{m[p]}' in the "
+                             f"hierarchy; fix the mapping file")

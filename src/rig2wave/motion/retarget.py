@@ -1,0 +1,271 @@
+"""Retargeting a SourceMotion onto a character's skeleton in 3D (world-delta with rest alignment).
+
+For every target joint j with a mapped source joint m(j), in world space:
+
+* rest alignment O_j: the smallest rotation taking the target's rest bone direction onto the
+  source's rest bone direction (bones j -> child); for hips and chest a full frame (up vector
+  plus the right -> left hip/arm vector) so that twist is defined: O_j = F_s,rest F_t,rest^T;
+* world delta Delta_j(t) = R^s_m(j)(t) (R^s_m(j),rest)^-1 (the BVH rest is the identity);
+* target world rotation G_j(t) = C_j(t) Delta_j(t) O_j, where the swing C_j(t) corrects the bone
+  direction onto the source chain's actual direction (identity when the source joints are
+  parent and child; exact directions when a source chain collapses several joints);
+  frame joints use G_j(t) = F_s(t) F_t,rest^T; leaves (hands, feet) use Delta_j(t) O_parent;
+* local rotations L_j = G_parent^T G_j in the target's world-aligned rest convention.
+
+The root moves by the source displacement times s = target leg length / source leg length;
+the clip is grounded and, with foot cleanup, planted ankles are pinned with two-bone IK and no
+ankle goes below its rest height. Landmark joints (face points, head_top) follow the head.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rig2wave.domain import LANDMARK_JOINTS, Motion, Skeleton
+from rig2wave.errors import InputError
+from rig2wave.motion import rotations as rot
+from rig2wave.motion.config import MotionConfig
+from rig2wave.motion.ik import two_bone_ik
+from rig2wave.motion.source import SourceMotion
+
+#: joint -> the child that defines its bone direction
+BONE_CHILD = {"spine": "chest", "neck": "head", "head": "head_top",
+              **{f"{s}_{a}": f"{s}_{b}" for s in ("left", "right")
+                 for a, b in (("shoulder", "arm"), ("arm", "forearm"), ("forearm", "hand"),
+                              ("up_leg", "leg"), ("leg", "foot"))}}
+#: frame joints: (up candidates in order, (left, right) lateral pair)
+FRAME_JOINTS = {"hips": (("spine", "chest", "neck", "head"), ("left_up_leg", "right_up_leg")),
+                "chest": (("neck", "head"), ("left_arm", "right_arm"))}
+SIDES = ("left", "right")
+
+
+def _count_output_frames(source: SourceMotion, fps: float) -> int:
+    return int(np.floor((source.num_frames - 1) * fps / source.fps + 1e-9)) + 1
+
+
+def prepare_source(source: SourceMotion, cfg: MotionConfig) -> SourceMotion:
+    """Resample to cfg.fps and trim to [start, end) output frames, refusing over-long results."""
+    fps = float(cfg.fps or source.fps)
+    n = _count_output_frames(source, fps)
+    end = n if cfg.end is None else min(cfg.end, n)
+    if end - cfg.start > cfg.max_frames:
+        raise InputError(f"motion '{source.meta.get('source', '?')}' has {end - cfg.start} frames at "
+                         f"{fps:g} fps, more than the limit of {cfg.max_frames}; pick a part with "
+                         f"--start/--end (output frames), e.g. --start 0 --end {cfg.max_frames}")
+    return source.resampled(fps).trimmed(cfg.start, cfg.end)
+
+
+def heading_rotation(P: np.ndarray, jidx: dict[str, int]) -> np.ndarray:
+    """Yaw (3, 3) about +Y turning the frame's right -> left hip and arm vectors onto +X."""
+    lat = np.zeros(3)
+    for l, r in (("left_up_leg", "right_up_leg"), ("left_arm", "right_arm")):
+        v = P[jidx[l]] - P[jidx[r]]
+        lat += v / max(np.linalg.norm(v), 1e-12)
+    theta = np.arctan2(lat[2], lat[0])
+    return rot.axis_rotation("Y", theta)
+
+
+def _leg_length(P: np.ndarray, j: dict[str, int]) -> float:
+    legs = [np.linalg.norm(P[j[f"{s}_up_leg"]] - P[j[f"{s}_leg"]]) + np.linalg.norm(P[j[f"{s}_leg"]] - P[j[f"{s}_foot"]])
+            for s in SIDES]
+    pelvis = P[j["hips"], 1] - 0.5 * (P[j["left_up_leg"], 1] + P[j["right_up_leg"], 1])
+    return float(np.mean(legs) + max(pelvis, 0.0))
+
+
+def target_fk(parents: np.ndarray, offsets: np.ndarray, L: np.ndarray, root: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """float64 FK: world rotations (F, J, 3, 3), positions (F, J, 3) (same maths as domain.forward_kinematics)."""
+    F, J = L.shape[:2]
+    G = np.empty_like(L)
+    P = np.empty((F, J, 3))
+    for j, p in enumerate(parents):
+        if p < 0:
+            G[:, j], P[:, j] = L[:, j], root
+        else:
+            G[:, j] = G[:, p] @ L[:, j]
+            P[:, j] = P[:, p] + G[:, p] @ offsets[j]
+    return G, P
+
+
+def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None = None) -> Motion:
+    """Retarget ``source`` onto ``skeleton`` -> domain.Motion at cfg.fps, trimmed to [start, end).
+
+    Target joints that are not canonical (extra limbs) or have no source joint keep their rest
+    orientation relative to their parent.
+    """
+    cfg = (cfg or MotionConfig()).validate()
+    src = prepare_source(source, cfg)
+    F = src.num_frames
+    names = list(skeleton.names)
+    tj = {n: i for i, n in enumerate(names)}
+    if "hips" not in tj or skeleton.parents[tj["hips"]] >= 0:
+        raise InputError("retarget: the character's skeleton must have 'hips' as its root joint")
+    needed = [n for n in ("left_up_leg", "right_up_leg", "left_leg", "right_leg", "left_foot", "right_foot",
+                          "left_arm", "right_arm") if n not in tj]
+    if needed:
+        raise InputError(f"retarget: the character's skeleton lacks the joints {needed}")
+    sj = {k: src.index(v) for k, v in src.joint_map.items()}
+
+    W, P = src.fk()
+    Prest = src.rest_positions()
+    yaw = heading_rotation(P[0], sj) if cfg.heading == "first_frame" else np.eye(3)
+    W = yaw @ W
+    P = P @ yaw.T
+
+    Q = skeleton.rest_positions.astype(np.float64)
+    J = len(names)
+    G = np.empty((F, J, 3, 3))
+    O = np.empty((J, 3, 3))
+    kinds: dict[str, str] = {}
+    scale_len = float(np.ptp(Q, axis=0).max())
+    src_len = float(np.ptp(Prest, axis=0).max())
+
+    def mapped(n: str) -> bool:
+        return n in tj and n in sj
+
+    for j, name in enumerate(names):
+        p = int(skeleton.parents[j])
+        O_parent = O[p] if p >= 0 else np.eye(3)
+        G_parent = G[:, p] if p >= 0 else np.broadcast_to(np.eye(3), (F, 3, 3))
+        kind = "follow"
+        if name in FRAME_JOINTS and name in sj:
+            ups, (lft, rgt) = FRAME_JOINTS[name]
+            up = next((u for u in ups if mapped(u) and np.linalg.norm(Q[tj[u]] - Q[j]) > 1e-3 * scale_len
+                       and np.linalg.norm(Prest[sj[u]] - Prest[sj[name]]) > 1e-3 * src_len), None)
+            if up is not None and mapped(lft) and mapped(rgt):
+                Ft = rot.frame_from_axes(Q[tj[up]] - Q[j], Q[tj[lft]] - Q[tj[rgt]])
+                Fs_rest = rot.frame_from_axes(Prest[sj[up]] - Prest[sj[name]], Prest[sj[lft]] - Prest[sj[rgt]])
+                Fs = rot.frame_from_axes(P[:, sj[up]] - P[:, sj[name]], P[:, sj[lft]] - P[:, sj[rgt]])
+                O[j] = Fs_rest @ Ft.T
+                G[:, j] = Fs @ Ft.T
+                kind = "frame"
+        if kind == "follow" and name in LANDMARK_JOINTS:
+            pass
+        elif kind == "follow" and name in sj:
+            c = BONE_CHILD.get(name)
+            Delta = W[:, sj[name]]
+            if (c is not None and mapped(c) and sj[c] != sj[name]
+                    and np.linalg.norm(Q[tj[c]] - Q[j]) > 1e-3 * scale_len
+                    and np.linalg.norm(Prest[sj[c]] - Prest[sj[name]]) > 1e-3 * src_len):
+                d_t = Q[tj[c]] - Q[j]
+                O[j] = rot.swing(d_t, Prest[sj[c]] - Prest[sj[name]])
+                G0 = Delta @ O[j]
+                C = rot.swing(G0 @ d_t, P[:, sj[c]] - P[:, sj[name]])
+                G[:, j] = C @ G0
+                kind = "bone"
+            else:
+                O[j] = O_parent
+                G[:, j] = Delta @ O_parent
+                kind = "leaf"
+        if kind == "follow":
+            O[j] = O_parent
+            G[:, j] = G_parent
+        kinds[name] = kind
+
+    L = np.empty_like(G)
+    for j, p in enumerate(skeleton.parents):
+        L[:, j] = G[:, j] if p < 0 else np.swapaxes(G[:, p], -1, -2) @ G[:, j]
+    L = rot.orthonormalize(L)
+
+    # ------------------------------------------------------------------ root translation
+    s = _leg_length(Q, tj) / _leg_length(Prest, sj)
+    hips_src = P[:, sj["hips"]]
+    root = Q[tj["hips"]] + s * (hips_src - hips_src[0])  # horizontal: displacement from frame 0
+    root[:, 1] = s * hips_src[:, 1]  # vertical: grounded below
+    offsets = skeleton.offsets().astype(np.float64)
+    feet = [tj["left_foot"], tj["right_foot"]]
+    _, Pt = target_fk(skeleton.parents, offsets, L, root)
+    clearance = Pt[:, feet, 1] - Q[feet, 1]
+    ground = float(np.percentile(clearance.min(axis=1), 2))
+    root[:, 1] -= ground
+
+    meta = {"source": src.meta.get("source", ""), "joint_map": dict(src.joint_map), "scale": s,
+            "heading_yaw_rad": float(np.arctan2(yaw[0, 2], yaw[0, 0])), "fps": src.fps, "kinds": kinds,
+            "source_meta": {k: v for k, v in src.meta.items() if k != "rotation_orders"}}
+    if cfg.foot_cleanup:
+        L, root, meta["contacts"], meta["root_lift_frames"] = _foot_cleanup(skeleton, tj, offsets, L, root, src.fps, cfg)
+    return Motion(L.astype(np.float32), root.astype(np.float32), float(src.fps), meta)
+
+
+def detect_contacts(A: np.ndarray, rest_y: float, fps: float, cfg: MotionConfig) -> np.ndarray:
+    """(F,) bool planted frames of one ankle trajectory A (F, 3): speed and height below the
+    thresholds (with hysteresis: stay planted until 1.5x), at least cfg.contact_min_frames long."""
+    F = len(A)
+    vel = np.gradient(A, axis=0) * fps if F > 1 else np.zeros_like(A)
+    speed = np.linalg.norm(vel, axis=-1)
+    h = A[:, 1] - rest_y
+    enter = (speed < cfg.contact_speed) & (h < cfg.contact_height)
+    stay = (speed < cfg.contact_speed * cfg.contact_hysteresis) & (h < cfg.contact_height * cfg.contact_hysteresis)
+    planted = np.zeros(F, bool)
+    on = False
+    for f in range(F):  # one pass of a two-state machine over frames
+        on = stay[f] if on else enter[f]
+        planted[f] = on
+    for a, b in _segments(planted):
+        if b - a < cfg.contact_min_frames:
+            planted[a:b] = False
+    return planted
+
+
+def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.nonzero(d == 1)[0].tolist(), np.nonzero(d == -1)[0].tolist()))
+
+
+def _foot_cleanup(skeleton: Skeleton, tj: dict[str, int], offsets: np.ndarray, L: np.ndarray, root: np.ndarray,
+                  fps: float, cfg: MotionConfig):
+    """Pin planted ankles (Kovar et al. 2002 style) and keep ankles above their rest height."""
+    F = len(L)
+    L = L.copy()
+    root = root.copy()
+    parents = skeleton.parents
+    Q = skeleton.rest_positions.astype(np.float64)
+    Gw, Pt = target_fk(parents, offsets, L, root)
+    contacts = {}
+    for side in SIDES:
+        ul, lg, ft = tj[f"{side}_up_leg"], tj[f"{side}_leg"], tj[f"{side}_foot"]
+        rest_y = Q[ft, 1]
+        A = Pt[:, ft]
+        planted = detect_contacts(A, rest_y, fps, cfg)
+        target = A.copy()
+        weight = np.zeros(F)
+        segs = _segments(planted)
+        nb = cfg.contact_blend_frames
+        for a, b in segs:
+            anchor = A[a:b].mean(axis=0)
+            anchor[1] = rest_y + max(float(np.mean(A[a:b, 1] - rest_y)), 0.0)
+            lo, hi = max(a - nb, 0), min(b + nb, F)
+            w = np.ones(hi - lo)
+            f = np.arange(lo, hi)
+            w[f < a] = (f[f < a] - (a - nb - 1)) / (nb + 1)
+            w[f >= b] = ((b + nb) - f[f >= b]) / (nb + 1)
+            upd = w > weight[lo:hi]
+            target[lo:hi][upd] = (1 - w[upd, None]) * A[lo:hi][upd] + w[upd, None] * anchor
+            weight[lo:hi] = np.maximum(weight[lo:hi], w)
+        target[:, 1] = np.maximum(target[:, 1], rest_y)
+        contacts[side] = [[int(a), int(b)] for a, b in segs]
+        todo = np.nonzero(np.linalg.norm(target - A, axis=-1) > 1e-7)[0]
+        if len(todo) == 0:
+            continue
+        H, K = Pt[todo, ul], Pt[todo, lg]
+        pole = Gw[todo, ul] @ np.array([0.0, 0.0, 1.0])  # knees bend forward
+        K2, A2 = two_bone_ik(H, K, A[todo], target[todo], pole)
+        G_ul, G_lg, G_ft = Gw[todo, ul], Gw[todo, lg], Gw[todo, ft]
+        S1 = rot.swing(K - H, K2 - H)
+        G_ul2 = S1 @ G_ul
+        G_lg1 = S1 @ G_lg
+        d_leg = Q[ft] - Q[lg]
+        G_lg2 = rot.swing(G_lg1 @ d_leg, A2 - K2) @ G_lg1
+        G_hip_parent = Gw[todo, parents[ul]]
+        L[todo, ul] = np.swapaxes(G_hip_parent, -1, -2) @ G_ul2
+        L[todo, lg] = np.swapaxes(G_ul2, -1, -2) @ G_lg2
+        L[todo, ft] = np.swapaxes(G_lg2, -1, -2) @ G_ft  # the foot keeps its world orientation
+    L = rot.orthonormalize(L)
+    # last resort: lift the root where a leg could not reach above the ground
+    _, Pt = target_fk(parents, offsets, L, root)
+    feet = [tj["left_foot"], tj["right_foot"]]
+    deficit = np.maximum(Q[feet, 1] - Pt[:, feet, 1], 0.0).max(axis=1)
+    lift = deficit > 1e-6
+    root[:, 1] += deficit
+    return L, root, contacts, int(lift.sum())
+
