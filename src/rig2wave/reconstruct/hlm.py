@@ -1,0 +1,130 @@
+"""Hair Layering Modeling (paper, Method: "Hair Layering Modeling") as CSG on implicit fields.
+
+The paper separates one implicit field I with masks,
+
+    S_hair = S_front^hair ∪ (S_back^hair ∩ S_right^hair),   S_body = S_front^body ∩ S_right^body,
+    I_hair = I ⊙ S_hair,   I_body = I ⊙ S_body,
+
+and runs marching cubes on each. Multiplying a signed field by a 0/1 mask sets it to 0
+(= "on the surface") wherever the mask is 0, which makes false sheets, so here every mask
+becomes a signed distance of its extrusion along its view direction and the products
+become CSG: intersection = max, union = min, complement = negation.
+
+Views and their framing (world units: metres; +X image right, +Y up, +Z to the camera):
+
+* S_front masks are the drawing's pixels; extruded along z.
+* S_back^hair is S_front^hair with its interior filled (the paper), here also filled
+  row-wise between the outermost hair pixels, so hair that frames the face or hangs on both
+  sides of the body also covers the back of the head and the back (a documented heuristic;
+  the paper's hole filling alone leaves a face that is open at the chin unfilled).
+* S_right^hair is Wonder3D's "right" view, orthographic, the camera on +X looking towards
+  -X: image columns are depth, column = origin_px[0] - z / metres_per_px (the character's
+  front is on the image's left), rows are the drawing's rows. When it is not given it is
+  derived: the hair occupies the back half (z < 0) of every row the hair spans -- the back
+  half of the head and a layer hanging behind the back.
+
+The body is not cut out of a shared field; it is its own inflation of the completed body
+mask (foreground minus hair, completed under the hair), so lifting the hair never exposes
+a hole. The hair is the part of I = (body grown by the hair thickness) ∪ (inflated
+foreground), bounded by the foreground's extrusion, that lies in S_hair and outside the
+body grown by a small gap: hair and body are disjoint closed meshes, and S_body ∩ S_hair = ∅
+holds by construction.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from rig2wave.reconstruct.fields import disk, fill_holes, row_span
+
+#: Joints that define the head ellipse used to complete the body under the hair.
+_HEAD_JOINTS = ("head", "head_top")
+
+
+def back_hair_mask(hair_front: np.ndarray) -> np.ndarray:
+    """S_back^hair (H, W) bool: S_front^hair with holes filled and rows filled between the
+    outermost hair pixels."""
+    return fill_holes(hair_front) | row_span(hair_front)
+
+
+def head_ellipse(shape: tuple[int, int], joints2d: dict[str, np.ndarray], hair_front: np.ndarray,
+                 body: np.ndarray) -> np.ndarray | None:
+    """(H, W) bool ellipse prior for the head under the hair, or None when it cannot be placed.
+
+    From the joints when ``head`` (neck top) and ``head_top`` exist: the ellipse spans them
+    vertically, with a width of 0.8 x its height (or the ear distance when both ears exist).
+    Otherwise from the visible face: body pixels inside the filled hair region.
+    """
+    H, W = shape
+    if all(k in joints2d for k in _HEAD_JOINTS):
+        top = np.asarray(joints2d["head_top"], np.float64)
+        base = np.asarray(joints2d["head"], np.float64)
+        centre = 0.5 * (top + base)
+        b = 0.5 * float(np.linalg.norm(top - base))
+        a = 0.4 * 2 * b
+        if "left_ear" in joints2d and "right_ear" in joints2d:
+            a = max(a, 0.5 * float(np.linalg.norm(np.asarray(joints2d["left_ear"]) - np.asarray(joints2d["right_ear"]))))
+    else:
+        face = visible_face(body, hair_front)
+        if face is None:
+            return None
+        ys, xs = np.nonzero(face)
+        y_top = float(np.nonzero(hair_front.any(axis=1))[0].min())
+        y_bot = float(ys.max())
+        centre = np.array([xs.mean(), 0.5 * (y_top + y_bot)])
+        b = 0.5 * (y_bot - y_top)
+        a = 0.5 * (xs.max() - xs.min() + 1)
+    if b < 2 or a < 2:
+        return None
+    out = np.zeros((H, W), np.uint8)
+    cv2.ellipse(out, (int(round(centre[0])), int(round(centre[1]))), (int(round(a)), int(round(b))),
+                0.0, 0.0, 360.0, 1, thickness=-1)
+    return out > 0
+
+
+def visible_face(body: np.ndarray, hair_front: np.ndarray) -> np.ndarray | None:
+    """(H, W) bool body pixels framed by the hair above the neck, or None.
+
+    The body pixels inside S_back^hair, row by row; the face ends at the neck, the narrowest
+    row below the widest row of the upper half of the hair's rows.
+    """
+    inside = body & back_hair_mask(hair_front)
+    rows = np.nonzero(hair_front.any(axis=1))[0]
+    r0, r1 = int(rows.min()), int(rows.max())
+    width = inside[r0:r1 + 1].sum(axis=1)
+    half = max((r1 - r0) // 2, 1)
+    if r1 - r0 < 8 or width[:half].max() == 0:
+        return None
+    widest = int(np.argmax(width[:half]))
+    below = width[widest:]
+    candidates = np.nonzero(below > 0)[0]
+    neck = widest + int(candidates[np.argmin(below[candidates])])
+    face = np.zeros_like(inside)
+    face[r0:r0 + neck + 1] = inside[r0:r0 + neck + 1]
+    return face if face.sum() >= 16 else None
+
+
+def complete_body(mask: np.ndarray, hair_front: np.ndarray, joints2d: dict[str, np.ndarray],
+                  close_px: float, margin_px: float) -> np.ndarray:
+    """S_front^body completed under the hair: (H, W) bool inside ``mask``.
+
+    body = foreground minus hair; plus its morphological closing (radius ``close_px``) where
+    the foreground is (thin strands over the shoulders); plus the head ellipse prior; the
+    additions are kept ``margin_px`` inside the silhouette so the hair shell can cover them.
+    """
+    body = mask & ~hair_front
+    inner = cv2.erode(mask.astype(np.uint8), disk(margin_px)) > 0
+    add = np.zeros_like(body)
+    if close_px >= 1:
+        add |= cv2.morphologyEx(body.astype(np.uint8), cv2.MORPH_CLOSE, disk(close_px)) > 0
+    ell = head_ellipse(mask.shape, joints2d, hair_front, body)
+    if ell is not None:
+        add |= ell
+    done = body | (add & inner & hair_front)
+    # Keep only the body pieces connected to the visible body (drop islands under the hair).
+    n, lab = cv2.connectedComponents(done.astype(np.uint8), connectivity=8)
+    keep = np.zeros(n, bool)
+    keep[np.unique(lab[body])] = True
+    keep[0] = False
+    return keep[lab]
