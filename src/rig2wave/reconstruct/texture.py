@@ -27,14 +27,10 @@ def pad_texture(image: np.ndarray, mask: np.ndarray, pad_px: int) -> np.ndarray:
     return out
 
 
-def head_region(mask: np.ndarray, joints2d: dict[str, np.ndarray], hair_back: np.ndarray | None) -> np.ndarray:
-    """(H, W) bool region whose face details are removed on the back.
-
-    The filled hair region when there is hair; else a disc around the head joints
-    (head..head_top) when they exist; else the top sixth of the silhouette.
-    """
-    if hair_back is not None and hair_back.any():
-        return hair_back & mask
+def head_region(mask: np.ndarray, joints2d: dict[str, np.ndarray]) -> np.ndarray:
+    """(H, W) bool region whose face details are removed on the back of a hairless drawing:
+    a disc around the head joints (head..head_top) when they exist, else the top sixth of
+    the silhouette."""
     region = np.zeros(mask.shape, np.uint8)
     if "head" in joints2d and "head_top" in joints2d:
         top = np.asarray(joints2d["head_top"], float)
@@ -49,24 +45,42 @@ def head_region(mask: np.ndarray, joints2d: dict[str, np.ndarray], hair_back: np
     return rows & mask
 
 
+def hair_fill(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray, hair_back: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8: ``front`` with S_back^hair minus S_front^hair painted in hair colour.
+
+    Each filled pixel takes the colour of the nearest pixel of the hair's interior (the hair
+    mask eroded by 2 px, which skips outline pixels), then the fill is blurred (sigma 3 px)
+    to hide the streaks of nearest-neighbour filling. Hair pixels are unchanged.
+    """
+    out = np.array(front[..., :3], np.uint8, copy=True)
+    holes = hair_back & mask & ~hair_front
+    if not holes.any():
+        return out
+    core = cv2.erode(hair_front.astype(np.uint8), disk(2)) > 0
+    if not core.any():
+        core = hair_front
+    _, (iy, ix) = ndimage.distance_transform_edt(~core, return_indices=True)
+    filled = out[iy, ix]
+    blurred = cv2.GaussianBlur(filled, (0, 0), 3.0)
+    out[holes] = blurred[holes]
+    return out
+
+
 def back_texture(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
                  hair_back: np.ndarray | None, joints2d: dict[str, np.ndarray]) -> np.ndarray:
     """(H, W, 3) uint8 back texture, indexed with the front's (x, y) (not mirrored).
 
     Heuristics: (1) inside S_back^hair, everything that is not hair in front (the face, the
-    neck between strands) is inpainted from the hair pixels (Telea), so the back of the head
-    carries hair colour; (2) without hair, small dark features (eyes, mouth, brows) inside
+    neck between strands) takes hair colour (:func:`hair_fill`), so the back of the head
+    carries hair; (2) without hair, small dark features (eyes, mouth, brows) inside
     the head region are inpainted from their surroundings; (3) elsewhere the back repeats
     the front (clothes continue round the body).
     """
+    if hair_front is not None and hair_back is not None and hair_front.any():
+        return hair_fill(front, mask, hair_front, hair_back)
     bgr = np.ascontiguousarray(front[..., ::-1])
     radius = 5
-    if hair_front is not None and hair_back is not None and hair_front.any():
-        holes = hair_back & mask & ~hair_front
-        if holes.any():
-            bgr = cv2.inpaint(bgr, holes.astype(np.uint8), radius, cv2.INPAINT_TELEA)
-        return np.ascontiguousarray(bgr[..., ::-1])
-    head = head_region(mask, joints2d, None)
+    head = head_region(mask, joints2d)
     lum = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(np.float32)
     k = max(3, (int(np.sqrt(head.sum()) * 0.25) // 2) * 2 + 1)
     local = cv2.medianBlur(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), min(k, 255)).astype(np.float32)

@@ -1,0 +1,133 @@
+"""Hair Layering Modeling on the bundled example (long hair framing the face)."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from rig2wave.io.files import read_image, read_mask
+from rig2wave.reconstruct import ReconstructConfig, reconstruct
+from rig2wave.reconstruct.hlm import back_hair_mask
+from rig2wave.reconstruct.surface import edge_manifold_report, face_components, signed_volume
+
+from helpers import front_silhouette, iou, make_drawing, winding_number
+
+CFG = ReconstructConfig(grid_resolution=96)
+
+
+@pytest.fixture(scope="module")
+def example():
+    from rig2wave.assets import example_paths
+
+    p = example_paths()
+    rgba = read_image(p["drawing"], "RGBA")
+    mask = rgba[..., 3] > 127
+    return make_drawing(mask, np.ascontiguousarray(rgba[..., :3]), hair_front=read_mask(p["hair_front"]),
+                        sdi_front=read_mask(p["sdi_front"]), sdi_back=read_mask(p["sdi_back"]))
+
+
+@pytest.fixture(scope="module")
+def rec(example):
+    return reconstruct(example, CFG)
+
+
+def layer_faces(mesh, part):
+    return mesh.faces[mesh.part[mesh.faces[:, 0]] == part]
+
+
+def test_layers_are_separate_closed_meshes(rec):
+    m = rec.mesh
+    assert set(np.unique(m.part)) == {0, 1}
+    n, label = face_components(m.faces, m.num_vertices)
+    for c in range(n):
+        verts = label == c
+        if not verts.any():
+            continue
+        assert len(np.unique(m.part[verts])) == 1  # no component mixes hair and body
+    for part in (0, 1):
+        f = layer_faces(m, part)
+        assert edge_manifold_report(f) == {"boundary_edges": 0, "nonmanifold_edges": 0, "same_direction_edges": 0}
+        assert signed_volume(m.vertices, f) > 0
+    # body vertices first, then hair
+    assert np.all(np.diff(m.part.astype(int)) >= 0)
+
+
+def test_silhouettes(rec, example):
+    m = rec.mesh
+    mask, hair = example.mask, example.hair_front
+    assert iou(front_silhouette(m, rec.framing), mask) >= 0.97
+    body = front_silhouette(m, rec.framing, layer_faces(m, 0))
+    hair_sil = front_silhouette(m, rec.framing, layer_faces(m, 1))
+    assert (hair_sil & ~mask).sum() <= 0.01 * hair_sil.sum()
+    # hair visible in front of nothing but background is covered by the hair layer
+    exposed = hair & ~body
+    assert (exposed & hair_sil).sum() >= 0.95 * exposed.sum()
+
+
+def test_body_is_completed_under_the_hair(rec, example):
+    m = rec.mesh
+    body = front_silhouette(m, rec.framing, layer_faces(m, 0))
+    assert np.array_equal(ndimage.binary_fill_holes(body), body)  # lifting the hair shows no hole
+    visible_body = example.mask & ~example.hair_front
+    assert (visible_body & ~body).sum() <= 0.01 * visible_body.sum()
+    # The head continues under the hair: a good part of the hair pixels over the head has body behind.
+    ys, xs = np.nonzero(example.hair_front)
+    head = example.hair_front & (np.arange(example.mask.shape[0])[:, None] < ys.min() + 80)
+    assert (body & head).sum() >= 0.4 * head.sum()
+
+
+def test_hair_lies_outside_the_body(rec):
+    m = rec.mesh
+    body_f = layer_faces(m, 0)
+    hair_v = np.nonzero(m.part == 1)[0][::37]
+    w = winding_number(m.vertices, body_f, m.vertices[hair_v].astype(np.float64))
+    assert np.all(w < 0.5)
+
+
+def test_derived_right_view_puts_hair_behind_the_head(rec, example):
+    """Face pixels (body framed by the hair) carry hair only behind the mid-plane, z < 0."""
+    m = rec.mesh
+    face = ndimage.binary_erosion(example.mask & ~example.hair_front & back_hair_mask(example.hair_front),
+                                  iterations=4)
+    px = np.round(rec.framing.to_pixels(m.vertices)).astype(int)
+    on_face = (m.part == 1) & face[np.clip(px[:, 1], 0, 511), np.clip(px[:, 0], 0, 511)]
+    assert on_face.sum() > 100
+    assert np.all(m.vertices[on_face, 2] < 0)
+
+
+def test_given_right_view_uses_wonder3d_columns(example):
+    """A right-view hair mask covering only columns left of the origin (Wonder3D's right
+    camera on +X: column = origin_x - z / metres_per_px, so these columns are z > 0) puts the
+    face-region hair in front of the mid-plane."""
+    H, W = example.mask.shape
+    probe = reconstruct(make_drawing(example.mask), CFG)
+    ox = probe.framing.origin_px[0]
+    right = np.zeros((H, W), bool)
+    right[:, : int(ox) - 2] = True
+    d = make_drawing(example.mask, example.image, hair_front=example.hair_front, hair_right=right)
+    m = reconstruct(d, CFG).mesh
+    face = ndimage.binary_erosion(example.mask & ~example.hair_front & back_hair_mask(example.hair_front),
+                                  iterations=4)
+    px = np.round(probe.framing.to_pixels(m.vertices)).astype(int)
+    on_face = (m.part == 1) & face[np.clip(px[:, 1], 0, H - 1), np.clip(px[:, 0], 0, W - 1)]
+    assert on_face.sum() > 50
+    assert np.mean(m.vertices[on_face, 2] > 0) > 0.95
+
+
+def test_no_hair_mask_gives_body_only(example):
+    rec = reconstruct(make_drawing(example.mask, example.image), CFG)
+    assert np.all(rec.mesh.part == 0)
+
+
+def test_sdi_weights_in_range(rec):
+    w = rec.sdi_weight
+    assert w.shape == (rec.mesh.num_vertices,) and w.dtype == np.float32
+    assert w.min() >= 0 and w.max() <= 1 and 0 < w.mean() < 1
+
+
+def test_back_texture_has_hair_where_the_face_was(rec, example):
+    face = example.mask & ~example.hair_front & back_hair_mask(example.hair_front)
+    face = ndimage.binary_erosion(face, iterations=6)
+    hair_colour = np.median(example.image[ndimage.binary_erosion(example.hair_front, iterations=4)], axis=0)
+    back = rec.texture_back[face].astype(float)
+    assert np.median(np.abs(back - hair_colour).sum(axis=1)) < 40
+    assert np.array_equal(rec.texture_back[example.hair_front], example.image[example.hair_front])
