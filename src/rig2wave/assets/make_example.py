@@ -45,7 +45,7 @@ JOINTS = {
     "root": (CX, 342),
     "hip": (CX, 342),
     "torso": (CX, 240),
-    "neck": (CX, 170),
+    "neck": (CX, 108),  # AnimatedDrawings annotators put "neck" at the head's centre
     "right_shoulder": (CX - 54, 200),
     "right_elbow": (CX - 104, 261),
     "right_hand": (CX - 150, 318),
@@ -150,7 +150,6 @@ def _parts() -> list[tuple[str, np.ndarray, str]]:
     eyes = _ellipse((CX - 22, 112), (7, 9)) | _ellipse((CX + 22, 112), (7, 9))
     mouth = np.zeros((SIZE, SIZE), np.uint8)
     cv2.ellipse(mouth, (CX, 134), (13, 8), 0, 20, 160, 1, 3)
-    shine = _ellipse((CX - 20, 108), (2.5, 2.5)) | _ellipse((CX + 24, 108), (2.5, 2.5))
     return [
         ("hair_back", hair_back, "hair"),
         ("leg_r", leg_r, "skin"), ("leg_l", _mirror(leg_r), "skin"),
@@ -165,11 +164,10 @@ def _parts() -> list[tuple[str, np.ndarray, str]]:
         ("bangs", bangs, "hair"),
         # face details: fills only (no outline), drawn last
         ("cheeks", cheeks, "cheek"), ("eyes", eyes, "eye"), ("mouth", mouth.astype(bool), "mouth"),
-        ("shine", shine, "white"),
     ]
 
 
-_NO_OUTLINE = {"cheeks", "eyes", "mouth", "shine"}
+_NO_OUTLINE = {"cheeks", "eyes", "mouth"}
 
 
 @dataclass
@@ -196,7 +194,7 @@ def render_example(outlines: bool = True) -> Example:
     labels = np.full((SIZE, SIZE), -1, np.int16)
     line = np.zeros((SIZE, SIZE), bool)
     for k, (name, m, colour) in enumerate(parts):
-        img[m] = (255, 255, 255) if colour == "white" else COLORS[colour]
+        img[m] = COLORS[colour]
         labels[m] = k
         line[m] = False
         if name not in _NO_OUTLINE:

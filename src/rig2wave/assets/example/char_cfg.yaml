@@ -17,7 +17,7 @@ skeleton:
   parent: hip
 - loc:
   - 256
-  - 170
+  - 108
   name: neck
   parent: torso
 - loc:

@@ -1,0 +1,146 @@
+"""Contour lines of a drawing: detection, removal (the contour-free image I_nc) and line style.
+
+Detection: a drawn line is a thin stroke darker than what surrounds it. The black-hat transform
+(closing minus image, on luminance, with a disk of diameter ``max_width_px * 2 + 1``; the width is
+estimated from the drawing unless given) measures how much
+darker a pixel is than its neighbourhood once strokes thinner than the disk are closed over. Pixels with
+black-hat above ``min_darkness`` inside the foreground (plus a band of ``band_px`` around it) are
+stroke candidates; thick dark blobs (filled eyes, dark fills) are removed with a morphological
+opening of diameter ``max_width_px``: whatever survives the opening is not thin.
+
+Removal: Telea inpainting (``cv2.inpaint``) of the (slightly dilated) line pixels. A ring outside the
+silhouette is inpainted as well, so rim colours come from the fills and not from the paper; outside
+the silhouette I_nc is white.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def _disk(d: int) -> np.ndarray:
+    d = max(1, int(d))
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d))
+
+
+def luminance(rgb: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 -> (H, W) uint8 Rec. 601 luma."""
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+
+
+#: Widest stroke (px) taken for a line when the width is estimated automatically.
+MAX_LINE_WIDTH_PX = 25
+
+
+def estimate_line_width(rgb: np.ndarray, mask: np.ndarray, min_darkness: float = 40.0, band_px: int = 2) -> float:
+    """Dominant stroke width (px): twice the median distance-to-edge on the medial axis of the thin
+    dark strokes found with the widest accepted width, MAX_LINE_WIDTH_PX."""
+    from skimage.morphology import skeletonize
+
+    cand = _thin_dark(rgb, mask, MAX_LINE_WIDTH_PX, min_darkness, band_px)
+    axis = skeletonize(cand)
+    if axis.sum() < 10:
+        return 2.0
+    # the median of the local width on the medial axis ignores blobs and junctions
+    dt = cv2.distanceTransform(np.pad(cand, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    return max(2.0 * float(np.median(dt[axis])), 1.0)
+
+
+def _width(lines: np.ndarray) -> float:
+    from skimage.morphology import skeletonize
+
+    if lines.sum() < 10:
+        return 2.0
+    return max(float(lines.sum()) / max(int(skeletonize(lines).sum()), 1), 1.0)
+
+
+def _thin_dark(rgb, mask, max_width_px, min_darkness, band_px) -> np.ndarray:
+    gray = luminance(rgb)
+    blackhat = cv2.morphologyEx(gray, cv2.MORPH_BLACKHAT, _disk(2 * max_width_px + 1))
+    cand = (blackhat > min_darkness).astype(np.uint8)
+    region = cv2.dilate(mask.astype(np.uint8), _disk(2 * band_px + 1))
+    cand &= region
+    # thick dark blobs survive an opening wider than any line; drop them (and their rims)
+    thick = cv2.morphologyEx(cand, cv2.MORPH_OPEN, _disk(max_width_px + 1))
+    if thick.any():
+        rim = max_width_px // 2 + 1  # the part of a blob's rim the opening misses is at most this thick
+        cand &= 1 - cv2.dilate(thick, _disk(2 * rim + 1))
+    # specks smaller than a square of the line width (corners of dark fills, noise) are not strokes
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(cand, connectivity=8)
+    small = stats[:, cv2.CC_STAT_AREA] < max_width_px ** 2
+    small[0] = False
+    if small.any():
+        cand[small[lab]] = 0
+    return cand.astype(bool)
+
+
+def detect_contours(rgb: np.ndarray, mask: np.ndarray, max_width_px: int | None = None, min_darkness: float = 40.0,
+                    band_px: int = 2, color_tol: float | None = 80.0) -> np.ndarray:
+    """Drawn contour-line pixels: (H, W, 3) uint8 RGB on white, (H, W) bool foreground -> (H, W) bool.
+
+    ``max_width_px``: widest stroke taken for a line; None estimates it as 1.5 times the dominant stroke
+    width plus 2 (:func:`estimate_line_width`), clipped to [5, MAX_LINE_WIDTH_PX].
+
+    ``color_tol``: strokes (8-connected pieces) whose median colour lies farther than this (RGB
+    distance) from the dominant line colour are details drawn in another colour (a red mouth) and are
+    kept in the drawing; None removes every thin dark stroke.
+    """
+    if max_width_px is None:
+        w = estimate_line_width(rgb, mask, min_darkness, band_px)
+        max_width_px = int(np.clip(round(1.5 * w) + 2, 5, MAX_LINE_WIDTH_PX))
+    cand = _thin_dark(rgb, mask, max_width_px, min_darkness, band_px).astype(np.uint8)
+    if color_tol is not None and cand.any():
+        n, lab = cv2.connectedComponents(cand, connectivity=8)
+        line_color, _ = line_style(rgb, cand.astype(bool), width=False)
+        dist = np.linalg.norm(rgb.astype(np.float32) - line_color.astype(np.float32), axis=2)
+        # median colour distance per stroke, vectorised with a sort by label
+        idx = np.nonzero(lab.ravel())[0]
+        lab_v, dist_v = lab.ravel()[idx], dist.ravel()[idx]
+        order = np.lexsort((dist_v, lab_v))
+        lab_v, dist_v = lab_v[order], dist_v[order]
+        start = np.searchsorted(lab_v, np.arange(1, n))
+        count = np.diff(np.append(start, len(lab_v)))
+        median = dist_v[start + count // 2]
+        keep = np.zeros(n, np.uint8)
+        keep[1:] = median <= color_tol
+        cand = keep[lab]
+    return cand.astype(bool)
+
+
+def remove_contours(rgb: np.ndarray, mask: np.ndarray, contour: np.ndarray, radius_px: int = 3,
+                    dilate_px: int = 1) -> np.ndarray:
+    """Contour-free image I_nc: (H, W, 3) uint8, white outside ``mask``.
+
+    contour: (H, W) bool line pixels, dilated by ``dilate_px`` before Telea inpainting of radius
+    ``radius_px``; a ring of ``radius_px + 1`` px outside the mask is inpainted too.
+    """
+    m = mask.astype(np.uint8)
+    hole = contour.astype(np.uint8)
+    if dilate_px > 0:
+        hole = cv2.dilate(hole, _disk(2 * dilate_px + 1))
+    ring = cv2.dilate(m, _disk(2 * (radius_px + 1) + 1)) & (1 - m)
+    hole = (hole & m) | ring
+    # pixels known to be paper beyond the ring must not bleed in: they are outside the radius
+    if not (hole & m).any():
+        out = rgb.copy()
+    else:
+        bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+        out = cv2.cvtColor(cv2.inpaint(bgr, hole, radius_px, cv2.INPAINT_TELEA), cv2.COLOR_BGR2RGB)
+    out[~mask.astype(bool)] = 255
+    return out
+
+
+def line_style(rgb: np.ndarray, contour: np.ndarray, width: bool = True) -> tuple[np.ndarray, float]:
+    """Measured line colour (3,) uint8 (median colour of the darker half of the line pixels) and line
+    width in px (2 * median distance-transform value on the lines' medial axis - 1; skipped, 2.0,
+    when ``width`` is False)."""
+    if contour.sum() < 10:
+        return np.zeros(3, np.uint8), 2.0
+    px = rgb[contour]
+    lum = px.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+    dark = px[lum <= np.median(lum)]
+    color = np.median(dark, axis=0).round().astype(np.uint8)
+    if not width:
+        return color, 2.0
+    return color, _width(contour)

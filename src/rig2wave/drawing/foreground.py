@@ -1,0 +1,132 @@
+"""Foreground of a drawing: from its alpha channel, a given mask, or segmentation of paper.
+
+Segmentation of a drawing photographed or scanned on paper (uneven, non-white backgrounds):
+
+1. Background model B(x, y): a quadratic colour ramp per channel fitted robustly, starting from a
+   border strip and re-fitted on the pixels it explains (lighting gradients, tinted paper).
+2. Ink: pixels whose colour distance to B exceeds ``max(k_sigma * sigma, min_contrast)``, where
+   sigma is the robust spread of the background residuals; a small closing joins broken strokes.
+3. Flood fill from the image border through non-ink pixels: whatever the fill reaches is paper.
+   Regions enclosed by strokes (a line drawing's body) become foreground, while gaps between an arm
+   and the torso that open to the border stay background (no convex or morphological hull).
+4. Keep the largest component and grow it by ``grow_px`` to include the soft outer edge of the strokes
+   (as AnimatedDrawings' annotation masks do).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from rig2wave.errors import InputError
+
+#: A mask covering more than this fraction of the image is refused as "all foreground".
+MAX_FOREGROUND_FRACTION = 0.98
+#: A mask with fewer pixels than this is refused as empty.
+MIN_FOREGROUND_PIXELS = 64
+
+
+def _quadratic_basis(h: int, w: int) -> np.ndarray:
+    """(h, w, 6) basis [1, x, y, x^2, xy, y^2] on pixel centres, coordinates in [-0.5, 0.5]."""
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    x = (x + 0.5) / w - 0.5
+    y = (y + 0.5) / h - 0.5
+    return np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)
+
+
+def background_model(rgb: np.ndarray, iters: int = 4, step: int = 4) -> tuple[np.ndarray, float]:
+    """Robust quadratic colour ramp of the paper.
+
+    rgb: (H, W, 3) uint8. Returns B: (H, W, 3) float32 and sigma: the robust standard deviation
+    (colour distance, 0..441) of the pixels taken as paper. The fit runs on a ``step``-times
+    downsampled image.
+    """
+    H, W = rgb.shape[:2]
+    small = cv2.resize(rgb, (max(W // step, 8), max(H // step, 8)), interpolation=cv2.INTER_AREA)
+    h, w = small.shape[:2]
+    A = _quadratic_basis(h, w).reshape(-1, 6)
+    X = small.reshape(-1, 3).astype(np.float64)
+    b = max(2, min(h, w) // 20)
+    sel = np.zeros((h, w), bool)
+    sel[:b], sel[-b:], sel[:, :b], sel[:, -b:] = True, True, True, True
+    sel = sel.ravel()
+    sigma = 1.0
+    for _ in range(iters):
+        As = A[sel]  # normal equations of the 6-term least-squares fit
+        coef = np.linalg.solve(As.T @ As + 1e-9 * np.eye(6), As.T @ X[sel])
+        r = np.linalg.norm(X - A @ coef, axis=1)
+        sigma = float(1.4826 * np.median(r[sel]) + 1e-3)
+        sel = r < max(3.0 * sigma, 6.0)
+    B = (_quadratic_basis(H, W) @ coef).astype(np.float32)
+    return B, sigma
+
+
+def segment_paper(rgb: np.ndarray, k_sigma: float = 4.0, min_contrast: float = 12.0,
+                  close_px: int = 3, grow_px: int = 2) -> np.ndarray:
+    """Foreground of a drawing on paper: (H, W, 3) uint8 -> (H, W) bool (see the module doc)."""
+    B, sigma = background_model(rgb)
+    dist = np.linalg.norm(rgb.astype(np.float32) - B, axis=2)
+    ink = (dist > max(k_sigma * sigma, min_contrast)).astype(np.uint8)
+    if close_px > 0:
+        ink = cv2.morphologyEx(ink, cv2.MORPH_CLOSE, _disk(close_px))
+    # flood fill from the border through paper: pad with a paper ring so the border is one region
+    paper = np.pad(ink == 0, 1, constant_values=True).astype(np.uint8)
+    _, lab = cv2.connectedComponents(paper, connectivity=4)
+    fg = lab[1:-1, 1:-1] != lab[0, 0]
+    fg = largest_component(fg)
+    if grow_px > 0 and fg.any():
+        fg = cv2.dilate(fg.astype(np.uint8), _disk(grow_px)).astype(bool)
+    return fg
+
+
+def _disk(r: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+def largest_component(mask: np.ndarray) -> np.ndarray:
+    """The largest 8-connected component of a (H, W) bool mask (the mask itself if empty)."""
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n <= 2:
+        return mask.astype(bool)
+    return lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+
+
+def composite_on_white(img: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """(H, W), (H, W, 3) or (H, W, 4) uint8 -> ((H, W, 3) uint8 RGB on white, alpha (H, W) uint8 or
+    None when the image has no informative alpha channel: absent or constant)."""
+    if img.ndim == 2:
+        return np.repeat(img[..., None], 3, axis=2), None
+    rgb = img[..., :3]
+    if img.shape[2] < 4:
+        return rgb.copy(), None
+    a = img[..., 3]
+    if a.min() == a.max():
+        return rgb.copy(), None
+    af = a[..., None].astype(np.float32) / 255.0
+    out = np.round(rgb.astype(np.float32) * af + 255.0 * (1.0 - af)).astype(np.uint8)
+    return out, a
+
+
+def check_mask(mask: np.ndarray, shape: tuple[int, int], what: str, path: str | Path | None,
+               image_path: str | Path | None = None, allow_full: bool = False) -> np.ndarray:
+    """Validate a (H, W) bool mask: size equal to ``shape`` (H, W), not empty, not everything.
+
+    Raises InputError naming the file, the value and the fix.
+    """
+    src = f"{what} '{path}'" if path else what
+    if mask.shape != tuple(shape):
+        raise InputError(
+            f"{src} is {mask.shape[1]}x{mask.shape[0]} pixels but the drawing"
+            f"{f' {image_path!s}' if image_path else ''} is {shape[1]}x{shape[0]}; "
+            f"give a mask of the same size as the drawing")
+    n = int(mask.sum())
+    if n < MIN_FOREGROUND_PIXELS:
+        raise InputError(f"{src} is empty ({n} pixels selected); white (255) must mark the region, "
+                         f"black (0) the rest")
+    if not allow_full and n > MAX_FOREGROUND_FRACTION * mask.size:
+        raise InputError(f"{src} selects {100.0 * n / mask.size:.1f}% of the image, i.e. everything; "
+                         f"white (255) must mark only the character, black (0) the background "
+                         f"(is the mask inverted?)")
+    return mask

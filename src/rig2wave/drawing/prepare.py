@@ -1,0 +1,135 @@
+"""``prepare_drawing``: one drawing (+ optional masks and joints) -> a validated ``domain.Drawing``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rig2wave.config import check_range
+from rig2wave.domain import Drawing
+from rig2wave.drawing.contours import detect_contours, line_style, remove_contours
+from rig2wave.drawing.foreground import check_mask, composite_on_white, segment_paper
+from rig2wave.drawing.joints import SNAP_PX, auto_joints, read_char_cfg
+from rig2wave.errors import ConfigError, InputError
+from rig2wave.io.files import read_image, read_mask
+from rig2wave.runtime import Timings
+
+#: A hair or SDI mask with more than this fraction of its pixels off the silhouette is refused.
+MAX_OFF_SILHOUETTE = 0.2
+
+
+@dataclass
+class DrawingConfig:
+    """Inputs and parameters of the drawing stage.
+
+    image: the drawing (PNG/JPEG; RGBA alpha is used as the foreground when it is not constant);
+    mask: foreground mask file (255 = character), else alpha, else segmentation of the paper;
+    joints: AnimatedDrawings char_cfg.yaml, else automatic joints; hair_front / hair_right: hair masks
+    S_front_hair / S_right_hair; sdi_front / sdi_back: SDI masks (255 = regenerate).
+    """
+
+    image: str = ""
+    mask: str | None = None
+    joints: str | None = None
+    hair_front: str | None = None
+    hair_right: str | None = None
+    sdi_front: str | None = None
+    sdi_back: str | None = None
+    # segmentation of drawings on paper (foreground.segment_paper)
+    seg_k_sigma: float = 4.0
+    seg_min_contrast: float = 12.0
+    seg_close_px: int = 3
+    seg_grow_px: int = 2
+    # contour lines (contours.detect_contours / remove_contours)
+    line_max_width_px: int | None = None  # None: estimated from the drawing
+    line_min_darkness: float = 40.0
+    line_color_tol: float | None = 80.0
+    inpaint_radius_px: int = 3
+    # joints
+    snap_px: float = SNAP_PX
+    extra_joints: str = "error"
+
+    def validate(self) -> None:
+        w = "drawing"
+        check_range(w, "seg_k_sigma", self.seg_k_sigma, 0.5, 50.0)
+        check_range(w, "seg_min_contrast", self.seg_min_contrast, 1.0, 255.0)
+        check_range(w, "seg_close_px", self.seg_close_px, 0, 50)
+        check_range(w, "seg_grow_px", self.seg_grow_px, 0, 50)
+        if self.line_max_width_px is not None:
+            check_range(w, "line_max_width_px", self.line_max_width_px, 1, 64)
+        check_range(w, "line_min_darkness", self.line_min_darkness, 1.0, 255.0)
+        if self.line_color_tol is not None:
+            check_range(w, "line_color_tol", self.line_color_tol, 0.0, 442.0)
+        check_range(w, "inpaint_radius_px", self.inpaint_radius_px, 1, 32)
+        check_range(w, "snap_px", self.snap_px, 0.0, 100.0)
+        if self.extra_joints not in ("error", "ignore"):
+            raise ConfigError(f"drawing.extra_joints = {self.extra_joints!r}; use 'error' or 'ignore'")
+
+
+def _optional_mask(path: str | None, what: str, shape, image_path, silhouette=None) -> np.ndarray | None:
+    if not path:
+        return None
+    m = check_mask(read_mask(path, what=what), shape, what, path, image_path)
+    if silhouette is not None:
+        off = float((m & ~silhouette).sum()) / float(m.sum())
+        if off > MAX_OFF_SILHOUETTE:
+            raise InputError(f"{what} '{path}' has {100 * off:.0f}% of its pixels outside the character's "
+                             f"silhouette; it does not seem to belong to this drawing (or is inverted)")
+        m = m & silhouette
+    return m
+
+
+def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawing:
+    """Read, validate and prepare a drawing: foreground, masks, joints, contour-free image, line style.
+
+    Raises InputError (file, value and fix in the message) on bad input; see DrawingConfig.
+    """
+    cfg.validate()
+    t = timings or Timings()
+    if not cfg.image:
+        raise InputError("no drawing given; pass the drawing's image file")
+    with t("drawing.read"):
+        raw = read_image(cfg.image, what="drawing")
+        rgb, alpha = composite_on_white(raw)
+        shape = rgb.shape[:2]
+    with t("drawing.foreground"):
+        if cfg.mask:
+            mask = check_mask(read_mask(cfg.mask, what="mask"), shape, "mask", cfg.mask, cfg.image)
+            source = "mask file"
+        elif alpha is not None:
+            mask = check_mask(alpha > 127, shape, f"alpha channel of drawing '{cfg.image}'", None)
+            source = "alpha"
+        else:
+            mask = segment_paper(rgb, cfg.seg_k_sigma, cfg.seg_min_contrast, cfg.seg_close_px, cfg.seg_grow_px)
+            try:
+                check_mask(mask, shape, f"automatic foreground of drawing '{cfg.image}'", None)
+            except InputError as exc:
+                raise InputError(f"{exc}. Give the character's mask with --mask (255 = character)") from None
+            source = "segmentation"
+        rgb[~mask] = 255
+        hair_front = _optional_mask(cfg.hair_front, "hair_front mask", shape, cfg.image, mask)
+        hair_right = _optional_mask(cfg.hair_right, "hair_right mask", shape, cfg.image)
+        sdi_front = _optional_mask(cfg.sdi_front, "sdi_front mask", shape, cfg.image, mask)
+        sdi_back = _optional_mask(cfg.sdi_back, "sdi_back mask", shape, cfg.image, mask)
+    with t("drawing.joints"):
+        if cfg.joints:
+            joints = read_char_cfg(cfg.joints, shape, mask=mask, hair=hair_front, snap_px=cfg.snap_px,
+                                   extra_joints=cfg.extra_joints)
+        else:
+            try:
+                joints = auto_joints(mask, rgb, hair=hair_front)
+            except InputError as exc:
+                raise InputError(f"drawing '{cfg.image}': {exc}") from None
+    with t("drawing.contours"):
+        contour = detect_contours(rgb, mask, cfg.line_max_width_px, cfg.line_min_darkness,
+                                  color_tol=cfg.line_color_tol)
+        color, width = line_style(rgb, contour)
+    with t("drawing.inpaint"):
+        image_nc = remove_contours(rgb, mask, contour, cfg.inpaint_radius_px)
+    meta = {"mask_source": source, "joints_source": "char_cfg" if cfg.joints else "auto",
+            "image_size": [int(shape[1]), int(shape[0])]}
+    return Drawing(image=rgb, mask=mask, image_nc=image_nc, contour_mask=contour, joints2d=joints,
+                   hair_front=hair_front, hair_right=hair_right, sdi_front=sdi_front, sdi_back=sdi_back,
+                   line_color=color, line_width_px=float(width), source=str(Path(cfg.image)), meta=meta)
