@@ -1,0 +1,175 @@
+"""Joints: AnimatedDrawings char_cfg.yaml reading (with its errors), canonical derivation, auto joints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from rig2wave.assets import example_paths
+from rig2wave.assets import make_example as mk
+from rig2wave.domain import CANONICAL_JOINTS
+from rig2wave.drawing.joints import (AD_JOINTS, AD_TO_CANONICAL, auto_joints, canonical_to_ad, pck, read_char_cfg,
+                                     write_char_cfg)
+from rig2wave.errors import InputError
+from rig2wave.io.files import read_mask
+
+NAMES = [n for n, _ in CANONICAL_JOINTS]
+
+
+@pytest.fixture(scope="module")
+def example():
+    return mk.render_example()
+
+
+def _cfg(tmp_path, edit=None, name="char_cfg.yaml"):
+    data = yaml.safe_load(example_paths()["joints"].read_text())
+    if edit:
+        edit(data)
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def _height(mask):
+    rows = np.nonzero(mask.any(axis=1))[0]
+    return float(rows.max() - rows.min())
+
+
+def test_read_example_char_cfg(example):
+    J = read_char_cfg(example_paths()["joints"], example.mask.shape, mask=example.mask, hair=example.hair_front)
+    assert list(J) == NAMES
+    for ad, can in AD_TO_CANONICAL.items():  # one-to-one joints are taken exactly
+        assert np.array_equal(J[can], np.array(mk.JOINTS[ad], np.float32)), can
+    assert np.array_equal(J["hips"], np.array(mk.JOINTS["root"], np.float32))
+    assert np.allclose(J["spine"], (J["hips"] + J["chest"]) / 2)
+    # head chain goes up: chest below neck below head below head_top; head at the drawn chin
+    ys = [J[n][1] for n in ("chest", "neck", "head", "head_top")]
+    assert ys == sorted(ys, reverse=True)
+    chin_y = 106 + 64  # the head ellipse drawn in make_example
+    assert abs(J["head"][1] - chin_y) < 12
+    assert J["head_top"][1] < 45  # top of the hair
+    assert J["right_eye"][0] < J["nose"][0] < J["left_eye"][0]  # the character's right is image-left
+    assert J["right_ear"][0] < J["right_eye"][0] and J["left_ear"][0] > J["left_eye"][0]
+    for side in ("right", "left"):  # clavicles between the spine axis and the arm joint
+        assert min(J["chest"][0], J[f"{side}_arm"][0]) < J[f"{side}_shoulder"][0] < max(J["chest"][0], J[f"{side}_arm"][0])
+    for n, p in J.items():
+        assert example.mask[int(round(p[1])), int(round(p[0]))], n
+
+
+def test_without_mask_uses_proportions(example):
+    J = read_char_cfg(example_paths()["joints"], example.mask.shape)
+    assert list(J) == NAMES and J["head_top"][1] < J["head"][1] < J["neck"][1] < J["chest"][1]
+
+
+def test_roundtrip_through_ad(tmp_path, example):
+    J = read_char_cfg(example_paths()["joints"], example.mask.shape, mask=example.mask)
+    p = write_char_cfg(tmp_path / "out.yaml", J, example.mask.shape)
+    J2 = read_char_cfg(p, example.mask.shape, mask=example.mask)
+    for n in list(AD_TO_CANONICAL.values()) + ["hips"]:
+        assert np.abs(J2[n] - J[n]).max() <= 0.5, n
+
+
+def test_shared_annotations_read(shared_data):
+    for char in ("char1", "char2", "char3"):
+        d = shared_data / "characters" / char
+        mask = read_mask(d / "mask.png")
+        J = read_char_cfg(d / "char_cfg.yaml", mask.shape, mask=mask)
+        assert list(J) == NAMES
+        back = canonical_to_ad(J)
+        truth = {j["name"]: j["loc"] for j in yaml.safe_load((d / "char_cfg.yaml").read_text())["skeleton"]}
+        assert pck(back, truth, _height(mask), 0.1) == 1.0
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda d: d["skeleton"][3].pop("parent"), "joint 'neck' has no 'parent' key"),
+    (lambda d: d["skeleton"][4].update(parent="chest_bone"), "parent 'chest_bone', which is not a joint"),
+    (lambda d: d["skeleton"].pop(6), "lacks the joint\\(s\\) right_hand"),
+    (lambda d: d["skeleton"][5].update(loc=[900, 10]), "'right_elbow' at \\(900, 10\\) lies outside the 512x512"),
+    (lambda d: d["skeleton"][5].update(loc=["a", 2]), "'right_elbow' has loc"),
+    (lambda d: d["skeleton"][5].update(loc=[5, 5]), "'right_elbow' at \\(5, 5\\) is .* px outside the character"),
+    (lambda d: d.update(width=600), "width 600, but the drawing is 512x512"),
+    (lambda d: d.pop("skeleton"), "has no 'skeleton' list"),
+])
+def test_char_cfg_errors(tmp_path, example, edit, match):
+    p = _cfg(tmp_path, edit)
+    with pytest.raises(InputError, match=match) as info:
+        read_char_cfg(p, example.mask.shape, mask=example.mask)
+    assert str(p) in str(info.value)
+
+
+def test_bad_yaml_and_missing_file(tmp_path, example):
+    p = tmp_path / "bad.yaml"
+    p.write_text("skeleton: [unclosed")
+    with pytest.raises(InputError, match="cannot be read as YAML"):
+        read_char_cfg(p, example.mask.shape)
+    with pytest.raises(InputError, match="does not exist"):
+        read_char_cfg(tmp_path / "none.yaml", example.mask.shape)
+
+
+def test_joint_near_silhouette_is_snapped(tmp_path, example):
+    hx, hy = mk.JOINTS["right_hand"]
+    # the hand's left edge, then 3 px further out (off the silhouette)
+    row = np.nonzero(example.mask[hy])[0]
+    x_out = int(row.min()) - 3
+    p = _cfg(tmp_path, lambda d: d["skeleton"][6].update(loc=[x_out, hy]))
+    J = read_char_cfg(p, example.mask.shape, mask=example.mask)
+    x, y = J["right_hand"]
+    assert example.mask[int(y), int(x)] and abs(x - row.min()) <= 1 and abs(y - hy) <= 1
+
+
+def test_extra_limbs_error_or_ignore(tmp_path, example):
+    def six_arms(d):
+        for k, (n, loc) in enumerate([("right_shoulder2", [210, 230]), ("right_elbow2", [160, 280])]):
+            d["skeleton"].append({"loc": loc, "name": n, "parent": "torso" if k == 0 else "right_shoulder2"})
+    p = _cfg(tmp_path, six_arms)
+    with pytest.raises(InputError, match="right_shoulder2, right_elbow2"):
+        read_char_cfg(p, example.mask.shape, mask=example.mask)
+    J = read_char_cfg(p, example.mask.shape, mask=example.mask, extra_joints="ignore")
+    assert list(J) == NAMES
+
+
+def test_auto_joints_on_example(example):
+    truth = {k: np.array(v, float) for k, v in mk.JOINTS.items()}
+    h = _height(example.mask)
+    for hair in (None, example.hair_front):
+        J = auto_joints(example.mask, hair=hair)
+        assert list(J) == NAMES
+        ad = canonical_to_ad(J)
+        assert pck(ad, truth, h, 0.1) == 1.0
+        assert pck(ad, truth, h, 0.05) >= 0.8
+
+
+def test_auto_joints_mirror_symmetric(example):
+    """A left-right mirrored drawing gives mirrored joints (sides swapped)."""
+    W = example.mask.shape[1]
+    J = auto_joints(example.mask)
+    Jm = auto_joints(example.mask[:, ::-1].copy())
+    swap = {n: n.replace("right_", "@").replace("left_", "right_").replace("@", "left_") for n in J}
+    h = _height(example.mask)
+    for n, p in J.items():
+        q = Jm[swap[n]]
+        assert np.hypot(W - 1 - q[0] - p[0], q[1] - p[1]) < 0.03 * h, n
+
+
+def test_auto_joints_pck_on_ad_annotations(shared_data):
+    scores = {}
+    for char in ("char1", "char2", "char3"):
+        d = shared_data / "characters" / char
+        mask = read_mask(d / "mask.png")
+        truth = {j["name"]: j["loc"] for j in yaml.safe_load((d / "char_cfg.yaml").read_text())["skeleton"]}
+        assert set(truth) == set(AD_JOINTS)
+        scores[char] = pck(canonical_to_ad(auto_joints(mask)), truth, _height(mask), 0.1)
+    print("auto joints PCK@0.1:", scores)
+    assert np.mean(list(scores.values())) >= 0.85
+    assert min(scores.values()) >= 0.75
+
+
+def test_auto_joints_refuses_non_humanoid():
+    disk = np.zeros((200, 200), bool)
+    yy, xx = np.mgrid[0:200, 0:200]
+    disk[(yy - 100) ** 2 + (xx - 100) ** 2 < 60 ** 2] = True
+    with pytest.raises(InputError, match="--joints"):
+        auto_joints(disk)
+    with pytest.raises(InputError, match="empty"):
+        auto_joints(np.zeros((100, 100), bool))
