@@ -65,3 +65,35 @@ def make_drawing(mask: np.ndarray, image: np.ndarray | None = None, **kw) -> Dra
         image[mask] = (200, 120, 90)
     kw.setdefault("joints2d", {})
     return Drawing(image=image, mask=mask, image_nc=image, contour_mask=np.zeros_like(mask), **kw)
+
+
+def voxelize(verts: np.ndarray, faces: np.ndarray, xs: np.ndarray, ys: np.ndarray, zs: np.ndarray) -> np.ndarray:
+    """(len(ys), len(xs), len(zs)) bool inside test of a closed mesh by ray parity along +z:
+    for every (x, y) column the crossings of the triangles above each z are counted (exact
+    edge-function tests, vectorised over triangles). xs, ys, zs: sorted, uniform spacing."""
+    tri = np.asarray(verts, np.float64)[faces]
+    dx, dy = xs[1] - xs[0], ys[1] - ys[0]
+    lo_i = np.floor((tri[:, :, 0].min(1) - xs[0]) / dx).astype(int)
+    lo_j = np.floor((tri[:, :, 1].min(1) - ys[0]) / dy).astype(int)
+    span = int(max(np.ceil((tri[:, :, 0].max(1) - tri[:, :, 0].min(1)) / dx).max(),
+                   np.ceil((tri[:, :, 1].max(1) - tri[:, :, 1].min(1)) / dy).max())) + 2
+    oj, oi = np.mgrid[0:span, 0:span]
+    ci = lo_i[:, None] + oi.ravel()[None, :]
+    cj = lo_j[:, None] + oj.ravel()[None, :]
+    valid = (ci >= 0) & (ci < len(xs)) & (cj >= 0) & (cj < len(ys))
+    px = xs[np.clip(ci, 0, len(xs) - 1)]
+    py = ys[np.clip(cj, 0, len(ys) - 1)]
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+
+    def edge(p, q):
+        return (q[:, 0, None] - p[:, 0, None]) * (py - p[:, 1, None]) - (q[:, 1, None] - p[:, 1, None]) * (px - p[:, 0, None])
+
+    w0, w1, w2 = edge(b, c), edge(c, a), edge(a, b)
+    area = w0 + w1 + w2
+    inside = valid & (((w0 >= 0) & (w1 >= 0) & (w2 >= 0)) | ((w0 <= 0) & (w1 <= 0) & (w2 <= 0))) & (area != 0)
+    z = (w0 * a[:, 2, None] + w1 * b[:, 2, None] + w2 * c[:, 2, None]) / np.where(area == 0, 1, area)
+    kz = np.searchsorted(zs, z[inside])  # crossings above zs[k] for k < kz
+    hist = np.zeros((len(ys), len(xs), len(zs) + 1), np.int32)
+    np.add.at(hist, (cj[inside], ci[inside], kz), 1)
+    above = np.cumsum(hist[:, :, ::-1], axis=2)[:, :, ::-1][:, :, 1:]
+    return (above % 2) == 1

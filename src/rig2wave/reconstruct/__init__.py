@@ -7,6 +7,8 @@ reconstruct_multiview(views, cfg), View, WONDER3D_AZIMUTHS_DEG.
 """
 
 from rig2wave.reconstruct.config import ReconstructConfig
+from rig2wave.reconstruct.multiview import WONDER3D_AZIMUTHS_DEG, View, reconstruct_multiview
 from rig2wave.reconstruct.single_view import Reconstruction, framing_from_mask, reconstruct
 
-__all__ = ["ReconstructConfig", "Reconstruction", "reconstruct", "framing_from_mask"]
+__all__ = ["ReconstructConfig", "Reconstruction", "reconstruct", "framing_from_mask", "reconstruct_multiview",
+           "View", "WONDER3D_AZIMUTHS_DEG"]
