@@ -1,0 +1,12 @@
+"""Motion: BVH reading/writing, joint mapping, built-in clips and 3D retargeting (pure numpy).
+
+>>> from rig2wave.motion import MotionConfig, load_source, retarget
+>>> motion = retarget(load_source("walk"), character.skeleton, MotionConfig(fps=30))
+"""
+
+from rig2wave.motion.config import MotionConfig
+from rig2wave.motion.library import export_builtin, list_motions
+from rig2wave.motion.retarget import retarget
+from rig2wave.motion.source import SourceMotion, load_source
+
+__all__ = ["MotionConfig", "SourceMotion", "load_source", "retarget", "list_motions", "export_builtin"]

@@ -288,7 +288,7 @@ def _check_values(data: BvhData, data_idx: list[int]) -> None:
         v = data.frames[f, c]
         why = "is not a finite number" if not np.isfinite(v) else f"exceeds {limit[c]:g}"
         raise InputError(f"BVH file '{data.path}', line {data_idx[f] + 1} (frame {f}): {chan} of joint "
-                         f"'{joint}' = {v!r} {why}; the motion data are corrupt")
+                         f"'{joint}' = {float(v)!r} {why}; the motion data are corrupt")
 
 
 def write_bvh(path: str | Path, names: list[str], parents: np.ndarray, offsets: np.ndarray,

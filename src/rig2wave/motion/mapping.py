@@ -143,12 +143,16 @@ def map_joints(names: list[str], parents: np.ndarray, rest: np.ndarray, source: 
 
     rest: (J, 3) rest positions in any consistent frame (only distances are used).
     """
-    found = {}
-    profile_used = "user"
+    # the first profile that finds every required joint, else the one that finds most
+    found, profile_used, best = {}, "user", -1
     for pname, prof in PROFILES.items():
         m = _by_name(names, prof)
-        if all(k in m for k in _PROFILE_NEEDS.get(pname, ())) and all(k in m for k in REQUIRED):
-            found, profile_used = m, pname
+        if not all(k in m for k in _PROFILE_NEEDS.get(pname, ())):
+            continue
+        score = sum(k in m for k in REQUIRED)
+        if score > best:
+            found, profile_used, best = m, pname, score
+        if score == len(REQUIRED):
             break
     if user:
         lookup = {normalize(n): n for n in names}
@@ -161,7 +165,7 @@ def map_joints(names: list[str], parents: np.ndarray, rest: np.ndarray, source: 
                 raise InputError(f"mapping file '{user_file}': {k} -> '{v}', but {source} has no joint '{v}'; "
                                  f"its joints are: {', '.join(names)}")
             found[k] = hit
-        profile_used = f"{profile_used}+{user_file or 'user'}" if profile_used != "user" else "user"
+        profile_used = f"{profile_used}+{user_file or 'user'}"
     missing = [k for k in REQUIRED if k not in found]
     if missing:
         raise InputError(
