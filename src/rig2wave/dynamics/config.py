@@ -94,7 +94,7 @@ class DynamicsConfig:
     skirt: RegionParams = field(default_factory=RegionParams)
     regions: str = "auto"
     time_step: float = 1.0 / 120.0
-    preroll_s: float = 0.5
+    preroll_s: float = 1.0
     chains_hair: int = 12
     chains_skirt: int = 12
     segments: int = 5

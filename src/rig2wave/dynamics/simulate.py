@@ -9,6 +9,7 @@ are returned bit-for-bit as skinned.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -20,7 +21,7 @@ from rig2wave.dynamics.chains import Binding, Chains, bind_vertices, build_chain
 from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out
 from rig2wave.dynamics.config import DynamicsConfig
 from rig2wave.dynamics.regions import Region, find_regions
-from rig2wave.dynamics.springbone import ChainParams, equilibrium, step, swing
+from rig2wave.dynamics.springbone import ChainParams, relax, step, swing
 from rig2wave.errors import ConfigError, InputError
 from rig2wave import runtime
 
@@ -72,26 +73,30 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
     capsules = body_capsules(character)
     rest_joints = sk.rest_positions.astype(np.float64)
     C, D = chains.num_chains, cfg.segments
-    u = np.zeros((C, D, 3))
+    K = np.zeros((C, D))
     grav = np.zeros((C, 3))
+    hold = np.zeros((C, 3))
     drag = np.zeros(C)
     collide = np.zeros((C, len(capsules.radius)))
     vertex_radius = np.zeros((len(regions), len(capsules.radius)))
-    rest_dir = np.diff(chains.rest, axis=1)
-    rest_dir /= np.maximum(np.linalg.norm(rest_dir, axis=-1, keepdims=True), 1e-12)
+    reach = np.linalg.norm(chains.rest[:, 1:] - chains.rest[:, :1], axis=-1)  # (C, D) rest distance to root
     for i, r in enumerate(regions):
         ci = chains.region == i
         if not ci.any():
             continue
         prm = cfg.params(r.kind)
         g = np.array(prm.gravity)
-        u[ci] = prm.stiffness * rest_dir[ci] - (g if prm.hold_shape else 0.0)
+        K[ci] = prm.stiffness / np.maximum(reach[ci], 1e-3)
         grav[ci], drag[ci] = g, prm.drag
+        hold[ci] = -g if prm.hold_shape else 0.0
         pts = np.concatenate([mesh.vertices[binding.vertex[binding.region == i]], chains.rest[ci, 1:].reshape(-1, 3)])
         rad = fit_radii(capsules, rest_joints, pts, margin=prm.radius) if cfg.collide else np.zeros_like(capsules.radius)
         vertex_radius[i] = rad
         collide[ci] = np.where(rad > 0, rad + prm.radius, 0.0)[None]
-    params = ChainParams(u, grav, drag, chains.lengths, collide)
+    if C and K.max() * cfg.time_step ** 2 > 0.5:
+        raise ConfigError(f"dynamics: stiffness too high for time_step {cfg.time_step:.5f} s (spring constant "
+                          f"{K.max():.0f}/s^2 on a {reach.min():.3f} m chain); lower the stiffness or the time_step")
+    params = ChainParams(K, grav, hold, drag, chains.lengths, collide)
     return Rig(regions, notes, chains, binding, capsules, params, vertex_radius)
 
 
@@ -113,7 +118,7 @@ def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: 
 
     The body drivers are interpolated linearly between frames at the internal steps n * dt;
     the outputs are interpolated between the two steps around each frame time."""
-    roots, Rs, kin, A, B = _chain_drivers(rig, S, joint_pos)
+    _, Rs, kin, A, B = _chain_drivers(rig, S, joint_pos)
     F = S.shape[0]
     dt = cfg.time_step
     collide = cfg.collide and A.shape[1] > 0
@@ -124,15 +129,16 @@ def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: 
         a = u - f0 if F > 1 else 0.0
         f1 = min(f0 + 1, F - 1)
         lerp = lambda x: x[f0] * (1.0 - a) + x[f1] * a  # noqa: E731
-        d_kin = _unit(np.diff(lerp(kin), axis=1))
-        return lerp(roots), lerp(Rs), d_kin, (lerp(A) if collide else None), (lerp(B) if collide else None)
+        return lerp(kin), lerp(Rs), (lerp(A) if collide else None), (lerp(B) if collide else None)
 
     p = rig.params
-    root0, R0, dk0, A0, B0 = driver(0.0)
-    X = equilibrium(root0, R0, dk0, p)
+    xhat0, R0, A0, B0 = driver(0.0)
+    X = relax(xhat0, xhat0, R0, p, A0, B0)
     X_prev = X.copy()
+    # pre-roll holding the first pose, near-critically damped so that it settles quickly
+    p_pre = dataclasses.replace(p, drag=np.maximum(p.drag, 2.0 * np.sqrt(p.K.min(axis=1, initial=np.inf))))
     for _ in range(int(round(cfg.preroll_s / dt))):
-        X, X_prev = step(X, X_prev, root0, R0, dk0, A0, B0, p, dt, cfg.max_speed), X
+        X, X_prev = step(X, X_prev, xhat0, R0, A0, B0, p_pre, dt, cfg.max_speed), X
     X_prev = X.copy()  # the pre-roll holds the first pose: start at rest
     out = np.empty_like(kin)
     n = 0
@@ -176,7 +182,8 @@ def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.nd
         y = x + b.fade[None, :, None] * disp
         if collide and A_all.shape[1]:
             for i in range(y.shape[0]):
-                y[i] = push_out(y[i], A_all[f0 + i], B_all[f0 + i], rad)
+                for _ in range(4):  # a push out of one capsule may end in a neighbouring one
+                    y[i] = push_out(y[i], A_all[f0 + i], B_all[f0 + i], rad)
         out[sl, b.vertex] = y.astype(out.dtype)
     return out
 

@@ -1,18 +1,22 @@
-"""Vectorised spring-bone chains (VRM SpringBone style, continuous-time parameters).
+"""Vectorised spring-bone chains: position-based, two-way coupled, continuous-time parameters.
 
-State: joint positions X (C, D+1, 3) in world metres; joint 0 of every chain is kinematic (rigid
-with its anchor bone).  One internal step of length dt, root to tip, for segment k (head k,
-tail k+1), with all C chains at once:
+State: particle positions X (C, P = D+1, 3) in world metres; particle 0 of every chain is
+kinematic (rigid with its anchor bone).  Each free particle j is pulled towards its rigid
+("kinematic") position x^_j(t) = S_anchor(t) x_rest_j by a spring of constant
+K_j = stiffness / R_j  (R_j: its rest distance from the root), feels gravity, and the segments
+are inextensible.  So ``stiffness`` is an acceleration (m/s^2): a strand deflected rigidly by a
+small angle theta is pulled back by stiffness * theta at every particle, like a pendulum in a
+field of strength ``stiffness``; a horizontal one-segment chain without shape holding droops by
+exactly atan(|g| / stiffness) (tangential balance K L sin(theta) = g cos(theta)).
+With ``hold_shape`` the term -R_anchor(t) g cancels gravity in the rest pose, so the drawn shape
+is the rest equilibrium exactly.  One internal step of length dt, all chains at once:
 
-    target   tau_k = swing(d_kin_{k-1} -> d_{k-1}) R_anchor u_k      (tau_0 = R_anchor u_0)
-    accel    a_k   = tau_k + g
-    verlet   x'    = x_n + exp(-drag dt) (x_n - x_{n-1}) + dt^2 a_k   (speed clamped)
-    length   x'    = head + L (x' - head) / |x' - head|
-    collide  x'    = out of every capsule (radius + hit radius), then the length again
-
-where u_k = stiffness r_k (- gravity, with hold_shape) is the segment's target in the anchor's
-rest frame and swing(a -> b) the minimal rotation taking a to b.  A segment is at rest exactly
-when it points along a_k, which gives the closed-form equilibrium ``equilibrium``.
+    v     = v_root + exp(-drag dt) (x_n - x_{n-1} - v_root)      (drag relative to the root;
+                                                                   relative speed clamped)
+    y     = x_n + v + dt^2 (K (x^ - x_n) + g - R_anchor g_hold)
+    y_0   = root(t + dt)
+    project the segment lengths (two-way Gauss-Seidel, root mass infinite, 4 sweeps), then push
+    the particles out of the body capsules (strain clamped to 10 %, which only acts on teleports).
 """
 
 from __future__ import annotations
@@ -26,12 +30,14 @@ from rig2wave.dynamics.colliders import push_out
 
 @dataclass
 class ChainParams:
-    """Per-chain constants. u: (C, D, 3) targets in the anchor's rest frame (m/s^2);
-    gravity: (C, 3) m/s^2; drag: (C,) 1/s; length: (C, D) m; collide_radius: (C, K) m, the
-    capsule radius plus the chain's hit radius (0 disables a capsule for a chain)."""
+    """Per-chain constants. K: (C, D) spring constants of particles 1..D (1/s^2); gravity: (C, 3)
+    m/s^2; hold: (C, 3) gravity cancelled in the anchor's rest frame (-g or 0); drag: (C,) 1/s;
+    length: (C, D) segment lengths (m); collide_radius: (C, K) m, capsule radius plus the chain's
+    hit radius (0 disables a capsule for a chain)."""
 
-    u: np.ndarray
+    K: np.ndarray
     gravity: np.ndarray
+    hold: np.ndarray
     drag: np.ndarray
     length: np.ndarray
     collide_radius: np.ndarray
@@ -48,57 +54,63 @@ def swing(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v * c + np.cross(axis, v) + axis * (np.sum(axis * v, -1, keepdims=True) / np.maximum(1.0 + c, 1e-6))
 
 
-def _rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(C, 3, 3) @ (C, 3) -> (C, 3)."""
-    return np.einsum("cab,cb->ca", R, v)
+def external(X: np.ndarray, xhat: np.ndarray, R: np.ndarray, p: ChainParams) -> np.ndarray:
+    """(C, D, 3) acceleration of particles 1..D: spring to x^, gravity, shape holding."""
+    hold = np.einsum("cab,cb->ca", R, p.hold)
+    return p.K[..., None] * (xhat[:, 1:] - X[:, 1:]) + (p.gravity + hold)[:, None, :]
 
 
-def equilibrium(root: np.ndarray, R: np.ndarray, d_kin: np.ndarray, p: ChainParams) -> np.ndarray:
-    """Static equilibrium joints (C, D+1, 3): each segment along its a_k, root to tip (no collisions).
-
-    root: (C, 3) kinematic root joints; R: (C, 3, 3) anchor rotations; d_kin: (C, D, 3) kinematic
-    (rigid) unit directions of the segments."""
+def constrain(Y: np.ndarray, p: ChainParams, cap_a: np.ndarray | None, cap_b: np.ndarray | None,
+              iterations: int = 4) -> np.ndarray:
+    """Segment lengths (two-way Gauss-Seidel, strain ~1e-2 at dt = 1/120 s), then collisions,
+    then the strain clamped to 10 % root to tip; Y in place."""
     C, D = p.length.shape
-    X = np.empty((C, D + 1, 3))
-    X[:, 0] = root
-    d_prev = None
-    for k in range(D):
-        tau = _rotate(R, p.u[:, k])
-        if k > 0:
-            tau = swing(d_kin[:, k - 1], d_prev, tau)
-        a = tau + p.gravity
-        ok = np.linalg.norm(a, axis=-1, keepdims=True) > 1e-9
-        d = np.where(ok, _unit(a), d_kin[:, k])
-        X[:, k + 1] = X[:, k] + d * p.length[:, k, None]
-        d_prev = d
+    for _ in range(iterations):
+        for k in range(D):
+            d = Y[:, k + 1] - Y[:, k]
+            corr = (1.0 - p.length[:, k, None] / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)) * d
+            if k == 0:
+                Y[:, 1] -= corr
+            else:
+                Y[:, k] += 0.5 * corr
+                Y[:, k + 1] -= 0.5 * corr
+    if cap_a is not None and len(cap_a):
+        rad = np.repeat(p.collide_radius, D, axis=0)
+        Y[:, 1:] = push_out(Y[:, 1:].reshape(-1, 3), cap_a, cap_b, rad).reshape(C, D, 3)
+    for k in range(D):  # safety net for violent motion (teleports): strain never above 10 %
+        d = Y[:, k + 1] - Y[:, k]
+        n = np.linalg.norm(d, axis=-1, keepdims=True)
+        L = p.length[:, k, None]
+        Y[:, k + 1] = Y[:, k] + d / np.maximum(n, 1e-12) * np.clip(n, 0.9 * L, 1.1 * L)
+    return Y
+
+
+def relax(X: np.ndarray, xhat: np.ndarray, R: np.ndarray, p: ChainParams, cap_a, cap_b,
+          iterations: int = 300) -> np.ndarray:
+    """Quasi-static equilibrium for a held pose: projected gradient descent on the spring + gravity
+    potential (one step size per chain, 0.5 / max K, so that its fixed point is the dynamic one:
+    the external force normal to the constraints)."""
+    X = X.copy()
+    X[:, 0] = xhat[:, 0]
+    alpha = 0.5 / np.maximum(p.K.max(axis=1), 1e-9)[:, None, None]
+    for _ in range(iterations):
+        X[:, 1:] += alpha * external(X, xhat, R, p)
+        X = constrain(X, p, cap_a, cap_b)
     return X
 
 
-def step(X: np.ndarray, X_prev: np.ndarray, root: np.ndarray, R: np.ndarray, d_kin: np.ndarray,
+def step(X: np.ndarray, X_prev: np.ndarray, xhat: np.ndarray, R: np.ndarray,
          cap_a: np.ndarray | None, cap_b: np.ndarray | None, p: ChainParams, dt: float,
          max_speed: float) -> np.ndarray:
-    """One internal step; returns the new joints (C, D+1, 3). cap_a/cap_b: (K, 3) capsule ends
-    (None: no collisions)."""
-    C, D = p.length.shape
-    damp = np.exp(-p.drag * dt)[:, None]
+    """One internal step to time t + dt; xhat (C, D+1, 3) rigid positions and R (C, 3, 3) anchor
+    rotations at t + dt (xhat[:, 0] is the root). Returns the new particles (C, D+1, 3)."""
+    damp = np.exp(-p.drag * dt)[:, None, None]
+    v_root = (X[:, 0] - X_prev[:, 0])[:, None, :]
+    rel = (X[:, 1:] - X_prev[:, 1:] - v_root) * damp
+    speed = np.linalg.norm(rel, axis=-1, keepdims=True)
     vmax = max_speed * dt
-    Xn = np.empty_like(X)
-    Xn[:, 0] = root
-    d_prev = None
-    for k in range(D):
-        head = Xn[:, k]
-        tau = _rotate(R, p.u[:, k])
-        if k > 0:
-            tau = swing(d_kin[:, k - 1], d_prev, tau)
-        vel = (X[:, k + 1] - X_prev[:, k + 1]) * damp
-        speed = np.linalg.norm(vel, axis=-1, keepdims=True)
-        vel = np.where(speed > vmax, vel * (vmax / np.maximum(speed, 1e-12)), vel)
-        nxt = X[:, k + 1] + vel + (dt * dt) * (tau + p.gravity)
-        L = p.length[:, k, None]
-        nxt = head + _unit(nxt - head) * L
-        if cap_a is not None and len(cap_a):
-            nxt = push_out(nxt, cap_a, cap_b, p.collide_radius)
-            nxt = head + _unit(nxt - head) * L
-        Xn[:, k + 1] = nxt
-        d_prev = _unit(nxt - head)
-    return Xn
+    rel = np.where(speed > vmax, rel * (vmax / np.maximum(speed, 1e-12)), rel)
+    Y = np.empty_like(X)
+    Y[:, 0] = xhat[:, 0]
+    Y[:, 1:] = X[:, 1:] + v_root + rel + (dt * dt) * external(X, xhat, R, p)
+    return constrain(Y, p, cap_a, cap_b)
