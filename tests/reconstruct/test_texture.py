@@ -1,0 +1,58 @@
+import numpy as np
+
+from rig2wave.reconstruct import ReconstructConfig, reconstruct
+from rig2wave.reconstruct.texture import back_texture, dilate_outside, pad_texture
+
+from helpers import make_drawing
+
+
+def test_pad_texture_takes_nearest_foreground_colour():
+    img = np.full((20, 20, 3), 255, np.uint8)
+    mask = np.zeros((20, 20), bool)
+    mask[5:15, 5:10] = True
+    mask[5:15, 10:15] = True
+    img[5:15, 5:10] = (10, 20, 30)
+    img[5:15, 10:15] = (200, 0, 0)
+    out = pad_texture(img, mask, 3)
+    assert np.array_equal(out[mask], img[mask])
+    assert tuple(out[9, 3]) == (10, 20, 30) and tuple(out[9, 16]) == (200, 0, 0)
+    assert tuple(out[9, 1]) == (255, 255, 255)  # beyond the band: untouched
+
+
+def test_back_texture_removes_dark_face_features_without_hair():
+    img = np.full((100, 60, 3), 255, np.uint8)
+    mask = np.zeros((100, 60), bool)
+    mask[10:95, 15:45] = True
+    img[mask] = (230, 190, 160)
+    img[20:23, 22:25] = (20, 20, 20)  # an eye in the head (top sixth)
+    img[60:63, 22:25] = (20, 20, 20)  # a button lower down stays
+    back = back_texture(img, mask, None, None, {})
+    assert np.abs(back[21, 23].astype(int) - (230, 190, 160)).sum() < 30
+    assert tuple(back[61, 23]) == (20, 20, 20)
+
+
+def test_dilate_outside_only_grows_past_the_silhouette():
+    mask = np.zeros((20, 20), bool)
+    mask[:, :10] = True
+    sdi = np.zeros_like(mask)
+    sdi[5:8, 7:10] = True
+    out = dilate_outside(sdi, mask, 2)
+    assert out[6, 11] and not out[6, 5] and np.array_equal(out[mask], sdi[mask])
+
+
+def test_sdi_back_projection_on_a_sphere():
+    """Left half painted in the front mask: front-facing vertices left of centre get 1, the
+    others 0; the back mask (everything) applies to back-facing vertices only."""
+    y, x = np.mgrid[0:128, 0:128]
+    mask = (x - 63.5) ** 2 + (y - 63.5) ** 2 < 40 ** 2
+    left = mask & (x < 64)
+    rec = reconstruct(make_drawing(mask, sdi_front=left), ReconstructConfig(grid_resolution=64))
+    v, w = rec.mesh.vertices, rec.sdi_weight
+    nz = rec.mesh.vertex_normals()[:, 2]
+    margin = (ReconstructConfig().sdi_dilate_px + 2) * rec.framing.metres_per_px  # rim dilation
+    assert np.all(w[(nz >= 0) & (v[:, 0] < -margin)] == 1)
+    assert np.all(w[(nz >= 0) & (v[:, 0] > margin)] == 0)
+    assert np.all(w[nz < 0] == 0)
+    rec2 = reconstruct(make_drawing(mask, sdi_back=mask), ReconstructConfig(grid_resolution=64))
+    nz2 = rec2.mesh.vertex_normals()[:, 2]
+    assert np.all(rec2.sdi_weight[nz2 < 0] == 1) and np.all(rec2.sdi_weight[nz2 >= 0] == 0)
