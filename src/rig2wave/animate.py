@@ -27,7 +27,7 @@ from rig2wave.io.files import atomic_dir, check_writable_dir, write_json
 from rig2wave.render.camera import Camera, CameraConfig
 from rig2wave.render.guidance import GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, PngPool, frame_guidance
 from rig2wave.render.openpose import draw_openpose, keypoints_from_world
-from rig2wave.render.skinning import SKINNING, vertex_normals
+from rig2wave.render.skinning import SKINNING
 from rig2wave.render.video import VideoWriter
 from rig2wave.runtime import Timings, info, progress, run_record
 
@@ -168,7 +168,6 @@ def _write_reference(stage: Path, raster, character: Character, world0: np.ndarr
     ref = stage / "guidance" / "ref"
     ref.mkdir(parents=True)
     rest = character.mesh.vertices
-    rest_n = character.mesh.vertex_normals()
     d = character.drawing
     images = {"image.png": None, "image_nc.png": None}
     if d is not None:
@@ -176,7 +175,7 @@ def _write_reference(stage: Path, raster, character: Character, world0: np.ndarr
     for name, tex in images.items():
         if tex is not None:
             raster.set_textures(tex, character.texture_back, character.framing)
-        b = raster.render(rest, rest_n, camera, 0, ("color", "alpha"), cfg.guidance.background)
+        b = raster.render(rest, camera, 0, ("color", "alpha"), cfg.guidance.background)
         pool.submit(ref / name, b["color"])
     pool.submit(ref / "mask.png", b["alpha"].astype(np.uint8) * 255)
     raster.set_textures(character.texture_front, character.texture_back, character.framing)
@@ -227,7 +226,6 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
     F = m.num_frames
     with timings("skinning"):
         world, verts = deform(character, m, cfg)
-        normals = vertex_normals(verts, character.mesh.faces)
     camera = Camera.fit(W, H, character.mesh.vertices, verts, cfg.camera, F)
 
     with atomic_dir(out_dir) as stage:
@@ -245,7 +243,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                     _write_reference(stage, raster, character, world[0], camera, cfg, pool)
                 buffers_needed = GUIDANCE_BUFFERS if cfg.write_guidance else ("color", "alpha")
                 for f in progress(range(F), "rendering", total=F):
-                    b = raster.render(verts[f], normals[f], camera, f, buffers_needed, cfg.guidance.background)
+                    b = raster.render(verts[f], camera, f, buffers_needed, cfg.guidance.background)
                     if cfg.write_guidance:
                         kp, dep, valid = keypoints_from_world(character.skeleton.names, world[f, :, :3, 3],
                                                               camera, f)

@@ -8,7 +8,7 @@ from rig2wave.domain import forward_kinematics, rest_motion, skinning_transforms
 from rig2wave.render.camera import Camera
 from rig2wave.render.guidance import GuidanceConfig, depth_to_uint16, frame_guidance, masked_coarse, sdi_mask
 from rig2wave.render.raster import Rasterizer
-from rig2wave.render.skinning import lbs, vertex_normals
+from rig2wave.render.skinning import lbs
 from synthetic import boxes_character
 
 
@@ -24,13 +24,12 @@ def test_sdi_mask_exactly_where_painted_vertices_are_visible():
     painted_faces = np.nonzero(c.sdi_weight[c.mesh.faces].min(1) == 1)[0]
     assert len(painted_faces) == 12
     _, verts = turning_clip(c)
-    normals = vertex_normals(verts, c.mesh.faces)
     cam = Camera.fit(96, 96, c.mesh.vertices, verts, num_frames=len(verts))
     visible_frames = 0
     with Rasterizer(96, 96) as r:
         r.set_character(c)
         for f in range(len(verts)):
-            b = r.render(verts[f], normals[f], cam, f)
+            b = r.render(verts[f], cam, f)
             M = sdi_mask(b["attr"], b["alpha"])
             on_painted = np.isin(b["face_id"], painted_faces)
             np.testing.assert_array_equal(M, on_painted)  # masked where visible, nowhere else

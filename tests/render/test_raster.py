@@ -27,8 +27,8 @@ def _compare(cam):
     with Rasterizer(cam.width, cam.height, texture_filter="nearest") as r:
         r.set_mesh(FACES, V, N, PART, ATTR)
         r.set_textures(FRONT, BACK, FRAMING)
-        fast = r.render(V, N, cam)
-    ref = reference_render(V, N, FACES, V, N, PART, ATTR, FRONT, BACK, FRAMING, cam)
+        fast = r.render(V, cam)
+    ref = reference_render(V, FACES, V, N, PART, ATTR, FRONT, BACK, FRAMING, cam)
     assert set(fast) == set(BUFFERS)
     a = ref["alpha"]
     assert 30 < a.sum() < a.size and (fast["face_id"] == 1).any() and (fast["face_id"] == 0).any()
@@ -37,7 +37,7 @@ def _compare(cam):
     np.testing.assert_allclose(fast["depth"][a], ref["depth"][a], atol=1e-5)
     assert np.isinf(fast["depth"][~a]).all()
     np.testing.assert_allclose(fast["attr"], ref["attr"], atol=1e-5)
-    np.testing.assert_allclose(fast["normal"], ref["normal"], atol=1e-5)
+    np.testing.assert_allclose(fast["normal"], ref["normal"], atol=1e-4)  # GPU derivatives in float32
 
 
 def test_fast_path_matches_reference_orthographic():
@@ -53,11 +53,10 @@ def test_fast_path_matches_reference_perspective_and_rotated():
 def test_character_render_matches_reference_on_boxes():
     c = boxes_character()
     cam = Camera.fit(48, 48, c.mesh.vertices)
-    rn = c.mesh.vertex_normals()
     with Rasterizer(48, 48, texture_filter="nearest") as r:
         r.set_character(c)
-        fast = r.render(c.mesh.vertices, rn, cam)
-    ref = reference_render(c.mesh.vertices, rn, c.mesh.faces, c.mesh.vertices, rn, c.mesh.part, c.sdi_weight,
+        fast = r.render(c.mesh.vertices, cam)
+    ref = reference_render(c.mesh.vertices, c.mesh.faces, c.mesh.vertices, c.mesh.vertex_normals(), c.mesh.part, c.sdi_weight,
                            c.texture_front, c.texture_back, c.framing, cam)
     # boxes sit on a regular grid: allow the few pixel centres that land exactly on an edge
     assert (fast["alpha"] != ref["alpha"]).mean() < 0.01
@@ -69,12 +68,11 @@ def test_character_render_matches_reference_on_boxes():
 def test_context_is_reused_across_frames():
     c = boxes_character()
     cam = Camera.fit(32, 32, c.mesh.vertices)
-    rn = c.mesh.vertex_normals()
     with Rasterizer(32, 32) as r:
         r.set_character(c)
-        a = r.render(c.mesh.vertices, rn, cam, buffers=("alpha",))["alpha"]
-        b = r.render(c.mesh.vertices + [0.3, 0, 0], rn, cam, buffers=("alpha",))["alpha"]
-        a2 = r.render(c.mesh.vertices, rn, cam, buffers=("alpha",))["alpha"]
+        a = r.render(c.mesh.vertices, cam, buffers=("alpha",))["alpha"]
+        b = r.render(c.mesh.vertices + [0.3, 0, 0], cam, buffers=("alpha",))["alpha"]
+        a2 = r.render(c.mesh.vertices, cam, buffers=("alpha",))["alpha"]
     np.testing.assert_array_equal(a, a2)
     assert (a != b).any()
 

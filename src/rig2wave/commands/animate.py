@@ -1,15 +1,111 @@
-"""``rig2wave animate``: placeholder until its stage lands (see the open issues)."""
+"""``rig2wave animate DRAWING_OR_CHARACTER_DIR --motion NAME_OR_BVH --out DIR``: the 3D-guided
+animation, its guidance sequences and videos (layout: docs/conventions.md). Given a drawing, the
+character is built first with all of ``rig2wave build``'s options."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from rig2wave.errors import Rig2WaveError
+from rig2wave.errors import InputError
+
+
+def add_animate_arguments(parser: argparse.ArgumentParser, motion_default: str | None = None) -> None:
+    """Motion, output and rendering options (shared with ``rig2wave demo``)."""
+    g = parser.add_argument_group("animation")
+    g.add_argument("--motion", required=motion_default is None, default=motion_default, metavar="NAME_OR_BVH",
+                   help="a built-in motion name (see 'rig2wave motions') or a BVH file"
+                        + (f" (default {motion_default})" if motion_default else ""))
+    g.add_argument("--size", default=None, metavar="WxH", help="output size in pixels (default 512x512)")
+    g.add_argument("--fps", type=float, default=None, help="output frame rate (default: the motion's)")
+    g.add_argument("--start", type=int, default=None, help="first output frame (after resampling)")
+    g.add_argument("--end", type=int, default=None, help="end output frame, exclusive")
+    g.add_argument("--skinning", choices=["lbs", "dqs"], default=None, help="skinning method (default lbs)")
+    g.add_argument("--format", default=None, metavar="LIST",
+                   help="comma-separated outputs among mp4, gif, png (png = frames/ folder); default png,mp4,gif")
+    g.add_argument("--transparent", action="store_true", help="transparent background in png/gif frames")
+    g.add_argument("--projection", choices=["orthographic", "perspective"], default=None,
+                   help="camera projection (default orthographic, the paper's)")
+    g.add_argument("--orbit", type=float, default=None, metavar="DEG",
+                   help="turn the camera this many degrees about the character over the clip")
+    g.add_argument("--pose-channel-order", choices=["unianimate", "rgb"], default=None,
+                   help="stored channel order of the OpenPose images (default unianimate: R/B swapped)")
+    g.add_argument("--no-guidance", action="store_true", help="skip the guidance/ sequences")
+    g.add_argument("--no-glb", action="store_true", help="skip the animated character.glb")
+    g.add_argument("--config", metavar="YAML", help="AnimateConfig YAML; command-line options override it")
+
+
+def config_from_args(args: argparse.Namespace):
+    """A validated AnimateConfig from --config and the command-line options."""
+    import dataclasses
+
+    from rig2wave.animate import AnimateConfig
+    from rig2wave.config import load_yaml, validate
+
+    cfg = load_yaml(AnimateConfig, args.config) if args.config else AnimateConfig()
+    if args.size is not None:
+        cfg.size = args.size
+    if args.fps is not None:
+        cfg.fps = args.fps
+    if args.skinning is not None:
+        cfg.skinning = args.skinning
+    if args.format is not None:
+        cfg.formats = tuple(f.strip().lower() for f in args.format.split(",") if f.strip())
+    if args.transparent:
+        cfg.transparent = True
+    if args.no_guidance:
+        cfg.write_guidance = False
+    if args.no_glb:
+        cfg.glb = False
+    if args.projection is not None:
+        cfg.camera.projection = args.projection
+    if args.orbit is not None:
+        cfg.camera.orbit_deg = args.orbit
+    if args.pose_channel_order is not None:
+        cfg.guidance.pose_channel_order = args.pose_channel_order
+    trim = {k: getattr(args, k) for k in ("start", "end") if getattr(args, k) is not None}
+    if trim:
+        names = {f.name for f in dataclasses.fields(cfg.motion)}
+        cfg.motion = dataclasses.replace(cfg.motion, **{k: v for k, v in trim.items() if k in names})
+    return validate(cfg)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    from rig2wave.commands.build import add_build_arguments
+
+    parser.add_argument("input", metavar="DRAWING_OR_CHARACTER_DIR",
+                        help="a drawing (built first) or a character folder written by 'rig2wave build'")
+    parser.add_argument("--out", required=True, metavar="DIR", help="animation folder to write")
+    add_animate_arguments(parser)
+    add_build_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise Rig2WaveError("'rig2wave animate' is not available in this version yet")
+    from rig2wave import runtime
+    from rig2wave.animate import animate
+    from rig2wave.build import build_character, load_character
+    from rig2wave.commands.build import build_config_from_args
+    from rig2wave.io.files import check_writable_dir
+
+    runtime.QUIET = args.quiet
+    cfg = config_from_args(args)  # bad options fail before any work
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out '{out}' exists and is not a folder; choose another --out")
+    check_writable_dir(out.resolve().parent)
+    src = Path(args.input)
+    timings = runtime.Timings()
+    if src.is_dir():
+        with timings("load_character"):
+            character = load_character(src)
+        character_dir = src
+    elif src.is_file():
+        build_cfg = build_config_from_args(args, drawing=src)
+        character = build_character(build_cfg, timings)
+        character_dir = None
+    else:
+        raise InputError(f"'{src}' does not exist; give a drawing (PNG/JPEG) or a character folder")
+    animate(character, args.motion, cfg, out, character_dir=character_dir, timings=timings)
+    print(f"animation written to {out} ({timings.total():.1f} s: "
+          + ", ".join(f"{k} {v:.2f}" for k, v in timings.seconds.items()) + ")")
+    return 0

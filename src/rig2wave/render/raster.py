@@ -8,7 +8,9 @@ A draw takes the deformed vertices of one frame and returns per-pixel buffers:
   by the *rest* position through ``character.framing``; evaluated per fragment from the interpolated
   rest position / rest normal vertex attributes. Background is ``background`` (default white).
 * ``alpha`` (H, W) bool; ``depth`` (H, W) float32 camera-space metres, +inf on the background;
-  ``normal`` (H, W, 3) float32 camera-space unit normal (interpolated deformed vertex normals);
+  ``normal`` (H, W, 3) float32 camera-space unit *face* normal of the visible triangle (outward,
+  from the counter-clockwise winding; flat per triangle, computed on the GPU from the deformed
+  positions, so no per-frame normal computation is needed on the CPU);
   ``part`` (H, W) int16 ``mesh.part``, -1 background; ``face_id`` (H, W) int32, -1 background;
   ``attr`` (H, W) float32 a per-vertex scalar (e.g. ``character.sdi_weight``), 0 background.
 
@@ -30,13 +32,11 @@ _VERT = """
 uniform mat4 u_view;
 uniform mat4 u_proj;
 in vec3 in_pos;
-in vec3 in_normal;
 in vec3 in_rest;
 in vec3 in_rest_normal;
 in float in_part;
 in float in_attr;
 out vec3 v_cam;
-out vec3 v_normal;
 out vec3 v_rest;
 out vec3 v_rest_normal;
 flat out float v_part;
@@ -44,7 +44,6 @@ out float v_attr;
 void main() {
     vec4 cam = u_view * vec4(in_pos, 1.0);
     v_cam = cam.xyz;
-    v_normal = mat3(u_view) * in_normal;
     v_rest = in_rest;
     v_rest_normal = in_rest_normal;
     v_part = in_part;
@@ -61,7 +60,6 @@ uniform vec2 u_origin_px;     // Framing.origin_px
 uniform float u_metres_per_px;
 uniform vec2 u_tex_size;      // (W, H) of the textures
 in vec3 v_cam;
-in vec3 v_normal;
 in vec3 v_rest;
 in vec3 v_rest_normal;
 flat in float v_part;
@@ -75,7 +73,9 @@ void main() {
     vec2 uv = (px + 0.5) / u_tex_size;
     vec3 c = v_rest_normal.z >= 0.0 ? texture(u_front, uv).rgb : texture(u_back, uv).rgb;
     out_color = vec4(c, 1.0);
-    out_geom = vec4(normalize(v_normal), -v_cam.z);
+    // exact face normal of the drawn triangle (v_cam is planar over it); outward by the CCW winding
+    vec3 n = normalize(cross(dFdx(v_cam), dFdy(v_cam)));
+    out_geom = vec4(gl_FrontFacing ? n : -n, -v_cam.z);
     out_ids = vec4(v_attr, v_part, float(gl_PrimitiveID), 1.0);
 }
 """
@@ -134,12 +134,12 @@ class Rasterizer:
         self.num_vertices = V
         static = np.concatenate([np.asarray(rest_vertices, np.float32), np.asarray(rest_normals, np.float32),
                                  part[:, None]], 1)
-        self._vbo_dyn = ctx.buffer(reserve=V * 24)
+        self._vbo_dyn = ctx.buffer(reserve=V * 12)
         self._vbo_static = ctx.buffer(np.ascontiguousarray(static, np.float32).tobytes())
         self._vbo_attr = ctx.buffer(np.ascontiguousarray(attr, np.float32).tobytes())
         self._ibo = ctx.buffer(np.ascontiguousarray(faces, np.int32).tobytes())
         self._buffers = [self._vbo_dyn, self._vbo_static, self._vbo_attr, self._ibo]
-        self.vao = ctx.vertex_array(self.prog, [(self._vbo_dyn, "3f 3f", "in_pos", "in_normal"),
+        self.vao = ctx.vertex_array(self.prog, [(self._vbo_dyn, "3f", "in_pos"),
                                                 (self._vbo_static, "3f 3f 1f", "in_rest", "in_rest_normal",
                                                  "in_part"),
                                                 (self._vbo_attr, "1f", "in_attr")],
@@ -175,9 +175,9 @@ class Rasterizer:
         self.set_textures(character.texture_front, character.texture_back, character.framing)
 
     # ------------------------------------------------------------------ drawing
-    def render(self, vertices: np.ndarray, normals: np.ndarray, camera: Camera, frame: int = 0,
+    def render(self, vertices: np.ndarray, camera: Camera, frame: int = 0,
                buffers: tuple[str, ...] = BUFFERS, background=(255, 255, 255)) -> dict[str, np.ndarray]:
-        """Draw one frame. vertices/normals (V, 3) deformed world positions/normals -> dict of buffers."""
+        """Draw one frame. vertices (V, 3) deformed world positions (metres) -> dict of buffers."""
         if self.vao is None:
             raise RuntimeError("Rasterizer.render: call set_mesh/set_character first")
         unknown = set(buffers) - set(BUFFERS)
@@ -185,8 +185,7 @@ class Rasterizer:
             raise ValueError(f"unknown buffers {sorted(unknown)}; valid: {BUFFERS}")
         for unit, tex in enumerate(self._textures):
             tex.use(unit)
-        dyn = np.concatenate([np.asarray(vertices, np.float32), np.asarray(normals, np.float32)], 1)
-        self._vbo_dyn.write(np.ascontiguousarray(dyn).tobytes())
+        self._vbo_dyn.write(np.ascontiguousarray(vertices, np.float32).tobytes())
         self.prog["u_view"].write(camera.view_matrix(frame).T.astype("f4").tobytes())
         self.prog["u_proj"].write(camera.projection_matrix().T.astype("f4").tobytes())
         ctx = self.ctx
@@ -241,7 +240,7 @@ class Rasterizer:
         self.release()
 
 
-def reference_render(vertices, normals, faces, rest_vertices, rest_normals, part, attr, front, back,
+def reference_render(vertices, faces, rest_vertices, rest_normals, part, attr, front, back,
                      framing, camera: Camera, frame: int = 0, background=(255, 255, 255)) -> dict[str, np.ndarray]:
     """Slow numpy rasteriser with the conventions of :class:`Rasterizer` (nearest texel look-up,
     orthographic or perspective-correct interpolation, less-than depth test in face order).
@@ -256,7 +255,7 @@ def reference_render(vertices, normals, faces, rest_vertices, rest_normals, part
            "normal": np.zeros((H, W, 3), np.float32), "part": np.full((H, W), -1, np.int16),
            "face_id": np.full((H, W), -1, np.int32), "attr": np.zeros((H, W), np.float32)}
     Vm = camera.view_matrix(frame)
-    cam_n = np.asarray(normals, np.float64) @ Vm[:3, :3].T
+    cam_v = np.asarray(vertices, np.float64) @ Vm[:3, :3].T
     for t, (a, b, c) in enumerate(np.asarray(faces)):
         p = px[[a, b, c]].astype(np.float64)
         x0, y0 = np.floor(p.min(0)).astype(int)
@@ -288,8 +287,8 @@ def reference_render(vertices, normals, faces, rest_vertices, rest_normals, part
         tx = np.clip(np.floor(tp[:, 0] + 0.5).astype(int), 0, front.shape[1] - 1)
         ty = np.clip(np.floor(tp[:, 1] + 0.5).astype(int), 0, front.shape[0] - 1)
         color[yy, xx] = np.where((rn[:, 2] >= 0)[:, None], front[ty, tx], back[ty, tx])
-        n = L @ cam_n[[a, b, c]]
-        out["normal"][yy, xx] = n / np.linalg.norm(n, axis=1, keepdims=True)
+        n = np.cross(cam_v[b] - cam_v[a], cam_v[c] - cam_v[a])
+        out["normal"][yy, xx] = n / np.linalg.norm(n)
         out["alpha"][yy, xx] = True
         out["depth"][yy, xx] = zbuf[yy, xx]
         out["part"][yy, xx] = int(part[c])  # GL flat attributes: last (provoking) vertex
