@@ -1,7 +1,7 @@
 """Contour lines of a drawing: detection, removal (the contour-free image I_nc) and line style.
 
 Detection: a drawn line is a thin stroke darker than what surrounds it. The black-hat transform
-(closing minus image, on luminance, with a disk of diameter ``max_width_px * 2 + 1``; the width is
+(closing minus image, on luminance, with an octagon of radius ``max_width_px``; the width is
 estimated from the drawing unless given) measures how much
 darker a pixel is than its neighbourhood once strokes thinner than the disk are closed over. Pixels with
 black-hat above ``min_darkness`` inside the foreground (plus a band of ``band_px`` around it) are
@@ -22,6 +22,27 @@ import numpy as np
 def _disk(d: int) -> np.ndarray:
     d = max(1, int(d))
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d))
+
+
+_RECT3 = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
+_CROSS3 = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
+
+def _octagon(img: np.ndarray, op, r: int) -> np.ndarray:
+    """Dilate or erode (``op`` = cv2.dilate / cv2.erode) by an octagon of radius ``r`` px: alternating 3x3
+    square and cross steps (a close, separable-speed stand-in for a disk; 100x faster than cv2's
+    elliptic kernels at r = 25)."""
+    for k in range(int(r)):
+        img = op(img, _RECT3 if k % 2 == 0 else _CROSS3)
+    return img
+
+
+def _close(img: np.ndarray, r: int) -> np.ndarray:
+    return _octagon(_octagon(img, cv2.dilate, r), cv2.erode, r)
+
+
+def _open(img: np.ndarray, r: int) -> np.ndarray:
+    return _octagon(_octagon(img, cv2.erode, r), cv2.dilate, r)
 
 
 def luminance(rgb: np.ndarray) -> np.ndarray:
@@ -57,15 +78,15 @@ def _width(lines: np.ndarray) -> float:
 
 def _thin_dark(rgb, mask, max_width_px, min_darkness, band_px) -> np.ndarray:
     gray = luminance(rgb)
-    blackhat = cv2.morphologyEx(gray, cv2.MORPH_BLACKHAT, _disk(2 * max_width_px + 1))
+    blackhat = cv2.subtract(_close(gray, max_width_px), gray)
     cand = (blackhat > min_darkness).astype(np.uint8)
     region = cv2.dilate(mask.astype(np.uint8), _disk(2 * band_px + 1))
     cand &= region
     # thick dark blobs survive an opening wider than any line; drop them (and their rims)
-    thick = cv2.morphologyEx(cand, cv2.MORPH_OPEN, _disk(max_width_px + 1))
+    thick = _open(cand, (max_width_px + 1) // 2)
     if thick.any():
         rim = max_width_px // 2 + 1  # the part of a blob's rim the opening misses is at most this thick
-        cand &= 1 - cv2.dilate(thick, _disk(2 * rim + 1))
+        cand &= 1 - _octagon(thick, cv2.dilate, rim)
     # specks smaller than a square of the line width (corners of dark fills, noise) are not strokes
     n, lab, stats, _ = cv2.connectedComponentsWithStats(cand, connectivity=8)
     small = stats[:, cv2.CC_STAT_AREA] < max_width_px ** 2
