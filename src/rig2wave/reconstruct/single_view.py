@@ -202,7 +202,8 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
     image_nc = np.asarray(drawing.image_nc)[..., :3]
     texture_front = pad_texture(image_nc, mask, cfg.texture_pad_px)
     hair_back_px = hlm.back_hair_mask(hair) if hair is not None else None
-    texture_back = pad_texture(back_texture(image_nc, mask, hair, hair_back_px, drawing.joints2d),
+    texture_back = pad_texture(back_texture(image_nc, mask, hair, hair_back_px, drawing.joints2d,
+                                            float(drawing.line_width_px)),
                                mask, cfg.texture_pad_px)
     sdi = back_project_sdi(mesh.vertices, mesh.vertex_normals(), framing,
                            None if drawing.sdi_front is None else np.asarray(drawing.sdi_front, bool),

@@ -45,18 +45,19 @@ def head_region(mask: np.ndarray, joints2d: dict[str, np.ndarray]) -> np.ndarray
     return rows & mask
 
 
-def hair_fill(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray, hair_back: np.ndarray) -> np.ndarray:
+def hair_fill(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray, hair_back: np.ndarray,
+              line_width_px: float = 2.0) -> np.ndarray:
     """(H, W, 3) uint8: ``front`` with S_back^hair minus S_front^hair painted in hair colour.
 
     Each filled pixel takes the colour of the nearest pixel of the hair's interior (the hair
-    mask eroded by 2 px, which skips outline pixels), then the fill is blurred (sigma 3 px)
+    mask eroded by the line width + 1 px, which skips outline pixels), then the fill is blurred (sigma 3 px)
     to hide the streaks of nearest-neighbour filling. Hair pixels are unchanged.
     """
     out = np.array(front[..., :3], np.uint8, copy=True)
     holes = hair_back & mask & ~hair_front
     if not holes.any():
         return out
-    core = cv2.erode(hair_front.astype(np.uint8), disk(2)) > 0
+    core = cv2.erode(hair_front.astype(np.uint8), disk(max(2.0, line_width_px + 1.0))) > 0
     if not core.any():
         core = hair_front
     _, (iy, ix) = ndimage.distance_transform_edt(~core, return_indices=True)
@@ -67,7 +68,8 @@ def hair_fill(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray, hair_
 
 
 def back_texture(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
-                 hair_back: np.ndarray | None, joints2d: dict[str, np.ndarray]) -> np.ndarray:
+                 hair_back: np.ndarray | None, joints2d: dict[str, np.ndarray],
+                 line_width_px: float = 2.0) -> np.ndarray:
     """(H, W, 3) uint8 back texture, indexed with the front's (x, y) (not mirrored).
 
     Heuristics: (1) inside S_back^hair, everything that is not hair in front (the face, the
@@ -77,7 +79,7 @@ def back_texture(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | N
     the front (clothes continue round the body).
     """
     if hair_front is not None and hair_back is not None and hair_front.any():
-        return hair_fill(front, mask, hair_front, hair_back)
+        return hair_fill(front, mask, hair_front, hair_back, line_width_px)
     bgr = np.ascontiguousarray(front[..., ::-1])
     radius = 5
     head = head_region(mask, joints2d)
