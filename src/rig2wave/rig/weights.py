@@ -100,8 +100,13 @@ def _heat_solve(vertices, faces, H, P) -> np.ndarray:
     K, mass = cotan_laplacian(vertices, faces)
     MH = mass * H
     A = (K + sp.diags(MH)).tocsc()
-    lu = splu(A)
-    return lu.solve(MH[:, None] * P)
+    W = np.zeros_like(P)
+    cols = np.nonzero(P.any(axis=0))[0]  # bones this component's heat reaches; the rest stay 0
+    if len(cols):
+        # A is symmetric positive definite: symmetric ordering, no pivoting (much less fill)
+        lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        W[:, cols] = lu.solve(MH[:, None] * P[:, cols])
+    return W
 
 
 def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None = None):
