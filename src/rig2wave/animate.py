@@ -153,6 +153,23 @@ def deform(character: Character, motion: Motion, cfg: AnimateConfig) -> tuple[np
     return world, skinned
 
 
+def gpu_skinning(character: Character, cfg: AnimateConfig) -> bool:
+    """Skin in the rasterizer's vertex shader (no (F, V, 3) array on the CPU) when nothing needs the
+    deformed vertices: dynamics off and a skeleton within the GPU path's joint limit."""
+    from rig2wave.render.raster import MAX_GPU_JOINTS
+
+    return getattr(cfg.dynamics, "mode", "off") == "off" and character.skeleton.num_joints <= MAX_GPU_JOINTS
+
+
+def clip_points(character: Character, S: np.ndarray, cfg: AnimateConfig, max_vertices: int = 4096) -> np.ndarray:
+    """Skinned positions (F, n, 3) of an evenly strided subset of at most ``max_vertices`` vertices,
+    for the camera's clip bounding box when the full mesh is skinned on the GPU."""
+    stride = max(1, -(-character.mesh.num_vertices // max_vertices))
+    sel = slice(None, None, stride)
+    return SKINNING[cfg.skinning](character.mesh.vertices[sel], character.skin_joints[sel],
+                                  character.skin_weights[sel], S)
+
+
 # ------------------------------------------------------------------------------------------ output
 def _final_frame(buffers: dict[str, np.ndarray], character: Character, cfg: AnimateConfig) -> np.ndarray:
     """The frame users watch: the coarse render (RGBA when transparent)."""
@@ -225,8 +242,14 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
         m = load_motion(motion, character, cfg)
     F = m.num_frames
     with timings("skinning"):
-        world, verts = deform(character, m, cfg)
-    camera = Camera.fit(W, H, character.mesh.vertices, verts, cfg.camera, F)
+        if gpu_skinning(character, cfg):
+            world = forward_kinematics(character.skeleton, m)
+            S = skinning_transforms(character.skeleton, world)
+            verts, pts = None, clip_points(character, S, cfg)
+        else:
+            world, verts = deform(character, m, cfg)
+            pts = verts
+    camera = Camera.fit(W, H, character.mesh.vertices, pts, cfg.camera, F)
 
     with atomic_dir(out_dir) as stage:
         with timings("character"):
@@ -243,7 +266,11 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                     _write_reference(stage, raster, character, world[0], camera, cfg, pool)
                 buffers_needed = GUIDANCE_BUFFERS if cfg.write_guidance else ("color", "alpha")
                 for f in progress(range(F), "rendering", total=F):
-                    b = raster.render(verts[f], camera, f, buffers_needed, cfg.guidance.background)
+                    if verts is None:
+                        b = raster.render_skinned(S[f], camera, f, cfg.skinning, buffers_needed,
+                                                  cfg.guidance.background)
+                    else:
+                        b = raster.render(verts[f], camera, f, buffers_needed, cfg.guidance.background)
                     if cfg.write_guidance:
                         kp, dep, valid = keypoints_from_world(character.skeleton.names, world[f, :, :3, 3],
                                                               camera, f)

@@ -86,3 +86,32 @@ def test_missing_egl_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(moderngl, "create_standalone_context", fail)
     with pytest.raises(Rig2WaveError, match="EGL.*libegl1"):
         Rasterizer(8, 8)
+
+
+@pytest.mark.parametrize("method", ["lbs", "dqs"])
+def test_gpu_skinning_matches_cpu_skinning(method):
+    from scipy.spatial.transform import Rotation
+
+    from rig2wave.domain import forward_kinematics, rest_motion, skinning_transforms
+    from rig2wave.render.skinning import SKINNING
+
+    c = boxes_character()
+    rng = np.random.default_rng(5)
+    V = c.mesh.num_vertices
+    c.skin_joints = rng.integers(0, c.skeleton.num_joints, (V, 4)).astype(np.int32)  # blended influences
+    c.skin_weights = rng.random((V, 4)).astype(np.float32)
+    c.skin_weights /= c.skin_weights.sum(1, keepdims=True)
+    m = rest_motion(c.skeleton, 3)
+    m.rotations[:, 0] = Rotation.from_euler("y", [[0.0], [0.7], [2.5]]).as_matrix()
+    m.rotations[:, 3] = Rotation.from_euler("z", [[0.3], [0.8], [1.4]]).as_matrix()  # a bent neck
+    S = skinning_transforms(c.skeleton, forward_kinematics(c.skeleton, m))
+    verts = SKINNING[method](c.mesh.vertices, c.skin_joints, c.skin_weights, S)
+    cam = Camera.fit(64, 64, c.mesh.vertices, verts, num_frames=3)
+    with Rasterizer(64, 64) as r:
+        r.set_character(c)
+        for f in range(3):
+            cpu = r.render(verts[f], cam, f)
+            gpu = r.render_skinned(S[f], cam, f, method)
+            assert (cpu["alpha"] != gpu["alpha"]).mean() < 0.005
+            both = cpu["alpha"] & gpu["alpha"]
+            np.testing.assert_allclose(cpu["depth"][both], gpu["depth"][both], atol=1e-4)

@@ -27,22 +27,57 @@ from rig2wave.render.camera import Camera
 
 BUFFERS = ("color", "alpha", "depth", "normal", "part", "face_id", "attr")
 
+#: Most joints the GPU skinning path takes (uniform arrays); larger skeletons skin on the CPU.
+MAX_GPU_JOINTS = 64
+
 _VERT = """
 #version 330
 uniform mat4 u_view;
 uniform mat4 u_proj;
+uniform int u_mode;           // 0: positions given (in_pos); 1: LBS of in_rest; 2: DQS of in_rest
+uniform mat4 u_S[64];         // skinning transforms S_j
+uniform vec4 u_qr[64];        // DQS real parts (w, x, y, z)
+uniform vec4 u_qd[64];        // DQS dual parts
 in vec3 in_pos;
 in vec3 in_rest;
 in vec3 in_rest_normal;
 in float in_part;
 in float in_attr;
+in ivec4 in_joints;           // influences sorted by decreasing weight
+in vec4 in_weights;
 out vec3 v_cam;
 out vec3 v_rest;
 out vec3 v_rest_normal;
 flat out float v_part;
 out float v_attr;
+vec3 qrot(vec4 q, vec3 v) {
+    return v + 2.0 * cross(q.yzw, cross(q.yzw, v) + q.x * v);
+}
+vec3 skinned() {
+    if (u_mode == 1) {
+        mat4 M = in_weights.x * u_S[in_joints.x] + in_weights.y * u_S[in_joints.y]
+               + in_weights.z * u_S[in_joints.z] + in_weights.w * u_S[in_joints.w];
+        return (M * vec4(in_rest, 1.0)).xyz;
+    }
+    if (u_mode == 2) {
+        vec4 r0 = u_qr[in_joints.x];
+        vec4 br = vec4(0.0), bd = vec4(0.0);
+        for (int k = 0; k < 4; k++) {
+            vec4 qr = u_qr[in_joints[k]];
+            float s = dot(qr, r0) < 0.0 ? -in_weights[k] : in_weights[k];
+            br += s * qr;
+            bd += s * u_qd[in_joints[k]];
+        }
+        float n = length(br);
+        br /= n;
+        bd /= n;
+        vec3 t = 2.0 * (br.x * bd.yzw - bd.x * br.yzw + cross(br.yzw, bd.yzw));
+        return qrot(br, in_rest) + t;
+    }
+    return in_pos;
+}
 void main() {
-    vec4 cam = u_view * vec4(in_pos, 1.0);
+    vec4 cam = u_view * vec4(skinned(), 1.0);
     v_cam = cam.xyz;
     v_rest = in_rest;
     v_rest_normal = in_rest_normal;
@@ -138,12 +173,31 @@ class Rasterizer:
         self._vbo_static = ctx.buffer(np.ascontiguousarray(static, np.float32).tobytes())
         self._vbo_attr = ctx.buffer(np.ascontiguousarray(attr, np.float32).tobytes())
         self._ibo = ctx.buffer(np.ascontiguousarray(faces, np.int32).tobytes())
-        self._buffers = [self._vbo_dyn, self._vbo_static, self._vbo_attr, self._ibo]
+        self._vbo_skin = ctx.buffer(reserve=V * 32)  # zeros until set_skin
+        self._buffers = [self._vbo_dyn, self._vbo_static, self._vbo_attr, self._ibo, self._vbo_skin]
         self.vao = ctx.vertex_array(self.prog, [(self._vbo_dyn, "3f", "in_pos"),
                                                 (self._vbo_static, "3f 3f 1f", "in_rest", "in_rest_normal",
                                                  "in_part"),
-                                                (self._vbo_attr, "1f", "in_attr")],
+                                                (self._vbo_attr, "1f", "in_attr"),
+                                                (self._vbo_skin, "4i 4f", "in_joints", "in_weights")],
                                     index_buffer=self._ibo, index_element_size=4)
+        self.num_joints = 0
+
+    def set_skin(self, skin_joints: np.ndarray, skin_weights: np.ndarray, num_joints: int) -> None:
+        """Upload the (V, K <= 4) influences for :meth:`render_skinned` (GPU skinning)."""
+        if num_joints > MAX_GPU_JOINTS:
+            raise ValueError(f"GPU skinning takes at most {MAX_GPU_JOINTS} joints, got {num_joints}")
+        j = np.zeros((self.num_vertices, 4), np.int32)
+        w = np.zeros((self.num_vertices, 4), np.float32)
+        K = skin_joints.shape[1]
+        order = np.argsort(-np.asarray(skin_weights), axis=1, kind="stable")  # strongest first (DQS sign)
+        j[:, :K] = np.take_along_axis(np.asarray(skin_joints, np.int32), order, 1)
+        w[:, :K] = np.take_along_axis(np.asarray(skin_weights, np.float32), order, 1)
+        data = np.empty((self.num_vertices, 8), np.int32)
+        data[:, :4] = j
+        data[:, 4:] = w.view(np.int32)
+        self._vbo_skin.write(data.tobytes())
+        self.num_joints = int(num_joints)
 
     def set_attr(self, attr: np.ndarray) -> None:
         """Replace the per-vertex scalar attribute (V,)."""
@@ -173,6 +227,8 @@ class Rasterizer:
             attr = character.sdi_weight
         self.set_mesh(mesh.faces, mesh.vertices, mesh.vertex_normals(), mesh.part, attr)
         self.set_textures(character.texture_front, character.texture_back, character.framing)
+        if character.skeleton.num_joints <= MAX_GPU_JOINTS:
+            self.set_skin(character.skin_joints, character.skin_weights, character.skeleton.num_joints)
 
     # ------------------------------------------------------------------ drawing
     def render(self, vertices: np.ndarray, camera: Camera, frame: int = 0,
@@ -180,12 +236,40 @@ class Rasterizer:
         """Draw one frame. vertices (V, 3) deformed world positions (metres) -> dict of buffers."""
         if self.vao is None:
             raise RuntimeError("Rasterizer.render: call set_mesh/set_character first")
+        self._vbo_dyn.write(np.ascontiguousarray(vertices, np.float32).tobytes())
+        self.prog["u_mode"].value = 0
+        return self._draw(camera, frame, buffers, background)
+
+    def render_skinned(self, S: np.ndarray, camera: Camera, frame: int = 0, method: str = "lbs",
+                       buffers: tuple[str, ...] = BUFFERS, background=(255, 255, 255)) -> dict[str, np.ndarray]:
+        """Draw one frame skinned on the GPU from the rest mesh: S (J, 4, 4) skinning transforms of
+        the frame, method "lbs" or "dqs" (the same formulas as rig2wave.render.skinning)."""
+        from rig2wave.render.skinning import dual_quaternions
+
+        if self.vao is None or self.num_joints == 0:
+            raise RuntimeError("Rasterizer.render_skinned: call set_character/set_skin first")
+        S = np.asarray(S, np.float32)
+        pad = np.zeros((MAX_GPU_JOINTS, 4, 4), np.float32)
+        pad[: len(S)] = S
+        if method == "lbs":
+            self.prog["u_mode"].value = 1
+            self.prog["u_S"].write(np.ascontiguousarray(pad.transpose(0, 2, 1)).tobytes())
+        elif method == "dqs":
+            self.prog["u_mode"].value = 2
+            dq = np.zeros((MAX_GPU_JOINTS, 8), np.float32)
+            dq[: len(S)] = dual_quaternions(S)
+            self.prog["u_qr"].write(np.ascontiguousarray(dq[:, :4]).tobytes())
+            self.prog["u_qd"].write(np.ascontiguousarray(dq[:, 4:]).tobytes())
+        else:
+            raise ValueError(f"skinning method {method!r}; use 'lbs' or 'dqs'")
+        return self._draw(camera, frame, buffers, background)
+
+    def _draw(self, camera: Camera, frame: int, buffers: tuple[str, ...], background) -> dict[str, np.ndarray]:
         unknown = set(buffers) - set(BUFFERS)
         if unknown:
             raise ValueError(f"unknown buffers {sorted(unknown)}; valid: {BUFFERS}")
         for unit, tex in enumerate(self._textures):
             tex.use(unit)
-        self._vbo_dyn.write(np.ascontiguousarray(vertices, np.float32).tobytes())
         self.prog["u_view"].write(camera.view_matrix(frame).T.astype("f4").tobytes())
         self.prog["u_proj"].write(camera.projection_matrix().T.astype("f4").tobytes())
         ctx = self.ctx
