@@ -173,3 +173,35 @@ def test_auto_joints_refuses_non_humanoid():
         auto_joints(disk)
     with pytest.raises(InputError, match="empty"):
         auto_joints(np.zeros((100, 100), bool))
+
+
+def test_drawn_eyes_place_face_points(example):
+    J = read_char_cfg(example_paths()["joints"], example.mask.shape, mask=example.mask, hair=example.hair_front,
+                      image=example.image)
+    assert np.abs(J["right_eye"] - (mk.CX - 22, 112)).max() <= 1.0
+    assert np.abs(J["left_eye"] - (mk.CX + 22, 112)).max() <= 1.0
+    assert J["nose"][1] > 112 and abs(J["nose"][0] - mk.CX) <= 1.0
+    assert abs(J["right_ear"][1] - 112) <= 1.0 and J["right_ear"][0] < mk.CX - 40
+
+
+def test_face_without_eyes_falls_back_to_proportions(example):
+    blank = example.image.copy()
+    blank[example.labels == example.part_names.index("eyes")] = mk.COLORS["skin"]
+    J = read_char_cfg(example_paths()["joints"], example.mask.shape, mask=example.mask, hair=example.hair_front,
+                      image=blank)
+    centre = 0.5 * (J["head"] + J["head_top"])
+    assert np.allclose(0.5 * (J["right_eye"] + J["left_eye"]), centre, atol=1.0)
+
+
+def test_pck_from_segmentation_to_joints(shared_data):
+    """The whole automatic path (paper segmentation, then auto joints) on char1..3."""
+    from rig2wave.drawing import DrawingConfig, prepare_drawing
+
+    scores = {}
+    for char in ("char1", "char2", "char3"):
+        d = shared_data / "characters" / char
+        drawing = prepare_drawing(DrawingConfig(image=str(d / "texture.png")))
+        truth = {j["name"]: j["loc"] for j in yaml.safe_load((d / "char_cfg.yaml").read_text())["skeleton"]}
+        scores[char] = pck(canonical_to_ad(drawing.joints2d), truth, _height(read_mask(d / "mask.png")), 0.1)
+    print("segmentation + auto joints PCK@0.1:", scores)
+    assert np.mean(list(scores.values())) >= 0.85

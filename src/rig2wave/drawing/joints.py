@@ -54,12 +54,13 @@ SNAP_PX = 6.0
 
 def read_char_cfg(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarray | None = None,
                   hair: np.ndarray | None = None, snap_px: float = SNAP_PX,
-                  extra_joints: str = "error") -> dict[str, np.ndarray]:
+                  extra_joints: str = "error", image: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Read an AnimatedDrawings char_cfg.yaml (keys width, height, skeleton: [{loc, name, parent}]).
 
     image_shape: (H, W, ...) of the drawing the joints belong to; mask: (H, W) bool silhouette (joints
     outside it are snapped when within ``snap_px`` px, refused beyond); hair: (H, W) bool front hair
-    mask (improves the neck/head estimate). ``extra_joints``: "error" refuses joints AD does not define
+    mask (improves the neck/head estimate); image: (H, W, 3) uint8 drawing (drawn eyes place the face
+    points). ``extra_joints``: "error" refuses joints AD does not define
     (extra limbs), "ignore" drops them (their limbs then follow the nearest bones through skinning).
     Returns canonical joint name -> (2,) float32 pixel (x, y).
     """
@@ -128,7 +129,7 @@ def read_char_cfg(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarr
                              f"{W}x{H} drawing; fix its loc")
     if mask is not None:
         joints = _snap_to_mask(joints, mask, snap_px, path)
-    return ad_to_canonical(joints, mask, hair)
+    return ad_to_canonical(joints, mask, hair, image)
 
 
 def _snap_to_mask(joints: dict[str, np.ndarray], mask: np.ndarray, snap_px: float, path) -> dict[str, np.ndarray]:
@@ -205,11 +206,12 @@ def _chord_widths(mask: np.ndarray, centres: np.ndarray, v: np.ndarray, reach: f
 
 
 def ad_to_canonical(ad: dict[str, np.ndarray], mask: np.ndarray | None = None,
-                    hair: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                    hair: np.ndarray | None = None, image: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Canonical joints (CANONICAL_JOINTS, with face points) from the 16 AD joints (see module doc).
 
     mask / hair: (H, W) bool silhouette and front hair mask; without a mask the head is placed by
-    proportions only.
+    proportions only. image: (H, W, 3) uint8 drawing; when given, drawn eyes (a pair of dark blobs
+    level with each other on the head) place the eyes, nose and ears (see :func:`find_eyes`).
     """
     P = {k: np.asarray(v, np.float64) for k, v in ad.items()}
     out: dict[str, np.ndarray] = {"hips": P.get("hip", P["root"])}
@@ -251,15 +253,27 @@ def ad_to_canonical(ad: dict[str, np.ndarray], mask: np.ndarray | None = None,
         out["neck"] = chest + 0.25 * L_hint * u
         centre = 0.5 * (out["head"] + head_top)
     L_head = float(np.linalg.norm(head_top - out["head"]))
-    if mask is None or not (0.15 * L_head < r < 1.5 * L_head):
+    if mask is None or not 0.15 * L_head < r:
         r = 0.4 * L_head
+    r = min(r, 0.6 * L_head)  # heads are about round; wider chords hold pigtails or hair
     out["head_top"] = head_top
     # kids draw eyes at about the head's centre height, the nose a little below, ears at eye level
-    out["nose"] = centre - 0.1 * L_head * u
-    out["right_eye"] = centre - 0.35 * r * v
-    out["left_eye"] = centre + 0.35 * r * v
-    out["right_ear"] = centre - 0.9 * r * v
-    out["left_ear"] = centre + 0.9 * r * v
+    eyes = None
+    if image is not None and mask is not None:
+        eyes = find_eyes(image, body, centre, u, L_head, r)
+    if eyes is not None:
+        out["right_eye"], out["left_eye"] = eyes
+        mid = 0.5 * (eyes[0] + eyes[1])
+        d_eyes = float(np.linalg.norm(eyes[1] - eyes[0]))
+        out["nose"] = mid - 0.4 * d_eyes * u
+        out["right_ear"] = mid + float(np.dot(centre - 0.9 * r * v - mid, v)) * v
+        out["left_ear"] = mid + float(np.dot(centre + 0.9 * r * v - mid, v)) * v
+    else:
+        out["nose"] = centre - 0.1 * L_head * u
+        out["right_eye"] = centre - 0.35 * r * v
+        out["left_eye"] = centre + 0.35 * r * v
+        out["right_ear"] = centre - 0.9 * r * v
+        out["left_ear"] = centre + 0.9 * r * v
     for side in ("right", "left"):
         arm = out[f"{side}_arm"]
         anchor = chest + float(np.dot(arm - chest, u)) * u  # the arm's level on the spine axis
@@ -269,6 +283,60 @@ def ad_to_canonical(ad: dict[str, np.ndarray], mask: np.ndarray | None = None,
         out.update(_nearest_inside(mask, {n: out[n] for n in derived}))
     names = [n for n, _ in CANONICAL_JOINTS]
     return {n: np.asarray(out[n], np.float32) for n in names}
+
+
+def find_eyes(image: np.ndarray, body: np.ndarray, centre: np.ndarray, u: np.ndarray, L_head: float,
+              r: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Drawn eyes on the head: two dark blobs (luminance < 110 and 60 below the head's median) of
+    similar size, level with each other along the head axis ``u`` (within 0.15 L_head), 0.25..1.4 r
+    apart across it, their midpoint within 0.35 r of the axis, each an isolated dot (its 3-px ring at
+    most 20% dark) and compact (bounding-box aspect <= 3, fill >= 40%), in the head box (centre +- r across, +- 0.3 L_head along). Returns (right_eye, left_eye) pixel (x, y) (right = image-left when the head is
+    upright) or None when no such pair exists."""
+    H, W = body.shape
+    v = np.array([-u[1], u[0]])
+    yy, xx = np.mgrid[0:H, 0:W]
+    rel = np.stack([xx - centre[0], yy - centre[1]], axis=-1).astype(np.float32)
+    a, b = rel @ v.astype(np.float32), rel @ u.astype(np.float32)
+    box = body & (np.abs(a) < r) & (np.abs(b) < 0.3 * L_head)
+    if box.sum() < 50:
+        return None
+    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    dark = box & (gray < min(110.0, float(np.median(gray[box])) - 60.0))
+    n, lab, stats, cents = cv2.connectedComponentsWithStats(dark.astype(np.uint8), connectivity=8)
+    area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
+    ok = (area >= max(4.0, 2e-4 * box.sum())) & (area <= 0.06 * box.sum())
+    # an eye is an isolated dot: the 3-px ring around it is light (not part of a dark scribble)
+    gray_dark = gray < min(110.0, float(np.median(gray[box])) - 60.0)
+    for k in np.nonzero(ok)[0]:
+        x, y, w, h = stats[k + 1, :4]
+        if max(w, h) > 3 * min(w, h) or area[k] < 0.4 * w * h:  # a stroke, not a dot
+            ok[k] = False
+            continue
+        y0, y1, x0, x1 = max(y - 4, 0), min(y + h + 4, H), max(x - 4, 0), min(x + w + 4, W)
+        blob = lab[y0:y1, x0:x1] == k + 1
+        ring = cv2.dilate(blob.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool) & ~blob
+        if gray_dark[y0:y1, x0:x1][ring].mean() > 0.2:
+            ok[k] = False
+    idx = np.nonzero(ok)[0] + 1
+    if len(idx) < 2:
+        return None
+    P = cents[idx] - centre[None]
+    A, B = P @ v, P @ u
+    best, best_score = None, np.inf
+    for i in range(len(idx)):
+        for j in range(i + 1, len(idx)):
+            da, db = abs(A[i] - A[j]), abs(B[i] - B[j])
+            ratio = max(area[idx[i] - 1], area[idx[j] - 1]) / min(area[idx[i] - 1], area[idx[j] - 1])
+            mid_a = 0.5 * (A[i] + A[j])
+            if db > 0.15 * L_head or not 0.25 * r <= da <= 1.4 * r or abs(mid_a) > 0.35 * r or ratio > 3:
+                continue
+            score = db / L_head + abs(mid_a) / r + abs(0.5 * (B[i] + B[j])) / L_head
+            if score < best_score:
+                best, best_score = (i, j), score
+    if best is None:
+        return None
+    i, j = best if A[best[0]] < A[best[1]] else best[::-1]
+    return cents[idx[i]].astype(np.float64), cents[idx[j]].astype(np.float64)
 
 
 def _nearest_inside(mask: np.ndarray, pts: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -322,8 +390,8 @@ def auto_joints(mask: np.ndarray, image: np.ndarray | None = None,
                 hair: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Canonical joints detected from a roughly frontal A/T-pose silhouette.
 
-    mask: (H, W) bool; image: unused by this detector (kept for API symmetry); hair: (H, W) bool front
-    hair mask, removed from the silhouette so hair is not taken for limbs. Returns canonical joint
+    mask: (H, W) bool; image: (H, W, 3) uint8 drawing, used to find drawn eyes (optional); hair: (H, W)
+    bool front hair mask, removed from the silhouette so hair is not taken for limbs. Returns canonical joint
     name -> (2,) float32 pixel (x, y). Raises InputError when the silhouette has no humanoid layout.
     """
     body = mask
@@ -334,7 +402,7 @@ def auto_joints(mask: np.ndarray, image: np.ndarray | None = None,
         if b.sum() > 0.5 * mask.sum():
             body = b
     ad = auto_ad_joints(body)
-    return ad_to_canonical(ad, mask, hair)
+    return ad_to_canonical(ad, mask, hair, image)
 
 
 def _skeleton_graph(small: np.ndarray):

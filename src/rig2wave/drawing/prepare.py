@@ -116,7 +116,7 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
     with t("drawing.joints"):
         if cfg.joints:
             joints = read_char_cfg(cfg.joints, shape, mask=mask, hair=hair_front, snap_px=cfg.snap_px,
-                                   extra_joints=cfg.extra_joints)
+                                   extra_joints=cfg.extra_joints, image=rgb)
         else:
             try:
                 joints = auto_joints(mask, rgb, hair=hair_front)
