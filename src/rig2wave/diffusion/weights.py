@@ -91,7 +91,7 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
         try:
             obj = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as exc:  # noqa: BLE001
-            if "weights_only" in str(exc) or "Unsupported global" in str(exc):
+            if "Unsupported global" in str(exc):
                 raise WeightsError(
                     f"weights file '{path}' was refused: it holds Python objects other than tensors, and "
                     "untrusted pickles are only read with weights_only=True. Use the official checkpoint, or "
