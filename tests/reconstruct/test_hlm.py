@@ -130,4 +130,25 @@ def test_back_texture_has_hair_where_the_face_was(rec, example):
     hair_colour = np.median(example.image[ndimage.binary_erosion(example.hair_front, iterations=4)], axis=0)
     back = rec.texture_back[face].astype(float)
     assert np.median(np.abs(back - hair_colour).sum(axis=1)) < 40
-    assert np.array_equal(rec.texture_back[example.hair_front], example.image[example.hair_front])
+    hair_core = ndimage.binary_erosion(example.hair_front, iterations=4)
+    assert np.array_equal(rec.texture_back[hair_core], example.image[hair_core])
+
+
+def test_head_ellipse_from_joints_spans_head_to_head_top():
+    from rig2wave.reconstruct.hlm import head_ellipse
+
+    j = {"head": np.array([50.0, 80.0]), "head_top": np.array([50.0, 20.0])}
+    e = head_ellipse((100, 100), j, np.zeros((100, 100), bool), np.zeros((100, 100), bool))
+    ys, xs = np.nonzero(e)
+    assert abs(ys.min() - 20) <= 1 and abs(ys.max() - 80) <= 1
+    assert abs((xs.max() - xs.min()) - 0.8 * 60) <= 2
+
+
+def test_deterministic_and_hair_covering_everything_is_refused(example):
+    a = reconstruct(example, ReconstructConfig(grid_resolution=48))
+    b = reconstruct(example, ReconstructConfig(grid_resolution=48))
+    assert np.array_equal(a.mesh.vertices, b.mesh.vertices) and np.array_equal(a.mesh.faces, b.mesh.faces)
+    from rig2wave.errors import InputError
+
+    with pytest.raises(InputError, match="whole character"):
+        reconstruct(make_drawing(example.mask, hair_front=example.mask), CFG)

@@ -51,13 +51,17 @@ def hair_fill(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray, hair_
 
     Each filled pixel takes the colour of the nearest pixel of the hair's interior (the hair
     mask eroded by the line width + 1 px, which skips outline pixels), then the fill is blurred (sigma 3 px)
-    to hide the streaks of nearest-neighbour filling. Hair pixels are unchanged.
+    to hide the streaks of nearest-neighbour filling. The fill also covers the hair pixels
+    within that distance of the holes (the outline between hair and face); other hair pixels
+    are unchanged.
     """
     out = np.array(front[..., :3], np.uint8, copy=True)
     holes = hair_back & mask & ~hair_front
     if not holes.any():
         return out
-    core = cv2.erode(hair_front.astype(np.uint8), disk(max(2.0, line_width_px + 1.0))) > 0
+    seam = disk(max(2.0, line_width_px + 1.0))
+    holes = (cv2.dilate(holes.astype(np.uint8), seam) > 0) & hair_back & mask
+    core = (cv2.erode(hair_front.astype(np.uint8), seam) > 0) & ~holes
     if not core.any():
         core = hair_front
     _, (iy, ix) = ndimage.distance_transform_edt(~core, return_indices=True)
