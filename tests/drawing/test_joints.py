@@ -205,3 +205,38 @@ def test_pck_from_segmentation_to_joints(shared_data):
         scores[char] = pck(canonical_to_ad(drawing.joints2d), truth, _height(read_mask(d / "mask.png")), 0.1)
     print("segmentation + auto joints PCK@0.1:", scores)
     assert np.mean(list(scores.values())) >= 0.85
+
+
+def _figure(S: int, arm_deg: float, limb: float):
+    """A filled humanoid silhouette of side S px (round head, neck, oval body, straight limbs at
+    ``arm_deg`` below horizontal, ``limb`` thickness as a fraction of S) and its AD joints."""
+    import cv2
+
+    s, c = S / 400, S / 2
+    J = {"neck": (c, 55 * s), "torso": (c, 125 * s), "root": (c, 232 * s)}
+    a = np.deg2rad(arm_deg)
+    for side, sg in (("right", -1), ("left", 1)):
+        J[f"{side}_shoulder"] = (c + sg * 45 * s, 125 * s)
+        J[f"{side}_elbow"] = (c + sg * (45 * s + 60 * s * np.cos(a)), 125 * s + 60 * s * np.sin(a))
+        J[f"{side}_hand"] = (c + sg * (45 * s + 120 * s * np.cos(a)), 125 * s + 120 * s * np.sin(a))
+        J[f"{side}_hip"], J[f"{side}_knee"], J[f"{side}_foot"] = (
+            (c + sg * 22 * s, 235 * s), (c + sg * 35 * s, 305 * s), (c + sg * 45 * s, 375 * s))
+    J["hip"] = J["root"]
+    m = np.zeros((S, S), np.uint8)
+    ip = lambda p: (int(round(p[0])), int(round(p[1])))  # noqa: E731
+    cv2.circle(m, ip((c, 55 * s)), int(38 * s), 1, -1)
+    cv2.rectangle(m, ip((c - 12 * s, 80 * s)), ip((c + 12 * s, 115 * s)), 1, -1)
+    cv2.ellipse(m, ip((c, 175 * s)), (int(50 * s), int(70 * s)), 0, 0, 360, 1, -1)
+    w = max(2, int(limb * S))
+    for side in ("right", "left"):
+        for p, q in (("shoulder", "elbow"), ("elbow", "hand"), ("hip", "knee"), ("knee", "foot")):
+            cv2.line(m, ip(J[f"{side}_{p}"]), ip(J[f"{side}_{q}"]), 1, w)
+        cv2.circle(m, ip(J[f"{side}_hand"]), int(w * 0.9), 1, -1)
+    return m.astype(bool), {k: np.array(v) for k, v in J.items()}
+
+
+@pytest.mark.parametrize("S, arm_deg, limb", [(200, 0, 0.03), (400, 30, 0.06), (400, -30, 0.03), (600, 50, 0.06)])
+def test_auto_joints_on_synthetic_poses(S, arm_deg, limb):
+    mask, truth = _figure(S, arm_deg, limb)
+    ad = canonical_to_ad(auto_joints(mask))
+    assert pck(ad, truth, _height(mask), 0.1) == 1.0
