@@ -6,7 +6,7 @@ import numpy as np
 
 
 def two_bone_ik(H: np.ndarray, K: np.ndarray, A: np.ndarray, T: np.ndarray, pole: np.ndarray,
-                eps: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+                eps: float = 1e-4, pole_weight: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     """New knee and ankle positions placing the ankle at target T (or as close as the leg reaches).
 
     H, K, A, T, pole: (N, 3) hip, knee, ankle, target and a fallback bend direction (used when
@@ -27,7 +27,7 @@ def two_bone_ik(H: np.ndarray, K: np.ndarray, A: np.ndarray, T: np.ndarray, pole
     w = w - np.sum(w * u, axis=-1, keepdims=True) * u
     p = pole - np.sum(pole * u, axis=-1, keepdims=True) * u
     # the current bend plane, stabilised by the pole when the leg is (nearly) straight
-    w = w + 0.05 * a[:, None] * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-12)
+    w = w + pole_weight * a[:, None] * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-12)
     w = w / np.maximum(np.linalg.norm(w, axis=-1, keepdims=True), 1e-12)
     K_new = H + a[:, None] * (cos_alpha[:, None] * u + sin_alpha[:, None] * w)
     A_new = H + d[:, None] * u

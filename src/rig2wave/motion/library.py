@@ -196,13 +196,24 @@ def _gait(c: _Clip, period: float, speed: float, duty: float, lift: float, exten
             k = np.arange(lo, hi)
             w = (k - lo + 1) / (hi - lo + 1)
             y[k] += 4 * flight * w * (1 - w)
+    # soften the drop at heel strike: a 5-frame minimum filter, then a 5-frame moving average
+    pad = np.pad(y, 2, mode="edge")
+    y = np.min(np.lib.stride_tricks.sliding_window_view(pad, 5), axis=-1)
+    y = np.convolve(np.pad(y, 2, mode="edge"), np.ones(5) / 5, mode="valid")
     c.root[:, 1] = y
     c.root[:, 2] = root_z
     for s, (ul, lg, ft) in legs.items():
         H = c.root + np.einsum("fab,b->fa", R_hips, hip_off[s])
         fwd = R_hips @ np.array([0.0, 0.0, 1.0])
+        # a swing foot out of reach behind the hips rises (the heel kicks up) instead of locking the knee
+        T = feet[s].copy()
+        dxz = np.linalg.norm((T - H)[:, [0, 2]], axis=-1)
+        reach = 0.96 * (a + b)
+        y_max = H[:, 1] - np.sqrt(np.maximum(reach ** 2 - dxz ** 2, 0.0))
+        T[:, 1] = np.where(planted[s], T[:, 1], np.maximum(T[:, 1], y_max))
         K0 = H + np.einsum("fab,b->fa", R_hips, REST[lg] - REST[ul])
-        K, A = two_bone_ik(H, K0, np.einsum("fab,b->fa", R_hips, REST[ft] - REST[ul]) + H, feet[s], fwd)
+        A0 = H + np.einsum("fab,b->fa", R_hips, REST[ft] - REST[ul])
+        K, A = two_bone_ik(H, K0, A0, T, fwd, pole_weight=10.0)  # knees bend forwards
         G_ul = rot.swing(np.einsum("fab,b->fa", R_hips, REST[lg] - REST[ul]), K - H) @ R_hips
         G_lg = rot.swing(np.einsum("fab,b->fa", G_ul, REST[ft] - REST[lg]), A - K) @ G_ul
         u = np.clip(((t / period + (0.25 if s == "Left" else 0.75)) % 1 - duty) / (1 - duty), 0, 1)
@@ -219,8 +230,8 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def walk() -> SourceMotion:
-    c = _Clip(4.4)  # 4 cycles of 1.1 s
-    _gait(c, 1.1, speed=1.2, duty=0.62, lift=0.07, extension=0.985, arm=0.32, elbow=0.2, lean=0.04, twist=0.07)
+    c = _Clip(4.2)  # 4 cycles of 1.05 s
+    _gait(c, 1.05, speed=1.1, duty=0.62, lift=0.07, extension=0.985, arm=0.32, elbow=0.2, lean=0.04, twist=0.07)
     return c.source("walk", DESCRIPTIONS["walk"], ground=np.zeros(c.F, bool))
 
 
@@ -236,7 +247,7 @@ def wave() -> SourceMotion:
     t = c.t
     up = _window(t, 0.2, 3.8, 0.6)
     c.roll("RightArm", -2.0 * up)
-    c.pitch("RightArm", -0.35 * up)
+    c.pitch("RightArm", 0.35 * up)  # the raised arm slightly in front of the body
     c.roll("RightShoulder", -0.12 * up)
     wav = np.sin(2 * np.pi * 1.6 * (t - 0.8)) * _window(t, 0.7, 3.3, 0.3)
     c.roll("RightForeArm", (-0.9 + 0.45 * wav) * up)
@@ -254,7 +265,7 @@ def jump() -> SourceMotion:
     c = _Clip(3.0)
     t = c.t
     t_off, t_land, H = 1.0, 1.5, 0.28
-    crouch = _smooth((t - 0.2) / 0.6) * (t < 0.85) + _smooth((0.98 - t) / 0.13) * ((t >= 0.85) & (t < t_off))
+    crouch = _smooth((t - 0.2) / 0.6) * (t < 0.8) + _smooth((t_off - t) / 0.2) * ((t >= 0.8) & (t < t_off))
     land = _smooth((t - t_land) / 0.12) * _smooth((2.6 - t) / 0.8) * 0.75 * (t >= t_land)
     tuck = np.sin(np.pi * np.clip((t - t_off) / (t_land - t_off), 0, 1)) * ((t > t_off) & (t < t_land))
     bend = crouch + land
