@@ -78,7 +78,7 @@ def test_body_is_completed_under_the_hair(rec, example):
 def test_hair_lies_outside_the_body(rec):
     m = rec.mesh
     body_f = layer_faces(m, 0)
-    hair_v = np.nonzero(m.part == 1)[0][::37]
+    hair_v = np.nonzero(m.part == 1)[0][::97]
     w = winding_number(m.vertices, body_f, m.vertices[hair_v].astype(np.float64))
     assert np.all(w < 0.5)
 

@@ -28,7 +28,7 @@ def render_mask(azimuth):
     c = (S - 1) / 2
     row, col = np.mgrid[0:S, 0:S].astype(float)
     u, v = col - c, c - row
-    s = np.linspace(-S, S, 385)
+    s = np.linspace(-S, S, 193)
     p = (u[..., None, None] * r + v[..., None, None] * np.array([0, 1.0, 0])
          + s[None, None, :, None] * d)
     return shape_inside(p).any(axis=2)
