@@ -12,7 +12,8 @@ the canonical set of :data:`rig2wave.domain.CANONICAL_JOINTS` and derives the jo
   head top: ``head`` at its top (skull base / chin), ``neck`` at its base. Without a clear narrowing
   (a head-less candy-corn body) they are placed at fixed fractions of chest -> AD neck.
 * clavicles ``*_shoulder`` 40% of the way from the spine axis to the arm joint;
-* face points (OpenPose-18 nose, eyes, ears) on the head centre, scaled by the head's width.
+* face points (OpenPose-18 nose, eyes, ears): on drawn eyes when the drawing shows a pair of dark
+  dots on the head (:func:`find_eyes`), else at the head centre, scaled by the head's width.
 
 :func:`canonical_to_ad` maps back (AD neck = head centre), e.g. to compare with AD annotations.
 """
