@@ -1,15 +1,87 @@
-"""``rig2wave build``: placeholder until its stage lands (see the open issues)."""
+"""``rig2wave build DRAWING --out DIR``: turn one drawing into a rigged, layered 3D character.
+
+``add_build_arguments`` / ``build_config_from_args`` are shared with ``rig2wave animate``, which
+builds the character first when it is given a drawing.
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from rig2wave.errors import Rig2WaveError
+from rig2wave.errors import ConfigError, InputError
+
+
+def add_build_arguments(parser: argparse.ArgumentParser) -> None:
+    """The drawing's companion files and the config file (everything but DRAWING and --out)."""
+    g = parser.add_argument_group("character building")
+    g.add_argument("--mask", metavar="M", help="foreground mask PNG (255 = character); default: alpha or automatic")
+    g.add_argument("--joints", metavar="CHAR_CFG", help="AnimatedDrawings char_cfg.yaml; default: automatic joints")
+    g.add_argument("--hair-front", metavar="S_FRONT", help="front-view hair mask PNG (Hair Layering Modeling)")
+    g.add_argument("--hair-right", metavar="S_RIGHT", help="right-view hair mask PNG (same framing)")
+    g.add_argument("--sdi-front", metavar="M_FRONT", help="front SDI mask PNG (255 = regenerate / dynamic)")
+    g.add_argument("--sdi-back", metavar="M_BACK", help="back SDI mask PNG (255 = regenerate / dynamic)")
+    g.add_argument("--build-config", metavar="YAML",
+                   help="YAML with keys drawing/reconstruct/rig overriding the build parameters")
+
+
+def build_config_from_args(args: argparse.Namespace, drawing: str | Path | None = None):
+    """A validated BuildConfig from the parsed arguments (``drawing`` defaults to args.drawing)."""
+    from rig2wave.build import BuildConfig
+    from rig2wave.config import from_dict
+
+    data: dict = {}
+    if getattr(args, "build_config", None):
+        import yaml
+
+        p = Path(args.build_config)
+        try:
+            data = yaml.safe_load(p.read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise InputError(f"build config '{p}' cannot be read ({exc}); give a YAML file") from None
+        if not isinstance(data, dict):
+            raise InputError(f"build config '{p}' must be a mapping with keys drawing, reconstruct, rig")
+    files = {"image": str(drawing if drawing is not None else args.drawing), "mask": args.mask,
+             "joints": args.joints, "hair_front": args.hair_front, "hair_right": args.hair_right,
+             "sdi_front": args.sdi_front, "sdi_back": args.sdi_back}
+    drawing_cfg = data.setdefault("drawing", {})
+    if not isinstance(drawing_cfg, dict):
+        raise InputError(f"build config '{args.build_config}': 'drawing' must be a mapping")
+    drawing_cfg.update({k: v for k, v in files.items() if v is not None})  # the command line wins
+    if not getattr(args, "build_config", None):
+        return from_dict(BuildConfig, data, where="build")
+    try:
+        return from_dict(BuildConfig, data, where=str(args.build_config))
+    except ConfigError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if str(args.build_config) in msg else f"build config '{args.build_config}': {msg}") from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument("drawing", metavar="DRAWING", help="the character drawing (PNG/JPEG)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="character folder to write")
+    add_build_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise Rig2WaveError("'rig2wave build' is not available in this version yet")
+    from rig2wave import runtime
+    from rig2wave.build import build_character, save_character
+    from rig2wave.config import to_dict
+    from rig2wave.io.files import check_writable_dir
+
+    runtime.QUIET = args.quiet
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out '{out}' exists and is not a folder; choose another --out")
+    check_writable_dir(out.resolve().parent)
+    cfg = build_config_from_args(args)
+    timings = runtime.Timings()
+    character = build_character(cfg, timings)
+    with timings("save"):
+        save_character(character, out)
+    runtime.write_run_json(out, runtime.run_record("build", to_dict(cfg), timings, seed=args.seed, out=str(out)))
+    m, s = character.mesh, character.skeleton
+    stages = ", ".join(f"{k} {v:.2f}" for k, v in timings.seconds.items())
+    print(f"built {out}: {m.num_vertices} vertices, {len(m.faces)} faces, {int((m.part == 1).sum())} hair vertices, "
+          f"{s.num_joints} joints in {timings.total():.2f} s ({stages})")
+    return 0

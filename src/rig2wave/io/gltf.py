@@ -44,11 +44,13 @@ def texture_atlas(character: Character) -> np.ndarray:
     return np.concatenate([character.texture_front, character.texture_back], axis=1)
 
 
-def split_by_side(character: Character) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The file's vertex split. Returns (orig (V', ) int64 welded index of each exported vertex,
-    side (V',) int8 0 front / 1 back, faces (F, 3) int64 into the exported vertices)."""
+def split_by_side(character: Character, normals: np.ndarray | None = None):
+    """The file's vertex split (``normals``: (V, 3) rest vertex normals, computed when not given).
+
+    Returns (orig (V',) int64 welded index of each exported vertex, side (V',) int8 0 front / 1 back,
+    faces (F, 3) int64 into the exported vertices)."""
     mesh = character.mesh
-    n_z = mesh.vertex_normals()[:, 2]
+    n_z = (mesh.vertex_normals() if normals is None else normals)[:, 2]
     vside = (n_z < 0).astype(np.int64)  # 1 = back
     fs = vside[mesh.faces]
     face_side = np.where(fs.min(axis=1) == fs.max(axis=1), fs[:, 0], (mesh.face_normals()[:, 2] < 0).astype(np.int64))
@@ -130,7 +132,8 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
             raise InputError(f"world transforms have shape {world_transforms.shape}; expected (F, {J}, 4, 4)")
         if not np.isfinite(world_transforms).all():
             raise InputError("world transforms contain NaN or infinite values; check the motion")
-    orig, side, faces = split_by_side(character)
+    normals = mesh.vertex_normals()
+    orig, side, faces = split_by_side(character, normals)
     pos = mesh.vertices[orig]
     gl = g.GLTF2(asset=g.Asset(version="2.0", generator="rig2wave"))
     gl.extensionsUsed = ["KHR_materials_unlit"]
@@ -139,7 +142,7 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
     sdi = character.sdi_weight if character.sdi_weight is not None else np.zeros(mesh.num_vertices, np.float32)
     attrs = g.Attributes(
         POSITION=blob.accessor(pos, _FLOAT, "VEC3", _ARRAY_BUFFER, minmax=True),
-        NORMAL=blob.accessor(mesh.vertex_normals()[orig], _FLOAT, "VEC3", _ARRAY_BUFFER),
+        NORMAL=blob.accessor(normals[orig], _FLOAT, "VEC3", _ARRAY_BUFFER),
         TEXCOORD_0=blob.accessor(_uv(character, pos, side), _FLOAT, "VEC2", _ARRAY_BUFFER),
         JOINTS_0=blob.accessor(character.skin_joints[orig], jt, "VEC4", _ARRAY_BUFFER),
         WEIGHTS_0=blob.accessor(character.skin_weights[orig], _FLOAT, "VEC4", _ARRAY_BUFFER),

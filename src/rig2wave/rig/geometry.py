@@ -28,7 +28,7 @@ def triangle_coverage(xy: np.ndarray, faces: np.ndarray, shape: tuple[int, int])
     out_f, out_r, out_c, out_b = [], [], [], []
     size = 1
     todo = ext > 0
-    while todo.any():
+    while todo.any():  # bbox size classes of 1, 2, 3, 4, 6, 9, 14, ... cells
         sel = np.nonzero(todo & (ext <= size))[0]
         todo &= ext > size
         if len(sel):
@@ -50,7 +50,7 @@ def triangle_coverage(xy: np.ndarray, faces: np.ndarray, shape: tuple[int, int])
             out_r.append(cy[fi, ki])
             out_c.append(cx[fi, ki])
             out_b.append(np.stack([w0[fi, ki], w1[fi, ki], w2[fi, ki]], axis=1))
-        size *= 2
+        size = size + 1 if size < 4 else (3 * size + 1) // 2
     if not out_f:
         z = np.zeros(0, np.int64)
         return z, z, z, np.zeros((0, 3))

@@ -31,14 +31,16 @@ def _sample(tex: np.ndarray, px: np.ndarray) -> np.ndarray:
     return tex[r, c].astype(np.float64)
 
 
-def render_view(character: Character, view: str, size: int, scale: float, centre: np.ndarray) -> np.ndarray:
-    """(size, size, 3) uint8 orthographic view; ``scale`` pixels per metre around world ``centre``."""
+def render_view(character: Character, view: str, size: int, scale: float, centre: np.ndarray,
+                normals: np.ndarray | None = None) -> np.ndarray:
+    """(size, size, 3) uint8 orthographic view; ``scale`` pixels per metre around world ``centre``;
+    ``normals``: (V, 3) rest vertex normals (computed when not given)."""
     import cv2
 
     ax, dz = VIEWS[view]
     mesh = character.mesh
     v = mesh.vertices.astype(np.float64)
-    n = mesh.vertex_normals().astype(np.float64)
+    n = (mesh.vertex_normals() if normals is None else normals).astype(np.float64)
     sx = (v - centre) @ ax * scale + size / 2
     sy = size / 2 - (v[:, 1] - centre[1]) * scale
     depth = v @ dz
@@ -81,9 +83,10 @@ def render_preview(character: Character, size: int = 384) -> np.ndarray:
     lo, hi = v.min(0), v.max(0)
     centre = 0.5 * (lo + hi)
     scale = 0.9 * size / max(float((hi - lo).max()), 1e-6)
+    normals = character.mesh.vertex_normals()
     panels = []
     for name in VIEWS:
-        img = render_view(character, name, size, scale, centre)
+        img = render_view(character, name, size, scale, centre, normals)
         cv2.putText(img, name, (8, 8 + size // 24), cv2.FONT_HERSHEY_SIMPLEX, size / 768, (60, 60, 60), 1,
                     cv2.LINE_AA)
         panels.append(img)

@@ -1,0 +1,263 @@
+"""rig2wave build: end to end on the bundled example and the shared characters, exact save/load,
+atomic outputs, and bad input through the CLI (exit 2, the file named, DIR untouched)."""
+
+import json
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from rig2wave import FORMAT_VERSION
+from rig2wave.assets import example_paths
+from rig2wave.build import BuildConfig, build_character, load_character, save_character
+from rig2wave.cli import main
+from rig2wave.config import from_dict
+from rig2wave.domain import CANONICAL_JOINTS
+from rig2wave.errors import InputError
+
+FAST = {"reconstruct": {"grid_resolution": 96}}  # coarser grid: same code paths, faster tests
+
+
+@pytest.fixture(scope="module")
+def example_build(tmp_path_factory):
+    ex = example_paths()
+    cfg = from_dict(BuildConfig, {"drawing": {"image": str(ex["drawing"]), "joints": str(ex["joints"]),
+                                              "hair_front": str(ex["hair_front"]), "sdi_front": str(ex["sdi_front"]),
+                                              "sdi_back": str(ex["sdi_back"])}})
+    ch = build_character(cfg)
+    out = save_character(ch, tmp_path_factory.mktemp("ex") / "character")
+    return ch, out
+
+
+def check_character(ch):
+    names = [n for n, _ in CANONICAL_JOINTS]
+    assert ch.skeleton.names[:len(names)] == names
+    sw = ch.skin_weights.astype(np.float64)
+    assert np.abs(sw.sum(1) - 1).max() < 1e-6 and sw.min() >= 0 and sw.max() <= 1
+    assert ((ch.skin_weights > 0).sum(1) <= 4).all()
+    hair = ch.mesh.part == 1
+    allowed = {ch.skeleton.index("head"), ch.skeleton.index("neck")}
+    assert set(ch.skin_joints[hair][ch.skin_weights[hair] > 0].tolist()) <= allowed
+    # every joint lies inside the body's bounding box in x, y (lifted into the mesh)
+    lo, hi = ch.mesh.vertices.min(0), ch.mesh.vertices.max(0)
+    assert ((ch.skeleton.rest_positions >= lo - 1e-3) & (ch.skeleton.rest_positions <= hi + 1e-3)).all()
+
+
+def check_folder(out: Path):
+    for name in ("character.glb", "character.json", "character.npz", "image.png", "image_nc.png", "mask.png",
+                 "preview.png"):
+        assert (out / name).is_file(), name
+    meta = json.loads((out / "character.json").read_text())
+    assert meta["format_version"] == FORMAT_VERSION
+    assert set(meta["joints3d"]) == set(meta["skeleton"]["names"]) and meta["joints2d"]
+    assert meta["config"]["rig"]["max_influences"] == 4 and "numpy" in meta["versions"]
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.")]  # no staging left
+
+
+def test_example_builds_and_reloads_exactly(example_build):
+    ch, out = example_build
+    check_character(ch)
+    check_folder(out)
+    assert (ch.mesh.part == 1).sum() > 100 and (out / "hair_front.png").is_file() and (out / "sdi_back.png").is_file()
+    back = load_character(out)
+    for a, b in [(ch.mesh.vertices, back.mesh.vertices), (ch.mesh.faces, back.mesh.faces),
+                 (ch.mesh.part, back.mesh.part), (ch.skin_joints, back.skin_joints),
+                 (ch.skin_weights, back.skin_weights), (ch.texture_front, back.texture_front),
+                 (ch.texture_back, back.texture_back), (ch.sdi_weight, back.sdi_weight),
+                 (ch.skeleton.rest_positions, back.skeleton.rest_positions),
+                 (ch.drawing.image, back.drawing.image), (ch.drawing.mask, back.drawing.mask),
+                 (ch.drawing.image_nc, back.drawing.image_nc), (ch.drawing.hair_front, back.drawing.hair_front),
+                 (ch.drawing.sdi_front, back.drawing.sdi_front), (ch.drawing.line_color, back.drawing.line_color)]:
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    assert back.skeleton.names == ch.skeleton.names and back.framing == ch.framing
+    assert back.drawing.joints2d.keys() == ch.drawing.joints2d.keys()
+    assert all(np.array_equal(ch.drawing.joints2d[k], back.drawing.joints2d[k]) for k in ch.drawing.joints2d)
+    assert back.drawing.hair_right is None and back.drawing.line_width_px == ch.drawing.line_width_px
+
+
+def test_example_glb_matches_character(example_build):
+    import trimesh
+
+    from rig2wave.io.gltf import import_glb
+
+    ch, out = example_build
+    r = import_glb(out / "character.glb")
+    assert np.array_equal(r.vertices, ch.mesh.vertices) and np.array_equal(r.skin_weights, ch.skin_weights)
+    assert np.array_equal(r.skin_joints, ch.skin_joints) and r.names == ch.skeleton.names
+    scene = trimesh.load(out / "character.glb", process=False)
+    assert sum(len(g.faces) for g in scene.geometry.values()) == len(ch.mesh.faces)
+
+
+def test_failed_save_leaves_earlier_folder_intact(example_build, tmp_path, monkeypatch):
+    ch, _ = example_build
+    out = save_character(ch, tmp_path / "c")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def boom(*a, **k):
+        raise InputError("simulated failure while writing the preview")
+
+    monkeypatch.setattr("rig2wave.rig.preview.render_preview", boom)
+    with pytest.raises(InputError, match="simulated"):
+        save_character(ch, out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c"]
+
+
+def _cli_build(args, out, fast_cfg: Path | None = None):
+    extra = ["--build-config", str(fast_cfg)] if fast_cfg else []
+    return main(["build", *map(str, args), *extra, "--out", str(out), "--quiet"])
+
+
+@pytest.fixture(scope="module")
+def fast_cfg(tmp_path_factory):
+    p = tmp_path_factory.mktemp("cfg") / "fast.yaml"
+    p.write_text(yaml.safe_dump(FAST))
+    return p
+
+
+@pytest.mark.parametrize("name", ["char1", "char2", "char3"])
+def test_shared_characters_build(shared_data, tmp_path, fast_cfg, name, capsys):
+    d = shared_data / "characters" / name
+    out = tmp_path / name
+    rc = _cli_build([d / "texture.png", "--mask", d / "mask.png", "--joints", d / "char_cfg.yaml"], out, fast_cfg)
+    assert rc == 0, capsys.readouterr().err
+    assert f"built {out}" in capsys.readouterr().out
+    check_folder(out)
+    ch = load_character(out)
+    check_character(ch)
+    run = json.loads((out / "run.json").read_text())
+    assert run["command"] == "build" and set(run["timings_s"]) >= {"drawing", "reconstruct", "weights", "save"}
+    assert run["config"]["reconstruct"]["grid_resolution"] == 96
+
+
+def test_shared_character_without_joints(shared_data, tmp_path, fast_cfg, capsys):
+    d = shared_data / "characters" / "char2"
+    rc = _cli_build([d / "texture.png", "--mask", d / "mask.png"], tmp_path / "c", fast_cfg)
+    assert rc == 0, capsys.readouterr().err
+    check_character(load_character(tmp_path / "c"))
+
+
+def test_example_without_joints(tmp_path, fast_cfg, capsys):
+    ex = example_paths()
+    rc = _cli_build([ex["drawing"], "--hair-front", ex["hair_front"]], tmp_path / "c", fast_cfg)
+    assert rc == 0, capsys.readouterr().err
+    ch = load_character(tmp_path / "c")
+    check_character(ch)
+    assert (ch.mesh.part == 1).any()
+
+
+# ------------------------------------------------------------------------------------ bad input
+
+
+def _png_header(path: Path, w: int, h: int) -> Path:
+    """A PNG whose header claims w x h pixels (no real pixel data): tests size limits cheaply."""
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 1, 0, 0, 0, 0))
+                     + chunk(b"IDAT", zlib.compress(b"\0")) + chunk(b"IEND", b""))
+    return path
+
+
+def _mask(path: Path, arr: np.ndarray) -> Path:
+    from PIL import Image
+
+    Image.fromarray(arr.astype(np.uint8)).save(path)
+    return path
+
+
+def _char_cfg(path: Path, edit) -> Path:
+    data = yaml.safe_load(example_paths()["joints"].read_text())
+    edit(data)
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _move_hand(d):
+    next(j for j in d["skeleton"] if j["name"] == "left_hand")["loc"] = [3, 3]
+
+
+def _orphan(d):
+    next(j for j in d["skeleton"] if j["name"] == "left_elbow")["parent"] = "left_wing"
+
+
+def _six_arms(d):
+    for side in ("left", "right"):
+        for k in (2, 3):
+            prev = f"{side}_shoulder"
+            for part in ("shoulder", "elbow", "hand"):
+                src = next(j for j in d["skeleton"] if j["name"] == f"{side}_{part}")
+                name = f"{side}_{part}_{k}"
+                d["skeleton"].append({"name": name, "parent": prev if part != "shoulder" else "torso",
+                                      "loc": [src["loc"][0], src["loc"][1] + 12 * k]})
+                prev = name
+
+
+BAD = {  # case -> (function of tmp_path giving extra CLI args, the file the message must name)
+    "corrupt image": lambda t: ([(t / "bad.png").write_bytes(b"\x89PNG garbage") and t / "bad.png"], "bad.png"),
+    "empty mask": lambda t: ([None, "--mask", _mask(t / "empty.png", np.zeros((512, 512)))], "empty.png"),
+    "full mask": lambda t: ([None, "--mask", _mask(t / "full.png", np.full((512, 512), 255))], "full.png"),
+    "mask size": lambda t: ([None, "--mask", _mask(t / "small.png", np.full((100, 120), 255))], "small.png"),
+    "joint outside": lambda t: ([None, "--joints", _char_cfg(t / "outside.yaml", _move_hand)], "outside.yaml"),
+    "missing parent": lambda t: ([None, "--joints", _char_cfg(t / "orphan.yaml", _orphan)], "orphan.yaml"),
+    "huge image": lambda t: ([_png_header(t / "huge.png", 20000, 20000)], "huge.png"),
+    "six arms": lambda t: ([None, "--joints", _char_cfg(t / "six_arms.yaml", _six_arms)], "six_arms.yaml"),
+    "huge mask": lambda t: ([None, "--mask", _png_header(t / "hugemask.png", 20000, 20000)], "hugemask.png"),
+    "bad build config": lambda t: ([None, "--build-config", _yaml(t / "cfg.yaml", {"rig": {"max_influences": 9}})],
+                                   "cfg.yaml"),
+    "unknown config key": lambda t: ([None, "--build-config", _yaml(t / "keys.yaml", {"rig": {"max_influence": 3}})],
+                                     "keys.yaml"),
+}
+
+
+def _yaml(path: Path, data) -> Path:
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_input_is_a_clear_error_and_leaves_dir_untouched(tmp_path, case, capsys):
+    args, named = BAD[case](tmp_path)
+    if args[0] is None:
+        args[0] = example_paths()["drawing"]
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("earlier output")
+    rc = main(["build", *map(str, args), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert named in err and "Traceback" not in err, err
+    assert [p.name for p in out.iterdir()] == ["keep.txt"] and (out / "keep.txt").read_text() == "earlier output"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]
+
+
+def test_out_is_a_file(tmp_path, capsys):
+    (tmp_path / "f").write_text("x")
+    assert main(["build", str(example_paths()["drawing"]), "--out", str(tmp_path / "f"), "--quiet"]) == 2
+    assert "not a folder" in capsys.readouterr().err
+
+
+def test_load_character_errors(example_build, tmp_path):
+    _, out = example_build
+    with pytest.raises(InputError, match="does not exist"):
+        load_character(tmp_path / "nothing")
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(out, bad)
+    (bad / "character.npz").write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(InputError, match="character.npz"):
+        load_character(bad)
+    (bad / "character.npz").unlink()
+    with pytest.raises(InputError, match="missing"):
+        load_character(bad)
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    meta = json.loads((old / "character.json").read_text())
+    meta["format_version"] = FORMAT_VERSION + 1
+    (old / "character.json").write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="format_version"):
+        load_character(old)
