@@ -41,7 +41,9 @@ class Reconstruction:
     mesh: body (part 0) then hair (part 1) vertices, each layer closed components, metres.
     framing: pixel <-> world map of the drawing. texture_front / texture_back: (H, W, 3) uint8,
     both indexed with the drawing's (x, y). sdi_weight: (V,) float32 in [0, 1].
-    meta: figures of the run (timings in s, grid size, vertex counts, masks used).
+    meta: plain-JSON figures of the run (timings in s, grid size, vertex counts, notes).
+    body_mask / hair_back_mask: (H, W) bool completed S_front^body and S_back^hair used by
+    Hair Layering Modeling (None without hair).
     """
 
     mesh: Mesh
@@ -50,6 +52,8 @@ class Reconstruction:
     texture_back: np.ndarray
     sdi_weight: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    body_mask: np.ndarray | None = None
+    hair_back_mask: np.ndarray | None = None
 
 
 def framing_from_mask(mask: np.ndarray) -> Framing:
@@ -139,6 +143,7 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
 
     layers: list[tuple[int, np.ndarray, Grid]] = []
     body_mask = mask
+    hair_back = None
     if hair is None:
         z_half = float(t_all.max()) + grid.step
         grid = grid_around(mask, cfg.grid_resolution, z_half)
@@ -201,8 +206,7 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
     t3 = time.perf_counter()
     image_nc = np.asarray(drawing.image_nc)[..., :3]
     texture_front = pad_texture(image_nc, mask, cfg.texture_pad_px)
-    hair_back_px = hlm.back_hair_mask(hair) if hair is not None else None
-    texture_back = pad_texture(back_texture(image_nc, mask, hair, hair_back_px, drawing.joints2d,
+    texture_back = pad_texture(back_texture(image_nc, mask, hair, hair_back, drawing.joints2d,
                                             float(drawing.line_width_px)),
                                mask, cfg.texture_pad_px)
     sdi = back_project_sdi(mesh.vertices, mesh.vertex_normals(), framing,
@@ -213,12 +217,12 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
     meta = {
         "timings_s": timings,
         "grid": [grid.ny, grid.nx, grid.nz],
-        "voxel_px": grid.step,
+        "voxel_px": float(grid.step),
         "vertices": {"body": int((mesh.part == 0).sum()), "hair": int((mesh.part == 1).sum())},
         "faces": int(len(mesh.faces)),
         "hlm": hair is not None,
         "hair_right": "given" if drawing.hair_right is not None else ("derived" if hair is not None else None),
         "notes": notes,
-        "body_mask": body_mask,
     }
-    return Reconstruction(mesh, framing, texture_front, texture_back, sdi, meta)
+    return Reconstruction(mesh, framing, texture_front, texture_back, sdi, meta,
+                          body_mask=body_mask if hair is not None else None, hair_back_mask=hair_back)
