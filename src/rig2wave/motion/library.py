@@ -385,3 +385,27 @@ def export_builtin(out_dir: str | Path, scale: float = 100.0) -> list[Path]:
         out.append(write_bvh(Path(out_dir) / f"{name}.bvh", s.names, s.parents, s.offsets, s.rotations,
                              s.translations[:, 0], s.fps, end_site=s.end_site, scale=scale))
     return out
+
+
+#: A canonical character skeleton in A-pose (metres, 1.7 m, feet on y = 0, facing +Z), for
+#: previews, tests and benchmarks before a real character is built.
+A_POSE = {
+    "hips": (0.0, 0.95, 0.0), "spine": (0.0, 1.08, -0.01), "chest": (0.0, 1.28, 0.0),
+    "neck": (0.0, 1.45, 0.0), "head": (0.0, 1.55, 0.01), "head_top": (0.0, 1.70, 0.0),
+    "nose": (0.0, 1.57, 0.10), "right_eye": (-0.035, 1.62, 0.08), "left_eye": (0.035, 1.62, 0.08),
+    "right_ear": (-0.08, 1.59, 0.0), "left_ear": (0.08, 1.59, 0.0),
+    "right_shoulder": (-0.04, 1.40, 0.0), "right_arm": (-0.18, 1.40, 0.0),
+    "right_forearm": (-0.38, 1.20, 0.0), "right_hand": (-0.57, 1.01, 0.0),
+    "left_shoulder": (0.04, 1.40, 0.0), "left_arm": (0.18, 1.40, 0.0),
+    "left_forearm": (0.38, 1.20, 0.0), "left_hand": (0.57, 1.01, 0.0),
+    "right_up_leg": (-0.10, 0.90, 0.0), "right_leg": (-0.11, 0.50, 0.01), "right_foot": (-0.12, 0.08, 0.0),
+    "left_up_leg": (0.10, 0.90, 0.0), "left_leg": (0.11, 0.50, 0.01), "left_foot": (0.12, 0.08, 0.0),
+}
+
+
+def reference_skeleton():
+    """domain.Skeleton with CANONICAL_JOINTS in the A-pose above."""
+    from rig2wave.domain import Skeleton, canonical_parents, canonical_skeleton_names
+
+    names = canonical_skeleton_names()
+    return Skeleton(names, canonical_parents(names), np.array([A_POSE[n] for n in names]))

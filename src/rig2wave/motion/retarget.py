@@ -165,7 +165,6 @@ def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None 
     L = np.empty_like(G)
     for j, p in enumerate(skeleton.parents):
         L[:, j] = G[:, j] if p < 0 else np.swapaxes(G[:, p], -1, -2) @ G[:, j]
-    L = rot.orthonormalize(L)
 
     # ------------------------------------------------------------------ root translation
     s = _leg_length(Q, tj) / _leg_length(Prest, sj)
@@ -260,7 +259,6 @@ def _foot_cleanup(skeleton: Skeleton, tj: dict[str, int], offsets: np.ndarray, L
         L[todo, ul] = np.swapaxes(G_hip_parent, -1, -2) @ G_ul2
         L[todo, lg] = np.swapaxes(G_ul2, -1, -2) @ G_lg2
         L[todo, ft] = np.swapaxes(G_lg2, -1, -2) @ G_ft  # the foot keeps its world orientation
-    L = rot.orthonormalize(L)
     # last resort: lift the root where a leg could not reach above the ground
     _, Pt = target_fk(parents, offsets, L, root)
     feet = [tj["left_foot"], tj["right_foot"]]

@@ -196,10 +196,3 @@ def frame_from_axes(up: np.ndarray, lateral: np.ndarray) -> np.ndarray:
     z = np.cross(x, y)
     return np.stack([x, y, z], axis=-1)
 
-
-def orthonormalize(R: np.ndarray) -> np.ndarray:
-    """Nearest rotation matrices (SVD projection) of (..., 3, 3)."""
-    U, _, Vt = np.linalg.svd(np.asarray(R, dtype=np.float64))
-    d = np.sign(np.linalg.det(U @ Vt))
-    U[..., :, -1] *= d[..., None]
-    return U @ Vt
