@@ -54,12 +54,24 @@ def luminance(rgb: np.ndarray) -> np.ndarray:
 MAX_LINE_WIDTH_PX = 25
 
 
+def max_line_width(shape: tuple[int, ...]) -> int:
+    """Widest accepted stroke for an image of ``shape`` (H, W, ...): MAX_LINE_WIDTH_PX per 512 px."""
+    return int(round(MAX_LINE_WIDTH_PX * max(1.0, max(shape[0], shape[1]) / 512.0)))
+
+
 def estimate_line_width(rgb: np.ndarray, mask: np.ndarray, min_darkness: float = 40.0, band_px: int = 2) -> float:
     """Dominant stroke width (px): twice the median distance-to-edge on the medial axis of the thin
-    dark strokes found with the widest accepted width, MAX_LINE_WIDTH_PX."""
+    dark strokes found with the widest accepted width, :func:`max_line_width` (on a 512-px copy of
+    larger images)."""
     from skimage.morphology import skeletonize
 
-    cand = _thin_dark(rgb, mask, MAX_LINE_WIDTH_PX, min_darkness, band_px)
+    scale = max(rgb.shape[0], rgb.shape[1]) / 512.0
+    if scale > 1.25:  # estimate on a 512-px copy: the width only sets the detector's scale
+        size = (max(16, round(rgb.shape[1] / scale)), max(16, round(rgb.shape[0] / scale)))
+        small = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+        small_mask = cv2.resize(mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+        return scale * estimate_line_width(small, small_mask, min_darkness, band_px)
+    cand = _thin_dark(rgb, mask, max_line_width(rgb.shape), min_darkness, band_px)
     axis = skeletonize(cand)
     if axis.sum() < 10:
         return 2.0
@@ -101,7 +113,7 @@ def detect_contours(rgb: np.ndarray, mask: np.ndarray, max_width_px: int | None 
     """Drawn contour-line pixels: (H, W, 3) uint8 RGB on white, (H, W) bool foreground -> (H, W) bool.
 
     ``max_width_px``: widest stroke taken for a line; None estimates it as 1.5 times the dominant stroke
-    width plus 2 (:func:`estimate_line_width`), clipped to [5, MAX_LINE_WIDTH_PX].
+    width plus 2 (:func:`estimate_line_width`), clipped to [5, :func:`max_line_width`].
 
     ``color_tol``: strokes (8-connected pieces) whose median colour lies farther than this (RGB
     distance) from the dominant line colour are details drawn in another colour (a red mouth) and are
@@ -109,7 +121,7 @@ def detect_contours(rgb: np.ndarray, mask: np.ndarray, max_width_px: int | None 
     """
     if max_width_px is None:
         w = estimate_line_width(rgb, mask, min_darkness, band_px)
-        max_width_px = int(np.clip(round(1.5 * w) + 2, 5, MAX_LINE_WIDTH_PX))
+        max_width_px = int(np.clip(round(1.5 * w) + 2, 5, max_line_width(rgb.shape)))
     cand = _thin_dark(rgb, mask, max_width_px, min_darkness, band_px).astype(np.uint8)
     if color_tol is not None and cand.any():
         n, lab = cv2.connectedComponents(cand, connectivity=8)
