@@ -88,3 +88,23 @@ def test_mapping_through_config_and_bvh(tmp_path):
     (tmp_path / "m.yaml").write_text("left_forearm: LfArm\n")
     src = load_source(p, MotionConfig(mapping=str(tmp_path / "m.yaml")))
     assert src.joint_map["left_forearm"] == "LfArm" and np.isfinite(src.rotations).all()
+
+
+def test_retarget_applies_the_configs_reading_settings(tmp_path):
+    """load_source(path) then retarget(..., cfg with a mapping) reads the file with cfg's mapping."""
+    from rig2wave.motion import reference_skeleton, retarget
+    from rig2wave.motion.bvh import write_bvh
+    from rig2wave.motion.library import builtin_source
+
+    s = builtin_source("bow")
+    names = [n.replace("LeftArm", "LeftArmX") for n in s.names]
+    p = write_bvh(tmp_path / "b.bvh", names, s.parents, s.offsets, s.rotations, s.translations[:, 0], s.fps,
+                  end_site=s.end_site)
+    (tmp_path / "a.yaml").write_text("left_arm: LeftArmX\n")
+    src = load_source(p, MotionConfig(mapping=str(tmp_path / "a.yaml")))
+    assert src.joint_map["left_arm"] == "LeftArmX"
+    assert retarget(src, reference_skeleton(), MotionConfig(mapping=str(tmp_path / "a.yaml"))).num_frames == 90
+    # a different mapping in the retarget config re-reads the file with it (here: an invalid one)
+    (tmp_path / "b.yaml").write_text("left_arm: LeftArmX\nleft_forearm: null\n")
+    with pytest.raises(InputError, match="left_forearm"):
+        retarget(src, reference_skeleton(), MotionConfig(mapping=str(tmp_path / "b.yaml")))

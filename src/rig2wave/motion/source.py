@@ -133,6 +133,11 @@ def _detect_up(rest: np.ndarray, hips: int, head: int, path: str) -> str:
                      f"{'-' if v[axis] < 0 else '+'}{'XYZ'[axis]}); set motion.up_axis to 'y' or 'z'")
 
 
+def read_settings(cfg: MotionConfig) -> dict[str, Any]:
+    """The MotionConfig fields that decide how a BVH file is read (see ``retarget``)."""
+    return {"mapping": cfg.mapping, "up_axis": cfg.up_axis, "unit": cfg.unit}
+
+
 def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None) -> SourceMotion:
     """Read a BVH file into a SourceMotion (mapped, Y-up, metres)."""
     from rig2wave.motion.bvh import parse_bvh
@@ -160,7 +165,8 @@ def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None) -> Source
         unit = UNITS_M[cfg.unit] if isinstance(cfg.unit, str) else float(cfg.unit)
     Rw = B @ R @ B.T
     Tw = (T @ B.T) * unit
-    meta = {"source": str(path), "format": "bvh", "up_axis": up, "metres_per_unit": unit,
+    meta = {"source": str(path), "format": "bvh", "read_with": read_settings(cfg), "up_axis": up,
+            "metres_per_unit": unit,
             "mapping_profile": profile, "fps_in_file": data.fps,
             "rotation_orders": {n: "".join(c[0] for c in ch if c.endswith("rotation"))
                                 for n, ch in zip(data.names, data.channels)}}
