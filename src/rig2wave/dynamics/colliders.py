@@ -75,13 +75,23 @@ def fit_radii(capsules: Capsules, rest_joint_pos: np.ndarray, points: np.ndarray
 def push_out(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray) -> np.ndarray:
     """Push points p (N, 3) out of capsules A-B (K, 3) of radius (N, K) or (K,); returns (N, 3).
 
-    The pushes of all penetrated capsules are summed (capsules rarely overlap at a point)."""
+    Only (point, capsule) pairs inside the capsule's bounding sphere are tested exactly; the pushes
+    of all penetrated capsules are summed (capsules rarely overlap at a point)."""
     from rig2wave.dynamics.chains import point_segment_distance
 
-    d, q = point_segment_distance(p[:, None, :], A[None], B[None])  # (N, K), (N, K, 3)
-    pen = radius - d
+    radius = np.broadcast_to(radius, (len(p), len(A)))
+    c = 0.5 * (A + B)
+    R = 0.5 * np.linalg.norm(B - A, axis=-1)[None] + radius
+    d2 = np.sum(p * p, 1)[:, None] + np.sum(c * c, 1)[None] - 2.0 * p @ c.T
+    i, k = np.nonzero((d2 < R * R) & (radius > 0))
+    if len(i) == 0:
+        return p
+    d, q = point_segment_distance(p[i], A[k], B[k])
+    pen = radius[i, k] - d
     hit = pen > 0
     if not hit.any():
         return p
-    n = (p[:, None, :] - q) / np.maximum(d, 1e-12)[..., None]
-    return p + np.sum(np.where(hit[..., None], pen[..., None] * n, 0.0), axis=1)
+    i, pen, d, q = i[hit], pen[hit], d[hit], q[hit]
+    out = p.copy()
+    np.add.at(out, i, pen[:, None] * (p[i] - q) / np.maximum(d, 1e-12)[:, None])
+    return out

@@ -155,36 +155,57 @@ def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: 
     return out, kin
 
 
+def swing_matrices(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) minimal rotations taking unit vectors a to b (..., 3): c I + [a x b]_x + (a x b)(a x b)^T / (1 + c)."""
+    c = np.sum(a * b, -1)[..., None, None]
+    k = np.cross(a, b)
+    K = np.zeros(k.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = k[..., 2], -k[..., 1], k[..., 0]
+    return c * np.eye(3) + K + k[..., :, None] * k[..., None, :] / np.maximum(1.0 + c, 1e-6)
+
+
 def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.ndarray,
-                   S: np.ndarray, joint_pos: np.ndarray, collide: bool, chunk: int = 32) -> np.ndarray:
+                   joint_pos: np.ndarray, collide: bool) -> np.ndarray:
     """Region vertices moved by fade * (chain-driven - skinned), pushed out of the capsules.
 
-    A vertex bound to segment s with weight w_s goes to  sum_s w_s (h_s + swing(d_kin_s -> d_s)
-    (x - h_kin_s)),  x its skinned position, h / d the segment's head and direction."""
+    A vertex bound to segment s with weight w_s goes to  sum_s w_s (h_s + R_s (x - h_kin_s)),  x its
+    skinned position, h / h_kin the simulated / rigid segment head and R_s the swing taking the rigid
+    segment direction to the simulated one; the displacement is linear in x, so it is blended like
+    LBS: disp = (sum_s w_s (R_s - I)) x + sum_s w_s (h_s - h_kin_s - (R_s - I) h_kin_s)."""
     b = rig.binding
     out = skinned.copy()
     if len(b.vertex) == 0:
         return out
     F = skinned.shape[0]
     C, D1 = joints.shape[1:3]
-    A_all, B_all = rig.capsules.endpoints(joint_pos)
-    rad = rig.vertex_radius[b.region]  # (n, K)
-    for f0 in range(0, F, chunk):
-        sl = slice(f0, min(F, f0 + chunk))
-        h_dyn = joints[sl, :, :-1].reshape(-1, C * (D1 - 1), 3)
-        d_dyn = _unit(np.diff(joints[sl], axis=2)).reshape(h_dyn.shape)
-        h_kin = kin[sl, :, :-1].reshape(h_dyn.shape)
-        d_kin = _unit(np.diff(kin[sl], axis=2)).reshape(h_dyn.shape)
-        x = skinned[sl][:, b.vertex].astype(np.float64)  # (f, n, 3)
-        rel = x[:, :, None, :] - h_kin[:, b.seg]  # (f, n, k, 3)
-        moved = h_dyn[:, b.seg] + swing(d_kin[:, b.seg], d_dyn[:, b.seg], rel)
-        disp = np.einsum("fnkc,nk->fnc", moved - x[:, :, None, :], b.w)
-        y = x + b.fade[None, :, None] * disp
-        if collide and A_all.shape[1]:
-            for i in range(y.shape[0]):
-                for _ in range(4):  # a push out of one capsule may end in a neighbouring one
-                    y[i] = push_out(y[i], A_all[f0 + i], B_all[f0 + i], rad)
-        out[sl, b.vertex] = y.astype(out.dtype)
+    n_seg = C * (D1 - 1)
+    Wb = np.zeros((len(b.vertex), n_seg))
+    np.add.at(Wb, (np.arange(len(b.vertex))[:, None], b.seg), b.w)
+    h_dyn = joints[:, :, :-1].reshape(F, n_seg, 3)
+    h_kin = kin[:, :, :-1].reshape(F, n_seg, 3)
+    M = swing_matrices(_unit(np.diff(kin, axis=2)).reshape(F, n_seg, 3),
+                       _unit(np.diff(joints, axis=2)).reshape(F, n_seg, 3)) - np.eye(3)
+    t = h_dyn - h_kin - np.einsum("fsab,fsb->fsa", M, h_kin)
+    T = np.concatenate([M.reshape(F, n_seg, 9), t], -1)  # (F, S, 12)
+    blend = np.matmul(Wb, T)  # (F, n, 12)
+    x = skinned[:, b.vertex].astype(np.float64)
+    Mb = blend[..., :9].reshape(F, -1, 3, 3)
+    disp = (Mb[..., 0] * x[..., :1] + Mb[..., 1] * x[..., 1:2] + Mb[..., 2] * x[..., 2:]) + blend[..., 9:]
+    y = x + b.fade[None, :, None] * disp
+    if collide and len(rig.capsules.radius):
+        A_all, B_all = rig.capsules.endpoints(joint_pos)
+        rad = rig.vertex_radius[b.region]  # (n, K)
+        for f in range(F):
+            idx = np.arange(y.shape[1])
+            for _ in range(4):  # a push out of one capsule may end in a neighbouring one: repeat for those
+                new = push_out(y[f, idx], A_all[f], B_all[f], rad[idx])
+                moved = np.any(new != y[f, idx], axis=1)
+                y[f, idx] = new
+                idx = idx[moved]
+                if len(idx) == 0:
+                    break
+    out[:, b.vertex] = y.astype(out.dtype)
     return out
 
 
@@ -220,7 +241,7 @@ def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarr
     S = skinning_transforms(character.skeleton, world).astype(np.float64)
     joint_pos = world[..., :3, 3].astype(np.float64)
     joints, kin = run_chains(rig, S, joint_pos, float(fps), cfg)
-    verts = drive_vertices(rig, skinned, joints, kin, S, joint_pos, cfg.collide)
+    verts = drive_vertices(rig, skinned, joints, kin, joint_pos, cfg.collide)
     report["seconds"] = round(time.perf_counter() - t0, 4)
     return DynamicsResult(verts, weight, joints, kin, report)
 
