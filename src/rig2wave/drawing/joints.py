@@ -454,9 +454,12 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
 
     On the skeleton graph of the silhouette (scaled to AUTO_HEIGHT_PX): feet are the lowest skeleton
     ends left and right of the centroid, hands the most lateral ends above the lower quarter, the
-    head the top end nearest the centre line. The crotch is the top of the foot-to-foot path (root);
-    shoulders are where the hand-to-centre path widens beyond 1.8x the arm's radius; elbows and knees
-    halve the limb paths; hands and feet are the widest points of their last 15%.
+    head the top end nearest the centre line. The root sits CROTCH_RAISE * height above the top of the
+    gap between the legs (or at the top of the foot-to-foot path when the legs touch), midway between
+    the hips, which lie on the legs' centre lines; shoulders are where the hand-to-centre path widens
+    beyond SHOULDER_WIDENING x the arm's radius; elbows halve the arm paths, knees sit halfway down from
+    hip to foot; hands and feet are the widest points of their last 15%; the chest (AD torso) is on the
+    spine path at the shoulders' height and the AD neck halfway from it to the head end.
     """
     from scipy.sparse.csgraph import dijkstra
 
@@ -504,7 +507,7 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
         raise InputError(fail.format("head"))
     HT = int(rest[np.argmin(ys[rest] + 0.5 * np.abs(xs[rest] - cx))])
 
-    dist, pred = dijkstra(A, directed=False, indices=[c, RF], return_predecessors=True)
+    _, pred = dijkstra(A, directed=False, indices=[c, RF], return_predecessors=True)
     legs = _path(pred[1], RF, LF)
     crotch = int(legs[np.argmin(ys[legs])])
     root = XY[crotch].copy()
@@ -521,10 +524,7 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
         if len(fg_rows):
             root[1] = max(root[1], fg_rows[-1] - CROTCH_RAISE * h)
     ad: dict[str, np.ndarray] = {}
-
-    def ad_x(name):  # x of an AD joint, in the small image
-        return (ad[name][0] - x0 + pad) * fx
-    k_crotch = int(np.nonzero(legs == crotch)[0][0])
+    hip_x = []
     for side, path in (("right", legs[: k_crotch + 1][::-1]), ("left", legs[k_crotch:])):
         pts = XY[path]  # crotch -> foot
         yf = pts[-1, 1]
@@ -539,7 +539,8 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
         cand = np.nonzero(below)[0] if below.any() else np.arange(len(pts))
         knee = pts[cand[np.argmin(np.abs(pts[cand, 1] - y_knee))]]
         ad[f"{side}_hip"], ad[f"{side}_knee"], ad[f"{side}_foot"] = to_image(hip), to_image(knee), to_image(foot)
-    ad["root"] = ad["hip"] = to_image(np.array([0.5 * (ad_x("right_hip") + ad_x("left_hip")), root[1]]))
+        hip_x.append(hip[0])
+    ad["root"] = ad["hip"] = to_image(np.array([np.mean(hip_x), root[1]]))
     shoulder_y = []
     for side, end in (("right", RH), ("left", LH)):
         path = _path(pred[0], c, end)[::-1]  # hand -> centre
