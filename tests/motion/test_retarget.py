@@ -198,3 +198,25 @@ def test_extra_and_landmark_joints_follow_parent():
     for n in ("tail", "nose", "left_eye", "head_top"):
         np.testing.assert_allclose(m.rotations[:, sk2.index(n)], np.broadcast_to(np.eye(3), (m.num_frames, 3, 3)),
                                    atol=1e-6)
+
+
+def test_hips_below_an_extra_root_with_constant_yaw():
+    """A 'Reference' root above the hips (as some exporters write) turned by 90 degrees: the
+    mapping finds the hips anyway and heading='first_frame' removes the constant turn."""
+    from dataclasses import replace
+
+    src = load_source("walk")
+    F, J = src.rotations.shape[:2]
+    yaw = rot.axis_rotation("Y", np.pi / 2)
+    R = np.concatenate([np.broadcast_to(yaw, (F, 1, 3, 3)), src.rotations], axis=1)
+    T = np.concatenate([np.zeros((F, 1, 3)), src.translations], axis=1)
+    wrapped = replace(src, names=["Reference"] + src.names, parents=np.concatenate([[-1], src.parents + 1]),
+                      offsets=np.vstack([[0, 0, 0], src.offsets]), rotations=R, translations=T,
+                      end_site=np.concatenate([[False], src.end_site]))
+    sk = a_pose_skeleton()
+    a, b = retarget(src, sk), retarget(wrapped, sk)
+    np.testing.assert_allclose(b.rotations, a.rotations, atol=1e-5)
+    np.testing.assert_allclose(b.root_positions, a.root_positions, atol=1e-5)
+    keep = retarget(wrapped, sk, MotionConfig(heading="source"))
+    X = forward_kinematics(sk, keep)[:, :, :3, 3]
+    assert X[-1, 0, 0] - X[0, 0, 0] > 3.0  # walking along +X now (forward turned by +90 deg about Y)
