@@ -1,0 +1,143 @@
+"""Drawing-style frames: contour lines re-rendered from the geometry of every frame.
+
+Edges are found on the rasterizer's per-pixel buffers, between 4-neighbours, and drawn on the
+*front* pixel of each pair (the occluding side):
+
+* silhouette: character / background (``alpha``), the line centred on the boundary;
+* occlusion contours: a depth jump larger than ``depth_jump_m`` (an arm in front of the torso);
+* creases: normals turning by more than ``crease_deg``;
+* layer boundaries: ``part`` changes (hair over body).
+
+Lines take the drawing's measured colour and width (``Drawing.line_color``, ``line_width_px``),
+scaled by the render's pixels per metre relative to the drawing's; coverage is an antialiased
+ramp on the distance to the edge pixels (cv2.distanceTransform), composited over ``color``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from rig2wave.config import check_range
+from rig2wave.domain import CHARACTER_HEIGHT_M, Character
+from rig2wave.errors import ConfigError, InputError
+
+#: Orthographic view height over the character height when the render's scale is unknown.
+DEFAULT_VIEW_SCALE = 1.35
+
+
+@dataclass
+class StyleConfig:
+    """line_color: (3,) RGB or None = the drawing's; line_width_px: width in *drawing* pixels or None =
+    the drawing's; scale_width: scale the width by the render's resolution relative to the drawing;
+    min_width_px: lower bound of the drawn width (output pixels); depth_jump_m: occlusion contour
+    threshold; crease_deg: normal crease angle; silhouette / occlusion / creases / parts: which lines."""
+
+    line_color: tuple[int, int, int] | None = None
+    line_width_px: float | None = None
+    scale_width: bool = True
+    min_width_px: float = 1.0
+    depth_jump_m: float = 0.04
+    crease_deg: float = 70.0
+    silhouette: bool = True
+    occlusion: bool = True
+    creases: bool = True
+    parts: bool = True
+
+    def validate(self) -> None:
+        if self.line_color is not None and (len(self.line_color) != 3
+                                            or not all(0 <= int(c) <= 255 for c in self.line_color)):
+            raise ConfigError(f"style.line_color = {self.line_color!r}; give three values in 0..255")
+        if self.line_width_px is not None:
+            check_range("style", "line_width_px", self.line_width_px, 0.0, 100.0)
+        check_range("style", "min_width_px", self.min_width_px, 0.0, 100.0)
+        check_range("style", "depth_jump_m", self.depth_jump_m, 1e-4, 10.0)
+        check_range("style", "crease_deg", self.crease_deg, 1.0, 180.0)
+
+
+def _inner_edges(a: dict, b: dict, both: np.ndarray, cfg: StyleConfig, cos_crease: float) -> np.ndarray:
+    """Inner edge flags between neighbouring foreground pixel arrays a and b."""
+    inner = np.zeros(both.shape, bool)
+    if cfg.occlusion:
+        inner |= np.abs(a["depth"] - b["depth"]) > cfg.depth_jump_m
+    if cfg.creases:
+        inner |= np.sum(a["normal"] * b["normal"], -1) < cos_crease
+    if cfg.parts:
+        inner |= a["part"] != b["part"]
+    return inner & both
+
+
+def edge_map(buffers: dict, cfg: StyleConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Three (H, W) bool maps: inner-edge pixels (the nearer pixel of each occlusion / crease /
+    layer pair), and the silhouette's foreground-side and background-side pixels."""
+    fg = np.asarray(buffers["alpha"], bool)
+    H, W = fg.shape
+    bufs = {"depth": np.where(fg, np.nan_to_num(np.asarray(buffers["depth"], np.float32), posinf=1e9), 1e9),
+            "normal": np.asarray(buffers["normal"], np.float32),
+            "part": np.asarray(buffers["part"])}
+    cos_crease = float(np.cos(np.radians(cfg.crease_deg)))
+    inner = np.zeros((H, W), bool)
+    sil_in = np.zeros((H, W), bool)
+    sil_out = np.zeros((H, W), bool)
+    for sa, sb in (((slice(None), slice(0, -1)), (slice(None), slice(1, None))),
+                   ((slice(0, -1), slice(None)), (slice(1, None), slice(None)))):
+        a = {k: v[sa] for k, v in bufs.items()}
+        b = {k: v[sb] for k, v in bufs.items()}
+        e = _inner_edges(a, b, fg[sa] & fg[sb], cfg, cos_crease)
+        a_front = a["depth"] <= b["depth"]
+        inner[sa] |= e & a_front
+        inner[sb] |= e & ~a_front
+        if cfg.silhouette:
+            cut = fg[sa] != fg[sb]
+            sil_in[sa] |= cut & fg[sa]
+            sil_in[sb] |= cut & fg[sb]
+            sil_out[sa] |= cut & ~fg[sa]
+            sil_out[sb] |= cut & ~fg[sb]
+    return inner, sil_in, sil_out
+
+
+def _distance(mask: np.ndarray) -> np.ndarray:
+    """(H, W) float32 Euclidean distance (px) of every pixel centre to the nearest True pixel."""
+    if not mask.any():
+        return np.full(mask.shape, np.inf, np.float32)
+    return cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+
+
+def line_style(character: Character | None, cfg: StyleConfig, px_per_m: float | None, height: int):
+    """(colour (3,) float, width in output pixels) from the config, else the drawing."""
+    d = character.drawing if character is not None else None
+    color = cfg.line_color if cfg.line_color is not None else (d.line_color if d is not None else (0, 0, 0))
+    width = cfg.line_width_px if cfg.line_width_px is not None else (d.line_width_px if d is not None else 2.0)
+    if cfg.scale_width and character is not None:
+        if px_per_m is None:  # the paper's orthographic framing of a CHARACTER_HEIGHT_M character
+            px_per_m = height / (DEFAULT_VIEW_SCALE * CHARACTER_HEIGHT_M)
+        width = width * px_per_m * character.framing.metres_per_px
+    return np.asarray(color, np.float32), max(float(width), cfg.min_width_px)
+
+
+def stylize(buffers: dict, character: Character | None, cfg: StyleConfig | None = None,
+            px_per_m: float | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 frame: ``buffers['color']`` with contour lines drawn over it.
+
+    buffers: the rasterizer's dict (color (H,W,3) uint8, alpha (H,W) bool, depth (H,W) float32
+    metres, normal (H,W,3) float32 camera space, part (H,W) int16, -1 background);
+    px_per_m: the render's pixels per metre (orthographic), for the line width (None: the paper's
+    framing, output height / (1.35 * 1.7 m))."""
+    cfg = cfg or StyleConfig()
+    missing = [k for k in ("color", "alpha", "depth", "normal", "part") if k not in buffers]
+    if missing:
+        raise InputError(f"stylize: the render buffers lack {missing}; render them with the rasterizer")
+    color = np.asarray(buffers["color"])
+    H, W = color.shape[:2]
+    line_rgb, width = line_style(character, cfg, px_per_m, H)
+    inner, sil_in, sil_out = edge_map(buffers, cfg)
+    if not (inner.any() or sil_in.any()):
+        return color.copy()
+    # distance (px) to the line centre: inner lines are centred on their front pixels; the
+    # silhouette line on the boundary, half-way between its inside and outside pixels
+    dist = np.minimum(_distance(inner), 0.5 * (_distance(sil_in) + _distance(sil_out)))
+    coverage = np.clip(0.5 * width + 0.5 - dist, 0.0, 1.0)[..., None]
+    out = color.astype(np.float32) * (1.0 - coverage) + line_rgb * coverage
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)

@@ -1,0 +1,100 @@
+"""Contour lines on hand-made buffers: two overlapping discs at different depths."""
+
+import numpy as np
+import pytest
+
+from rig2wave.errors import ConfigError, InputError
+from rig2wave.config import from_dict
+from rig2wave.style import StyleConfig, edge_map, stylize
+
+
+def discs(H=64, W=96, part_b=0, depth_b=1.0):
+    """Disc A (centre (32, 32), r 20, depth 2) behind disc B (centre (60, 32), r 16, depth depth_b)."""
+    yy, xx = np.mgrid[0:H, 0:W]
+    a = (xx - 32) ** 2 + (yy - 32) ** 2 < 20 ** 2
+    b = (xx - 60) ** 2 + (yy - 32) ** 2 < 16 ** 2
+    alpha = a | b
+    depth = np.full((H, W), np.inf, np.float32)
+    depth[a] = 2.0
+    depth[b] = depth_b
+    normal = np.zeros((H, W, 3), np.float32)
+    normal[alpha] = (0, 0, 1)
+    part = np.full((H, W), -1, np.int16)
+    part[a] = 0
+    part[b] = part_b
+    color = np.full((H, W, 3), 255, np.uint8)
+    color[alpha] = (200, 180, 160)
+    return {"color": color, "alpha": alpha, "depth": depth, "normal": normal, "part": part,
+            "face_id": np.where(alpha, 0, -1).astype(np.int32)}
+
+
+def test_silhouette_and_occlusion_edges():
+    buf = discs()
+    inner, sil_in, sil_out = edge_map(buf, StyleConfig())
+    fg = buf["alpha"]
+    # silhouette pixels: foreground with a background 4-neighbour
+    bg_nb = np.zeros_like(fg)
+    bg_nb[:, :-1] |= ~fg[:, 1:]
+    bg_nb[:, 1:] |= ~fg[:, :-1]
+    bg_nb[:-1] |= ~fg[1:]
+    bg_nb[1:] |= ~fg[:-1]
+    assert np.array_equal(sil_in, fg & bg_nb)
+    # the occlusion contour lies on the front disc B (depth 1), where it meets disc A
+    assert inner.any()
+    assert np.all(buf["depth"][inner] == 1.0)
+    # no inner line when both discs are at the same depth, same part, same normal
+    same = discs(depth_b=2.0)
+    inner2, _, _ = edge_map(same, StyleConfig())
+    assert not inner2.any()
+
+
+def test_part_boundary_and_creases():
+    buf = discs(part_b=1, depth_b=2.0)  # hair over body at the same depth: still a line
+    inner, _, _ = edge_map(buf, StyleConfig())
+    assert inner.any()
+    buf = discs(depth_b=2.0)
+    buf["normal"][:, 60:] = (1, 0, 0)  # a 90 degree crease at column 60
+    inner, _, _ = edge_map(buf, StyleConfig(crease_deg=60.0))
+    cols = np.nonzero(inner.any(0))[0]
+    assert set(cols) <= {59, 60}
+    inner, _, _ = edge_map(buf, StyleConfig(crease_deg=95.0))
+    assert not inner.any()
+
+
+def test_lines_drawn_in_colour_and_width_antialiased():
+    buf = discs()
+    cfg = StyleConfig(line_color=(10, 20, 30), line_width_px=3.0, scale_width=False)
+    out = stylize(buf, None, cfg)
+    assert out.shape == buf["color"].shape and out.dtype == np.uint8
+    # far from any edge: untouched; on the silhouette: the line colour
+    assert np.array_equal(out[32, 32], buf["color"][32, 32])
+    assert np.array_equal(out[32, 12 - 0], [10, 20, 30]) or np.array_equal(out[32, 13], [10, 20, 30])
+    # the line across the left silhouette (row 32): ~3 px dark, with partial coverage at the ends
+    row = out[32, 5:20, 0].astype(int)
+    dark = np.sum(row <= 10 + 1)
+    partial = np.sum((row > 11) & (row < 200))
+    assert 2 <= dark <= 4 and partial >= 1
+    thicker = stylize(buf, None, StyleConfig(line_color=(10, 20, 30), line_width_px=6.0, scale_width=False))
+    assert np.sum(thicker[..., 0] < 100) > 1.6 * np.sum(out[..., 0] < 100)
+    # background stays white far away from the character
+    assert np.array_equal(out[0, 0], [255, 255, 255])
+
+
+def test_width_scales_with_resolution():
+    from synth_style import tiny_character
+
+    ch = tiny_character(line_width_px=2.0, metres_per_px=0.01)
+    buf = discs()
+    a = stylize(buf, ch, StyleConfig(), px_per_m=100.0)  # same resolution as the drawing: 2 px
+    b = stylize(buf, ch, StyleConfig(), px_per_m=200.0)  # twice the drawing's: 4 px
+    assert np.sum(b[..., 0] < 128) > 1.6 * np.sum(a[..., 0] < 128)
+    assert np.array_equal(a[buf["alpha"] & (a[..., 0] < 50)][0], ch.drawing.line_color)
+
+
+def test_inputs_and_config_checked():
+    buf = discs()
+    del buf["normal"]
+    with pytest.raises(InputError, match="normal"):
+        stylize(buf, None)
+    with pytest.raises(ConfigError):
+        from_dict(StyleConfig, {"crease_deg": 0.0})
