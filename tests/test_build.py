@@ -41,6 +41,14 @@ def check_character(ch):
     hair = ch.mesh.part == 1
     allowed = {ch.skeleton.index("head"), ch.skeleton.index("neck")}
     assert set(ch.skin_joints[hair][ch.skin_weights[hair] > 0].tolist()) <= allowed
+    # no weight leaks across the torso: vertices around one hand (nearer to it than to any other
+    # joint) carry no joint of the other side
+    sk, v = ch.skeleton, ch.mesh.vertices
+    nearest = np.argmin(np.linalg.norm(v[:, None] - sk.rest_positions[None], axis=2), axis=1)
+    for side, other in (("left", "right"), ("right", "left")):
+        near = (nearest == sk.index(f"{side}_hand")) & ~hair
+        others = [sk.index(n) for n in sk.names if n.startswith(f"{other}_")]
+        assert near.sum() > 10 and not (np.isin(ch.skin_joints[near], others) & (ch.skin_weights[near] > 0)).any()
     # every joint lies inside the body's bounding box in x, y (lifted into the mesh)
     lo, hi = ch.mesh.vertices.min(0), ch.mesh.vertices.max(0)
     assert ((ch.skeleton.rest_positions >= lo - 1e-3) & (ch.skeleton.rest_positions <= hi + 1e-3)).all()

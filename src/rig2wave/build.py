@@ -121,6 +121,16 @@ def _arrays(ch: Character) -> dict[str, np.ndarray]:
     return a
 
 
+def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """np.savez_compressed with a fast deflate level (np.load reads it as usual; no pickles)."""
+    import zipfile
+
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for name, arr in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(arr), allow_pickle=False)
+
+
 def character_json(ch: Character) -> dict[str, Any]:
     d = ch.drawing
     sk = ch.skeleton
@@ -156,7 +166,7 @@ def save_character(character: Character, out_dir: str | Path) -> Path:
     with atomic_dir(out_dir) as tmp:
         export_glb(character, tmp / "character.glb")
         write_json(tmp / "character.json", character_json(character))
-        np.savez_compressed(tmp / "character.npz", **_arrays(character))
+        _write_npz(tmp / "character.npz", _arrays(character))
         d = character.drawing
         if d is not None:
             write_image(tmp / "image.png", d.image)

@@ -102,10 +102,15 @@ def _heat_solve(vertices, faces, H, P) -> np.ndarray:
     A = (K + sp.diags(MH)).tocsc()
     W = np.zeros_like(P)
     cols = np.nonzero(P.any(axis=0))[0]  # bones this component's heat reaches; the rest stay 0
-    if len(cols):
+    if len(cols) == 1:
+        W[:, cols[0]] = 1.0
+    elif len(cols):
         # A is symmetric positive definite: symmetric ordering, no pivoting (much less fill)
         lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        W[:, cols] = lu.solve(MH[:, None] * P[:, cols])
+        W[:, cols[:-1]] = lu.solve(MH[:, None] * P[:, cols[:-1]])
+        # partition of unity: (K + MH) 1 = MH 1 = MH P 1 (K 1 = 0), so the weights sum to 1 and the
+        # last bone's column needs no solve
+        W[:, cols[-1]] = 1.0 - W[:, cols[:-1]].sum(axis=1)
     return W
 
 
