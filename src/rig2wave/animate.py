@@ -30,6 +30,7 @@ from rig2wave.render.openpose import draw_openpose, keypoints_from_world
 from rig2wave.render.skinning import SKINNING
 from rig2wave.render.video import VideoWriter
 from rig2wave.runtime import Timings, info, progress, run_record
+from rig2wave.style import STYLE_BUFFERS, StyleConfig, stylize
 
 #: Longest accepted clip (frames); longer motions are refused with a trimming hint.
 MAX_FRAMES = 10_000
@@ -78,12 +79,14 @@ class AnimateConfig:
     """size: "WxH" pixels; fps: output frame rate (None: the motion's own; overrides motion.fps);
     skinning: "lbs" | "dqs"; formats: subset of mp4, gif, png (png = the frames/ folder);
     transparent: RGBA frames in png/gif (mp4 is composited on white); guidance: write guidance/;
-    glb: also write the animated character.glb (needs rig2wave.io.gltf)."""
+    glb: also write the animated character.glb (needs rig2wave.io.gltf); cull_back_faces: skip
+    back-facing triangles in the rasterizer (exact for the build's closed meshes, about 2x faster)."""
 
     size: str = "512x512"
     fps: float | None = None
     motion: MotionConfig = field(default_factory=MotionConfig)
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    style: StyleConfig = field(default_factory=StyleConfig)
     skinning: str = "lbs"
     camera: CameraConfig = field(default_factory=CameraConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
@@ -91,6 +94,7 @@ class AnimateConfig:
     transparent: bool = False
     write_guidance: bool = True
     glb: bool = True
+    cull_back_faces: bool = True
 
     def validate(self) -> None:
         self.resolution()
@@ -140,16 +144,25 @@ def load_motion(motion: str | Path | Motion, character: Character, cfg: AnimateC
     return m
 
 
-def deform(character: Character, motion: Motion, cfg: AnimateConfig) -> tuple[np.ndarray, np.ndarray]:
+def deform(character: Character, motion: Motion, cfg: AnimateConfig,
+           report: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """World transforms (F, J, 4, 4) and deformed vertices (F, V, 3) float32 metres, after the
-    secondary-dynamics hook."""
+    secondary-dynamics hook; ``report`` receives the dynamics summary and its secondary-motion
+    figure in metres (rig2wave.dynamics.metrics, inside the SDI mask, else the dynamic regions)."""
     world = forward_kinematics(character.skeleton, motion)
     S = skinning_transforms(character.skeleton, world)
     skinned = SKINNING[cfg.skinning](character.mesh.vertices, character.skin_joints, character.skin_weights, S)
     if getattr(cfg.dynamics, "mode", "off") != "off":
         from rig2wave import dynamics
+        from rig2wave.dynamics.metrics import secondary_motion
 
-        skinned = dynamics.simulate(character, world, skinned, motion.fps, cfg.dynamics)
+        res = dynamics.simulate_detailed(character, world, skinned, motion.fps, cfg.dynamics)
+        if report is not None:
+            sdi = character.sdi_weight
+            w = sdi if sdi is not None and np.any(sdi > 0) else res.weight
+            sm = secondary_motion(res.vertices, skinned, w, px_per_m=1.0)
+            report.update(res.report, secondary_motion_m={k.replace("_px", "_m"): v for k, v in sm.items()})
+        skinned = res.vertices
     return world, skinned
 
 
@@ -171,11 +184,14 @@ def clip_points(character: Character, S: np.ndarray, cfg: AnimateConfig, max_ver
 
 
 # ------------------------------------------------------------------------------------------ output
-def _final_frame(buffers: dict[str, np.ndarray], character: Character, cfg: AnimateConfig) -> np.ndarray:
-    """The frame users watch: the coarse render (RGBA when transparent)."""
+def _final_frame(buffers: dict[str, np.ndarray], character: Character, cfg: AnimateConfig,
+                 px_per_m: float) -> np.ndarray:
+    """The frame users watch: the render with drawing-style contours (rig2wave.style; RGBA when
+    transparent). The guidance sequences are written from the unstyled buffers."""
+    color = stylize(buffers, character, cfg.style, px_per_m=px_per_m)
     if cfg.transparent:
-        return np.dstack([buffers["color"], buffers["alpha"].astype(np.uint8) * 255])
-    return buffers["color"]
+        return np.dstack([color, buffers["alpha"].astype(np.uint8) * 255])
+    return color
 
 
 def _write_reference(stage: Path, raster, character: Character, world0: np.ndarray, camera: Camera,
@@ -241,21 +257,27 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
     with timings("motion"):
         m = load_motion(motion, character, cfg)
     F = m.num_frames
+    dyn_report: dict = {"mode": getattr(cfg.dynamics, "mode", "off")}
     with timings("skinning"):
         if gpu_skinning(character, cfg):
             world = forward_kinematics(character.skeleton, m)
             S = skinning_transforms(character.skeleton, world)
             verts, pts = None, clip_points(character, S, cfg)
         else:
-            world, verts = deform(character, m, cfg)
+            world, verts = deform(character, m, cfg, dyn_report)
             pts = verts
     camera = Camera.fit(W, H, character.mesh.vertices, pts, cfg.camera, F)
+    px_per_m = camera.height / camera.view_height
+    if "secondary_motion_m" in dyn_report:  # the figure in this animation's pixels
+        dyn_report["secondary_motion_px"] = {k.replace("_m", "_px"): v * px_per_m for k, v in
+                                             dyn_report["secondary_motion_m"].items() if k.endswith("_m")
+                                             and k != "leak_max_m"}
 
     with atomic_dir(out_dir) as stage:
         with timings("character"):
             char_status = _save_character(character, None if character_dir is None else Path(character_dir),
                                           stage / "character")
-        with timings("render"), Rasterizer(W, H) as raster:
+        with timings("render"), Rasterizer(W, H, cull_back_faces=cfg.cull_back_faces) as raster:
             raster.set_character(character)
             pool = PngPool()
             videos = [VideoWriter(stage / VIDEO_FORMATS[f], m.fps) for f in cfg.formats]
@@ -265,6 +287,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                         (stage / "guidance" / s).mkdir(parents=True)
                     _write_reference(stage, raster, character, world[0], camera, cfg, pool)
                 buffers_needed = GUIDANCE_BUFFERS if cfg.write_guidance else ("color", "alpha")
+                if cfg.style.enabled:
+                    buffers_needed = tuple(dict.fromkeys(buffers_needed + STYLE_BUFFERS))
                 for f in progress(range(F), "rendering", total=F):
                     if verts is None:
                         b = raster.render_skinned(S[f], camera, f, cfg.skinning, buffers_needed,
@@ -278,7 +302,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                         g = frame_guidance(b, pose, camera.near, camera.far, cfg.guidance)
                         for s in SEQUENCES:
                             pool.submit(stage / "guidance" / s / f"{f:04d}.png", g[s])
-                    frame = _final_frame(b, character, cfg)
+                    frame = _final_frame(b, character, cfg, px_per_m)
                     for v in videos:
                         v.append(frame)
                 pool.close()
@@ -296,7 +320,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
             with timings("glb"):
                 glb = _export_glb(character, world, m.fps, stage / "character.glb")
         record = run_record("animate", to_dict(cfg), timings, num_frames=F, fps=m.fps,
-                            motion=m.meta, character=char_status, glb=glb, camera=camera.to_dict())
+                            motion=m.meta, character=char_status, glb=glb, camera=camera.to_dict(),
+                            dynamics=dyn_report)
         write_json(stage / "run.json", record)
     info(f"animation written to {out_dir} ({F} frames, {timings.total():.1f} s)")
     return out_dir

@@ -30,6 +30,13 @@ def add_animate_arguments(parser: argparse.ArgumentParser, motion_default: str |
                    help="turn the camera this many degrees about the character over the clip")
     g.add_argument("--pose-channel-order", choices=["unianimate", "rgb"], default=None,
                    help="stored channel order of the OpenPose images (default unianimate: R/B swapped)")
+    g.add_argument("--dynamics", choices=["auto", "on", "off"], default=None,
+                   help="secondary dynamics of hair/skirt regions (default auto: on when regions exist; "
+                        "off reproduces plain skinning exactly)")
+    g.add_argument("--dynamics-preset", choices=["soft", "bouncy", "stiff"], default=None,
+                   help="spring parameters of the dynamics (default soft)")
+    g.add_argument("--no-contours", action="store_true",
+                   help="frames without the re-drawn contour lines (the plain coarse render)")
     g.add_argument("--no-guidance", action="store_true", help="skip the guidance/ sequences")
     g.add_argument("--no-glb", action="store_true", help="skip the animated character.glb")
     g.add_argument("--config", metavar="YAML", help="AnimateConfig YAML; command-line options override it")
@@ -55,6 +62,12 @@ def config_from_args(args: argparse.Namespace):
         cfg.transparent = True
     if args.no_guidance:
         cfg.write_guidance = False
+    if args.dynamics is not None:
+        cfg.dynamics.mode = args.dynamics
+    if args.dynamics_preset is not None:
+        cfg.dynamics.preset = args.dynamics_preset
+    if args.no_contours:
+        cfg.style.enabled = False
     if args.no_glb:
         cfg.glb = False
     if args.projection is not None:

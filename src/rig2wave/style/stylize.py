@@ -24,17 +24,22 @@ from rig2wave.config import check_range
 from rig2wave.domain import CHARACTER_HEIGHT_M, Character
 from rig2wave.errors import ConfigError, InputError
 
+#: Buffers stylize reads from the rasterizer.
+STYLE_BUFFERS = ("color", "alpha", "depth", "normal", "part")
+
 #: Orthographic view height over the character height when the render's scale is unknown.
 DEFAULT_VIEW_SCALE = 1.35
 
 
 @dataclass
 class StyleConfig:
-    """line_color: (3,) RGB or None = the drawing's; line_width_px: width in *drawing* pixels or None =
+    """enabled: draw the lines (False: frames are the plain coarse render);
+    line_color: (3,) RGB or None = the drawing's; line_width_px: width in *drawing* pixels or None =
     the drawing's; scale_width: scale the width by the render's resolution relative to the drawing;
     min_width_px: lower bound of the drawn width (output pixels); depth_jump_m: occlusion contour
     threshold; crease_deg: normal crease angle; silhouette / occlusion / creases / parts: which lines."""
 
+    enabled: bool = True
     line_color: tuple[int, int, int] | None = None
     line_width_px: float | None = None
     scale_width: bool = True
@@ -126,6 +131,8 @@ def stylize(buffers: dict, character: Character | None, cfg: StyleConfig | None 
     px_per_m: the render's pixels per metre (orthographic), for the line width (None: the paper's
     framing, output height / (1.35 * 1.7 m))."""
     cfg = cfg or StyleConfig()
+    if not cfg.enabled:
+        return np.asarray(buffers["color"]).copy()
     missing = [k for k in ("color", "alpha", "depth", "normal", "part") if k not in buffers]
     if missing:
         raise InputError(f"stylize: the render buffers lack {missing}; render them with the rasterizer")

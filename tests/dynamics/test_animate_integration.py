@@ -1,0 +1,54 @@
+"""Dynamics and contours inside animate(): off = plain skinning exactly, auto records its regions
+and the secondary-motion figure in run.json."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rig2wave.animate import AnimateConfig, animate, deform
+from rig2wave.dynamics import DynamicsConfig
+from rig2wave.io.files import read_image
+from rig2wave.render.skinning import lbs
+from rig2wave.domain import skinning_transforms, forward_kinematics
+
+import synth
+
+
+def small_cfg(mode):
+    return AnimateConfig(size="64x64", formats=("png",), write_guidance=False, glb=False,
+                         dynamics=DynamicsConfig(mode=mode))
+
+
+def test_dynamics_off_is_plain_skinning_exactly():
+    ch = synth.character()
+    m = synth.motion(ch.skeleton, "sway", 0.5, 30)
+    world, verts = deform(ch, m, small_cfg("off"))
+    S = skinning_transforms(ch.skeleton, forward_kinematics(ch.skeleton, m))
+    assert np.array_equal(verts, lbs(ch.mesh.vertices, ch.skin_joints, ch.skin_weights, S))
+    # auto on a character without any region is plain skinning too
+    bare = synth.character(hair=False, skirt=False)
+    _, v2 = deform(bare, m, small_cfg("auto"))
+    S2 = skinning_transforms(bare.skeleton, forward_kinematics(bare.skeleton, m))
+    assert np.array_equal(v2, lbs(bare.mesh.vertices, bare.skin_joints, bare.skin_weights, S2))
+
+
+def test_animate_records_dynamics(tmp_path):
+    ch = synth.character()
+    m = synth.motion(ch.skeleton, "sway", 0.4, 30)
+    out_auto = animate(ch, m, small_cfg("auto"), tmp_path / "auto")
+    out_off = animate(ch, m, small_cfg("off"), tmp_path / "off")
+    rec = json.loads((out_auto / "run.json").read_text())
+    dyn = rec["dynamics"]
+    assert dyn["suggested"] is True and {r["name"] for r in dyn["regions"]} == {"hair", "skirt"}
+    assert dyn["secondary_motion_px"]["mean_px"] > 0.5
+    assert dyn["secondary_motion_m"]["leak_max_m"] == 0.0
+    assert rec["config"]["dynamics"]["mode"] == "auto"
+    assert json.loads((out_off / "run.json").read_text())["dynamics"]["mode"] == "off"
+    a = read_image(out_auto / "frames" / "0010.png")
+    b = read_image(out_off / "frames" / "0010.png")
+    assert a.shape == b.shape and not np.array_equal(a, b)  # the hair moved
+
+
+def test_default_is_auto():
+    assert AnimateConfig().dynamics.mode == "auto"
