@@ -187,6 +187,10 @@ class _Codec:
         self.vae, self.encode_image = models.vae, models.encode_image
         self.device, self.offload, self.chunk = torch.device(device), offload, chunk
         self.home = torch.device("cpu") if offload else self.device
+        if offload:  # CLIP runs on the CPU (two images per run); the VAE visits the GPU only to encode/decode
+            for module in (self.vae, getattr(models, "clip", None)):
+                if hasattr(module, "to"):
+                    module.to("cpu")
 
     def _vae_on(self, dev):
         if hasattr(self.vae, "to"):
