@@ -115,3 +115,18 @@ def test_gpu_skinning_matches_cpu_skinning(method):
             assert (cpu["alpha"] != gpu["alpha"]).mean() < 0.005
             both = cpu["alpha"] & gpu["alpha"]
             np.testing.assert_allclose(cpu["depth"][both], gpu["depth"][both], atol=1e-4)
+
+
+def test_back_face_culling_leaves_closed_meshes_unchanged():
+    c = boxes_character()
+    from scipy.spatial.transform import Rotation
+
+    v = c.mesh.vertices @ Rotation.from_euler("xy", [0.4, 0.9]).as_matrix().T.astype(np.float32)
+    cam = Camera.fit(64, 64, v)
+    out = []
+    for cull in (False, True):
+        with Rasterizer(64, 64, cull_back_faces=cull) as r:
+            r.set_character(c)
+            out.append(r.render(v, cam))
+    for k in BUFFERS:
+        np.testing.assert_array_equal(out[0][k], out[1][k], err_msg=k)

@@ -45,6 +45,7 @@ CHANNEL_ORDERS = {"unianimate": (2, 1, 0), "rgb": (0, 1, 2)}
 STICKWIDTH = 4
 JOINT_RADIUS = 4
 LIMB_INTENSITY = 0.6
+_LIMB_LUT = (np.arange(256) * LIMB_INTENSITY).astype(np.uint8)
 
 
 def keypoints_from_world(skeleton_names: list[str], joint_positions: np.ndarray, camera, frame: int = 0):
@@ -83,7 +84,7 @@ def draw_openpose(keypoints: np.ndarray, depth: np.ndarray, valid: np.ndarray, s
         poly = cv2.ellipse2Poly((int((xa + xb) / 2), int((ya + yb) / 2)), (int(length / 2), stickwidth),
                                 int(angle), 0, 360, 1)
         cv2.fillConvexPoly(canvas, poly, PALETTE[i])
-    canvas = (canvas * LIMB_INTENSITY).astype(np.uint8)
+    canvas = _LIMB_LUT[canvas]  # == (canvas * 0.6).astype(uint8), as a table look-up
     joints = np.nonzero(valid)[0]
     for i in joints[np.argsort(-depth[joints], kind="stable")]:
         cv2.circle(canvas, (int(kp[i, 0]), int(kp[i, 1])), radius, PALETTE[i], thickness=-1)

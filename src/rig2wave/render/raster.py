@@ -100,8 +100,8 @@ in vec3 v_rest_normal;
 flat in float v_part;
 in float v_attr;
 layout(location = 0) out vec4 out_color;
-layout(location = 1) out vec4 out_geom;   // camera normal xyz, depth
-layout(location = 2) out vec4 out_ids;    // attr, part, face id, 1
+layout(location = 1) out vec4 out_ids;     // depth, attr, part, face id
+layout(location = 2) out vec4 out_normal;  // camera normal xyz, 1
 void main() {
     // Framing.to_pixels of the rest position, then texel centres -> uv (row 0 = top = v 0).
     vec2 px = vec2(v_rest.x / u_metres_per_px + u_origin_px.x, u_origin_px.y - v_rest.y / u_metres_per_px);
@@ -110,8 +110,8 @@ void main() {
     out_color = vec4(c, 1.0);
     // exact face normal of the drawn triangle (v_cam is planar over it); outward by the CCW winding
     vec3 n = normalize(cross(dFdx(v_cam), dFdy(v_cam)));
-    out_geom = vec4(gl_FrontFacing ? n : -n, -v_cam.z);
-    out_ids = vec4(v_attr, v_part, float(gl_PrimitiveID), 1.0);
+    out_ids = vec4(-v_cam.z, v_attr, v_part, float(gl_PrimitiveID));
+    out_normal = vec4(gl_FrontFacing ? n : -n, 1.0);
 }
 """
 
@@ -129,9 +129,12 @@ class Rasterizer:
 
     ``set_mesh`` uploads the static per-vertex data of a character once; ``render(vertices, camera,
     frame)`` draws one frame. ``texture_filter``: "linear" or "nearest" (exact texel look-up).
+    ``cull_back_faces``: skip triangles facing away from the camera (about half the work); the image
+    is unchanged for closed, consistently wound meshes (the build's contract), wrong for open ones.
     """
 
-    def __init__(self, width: int, height: int, texture_filter: str = "linear") -> None:
+    def __init__(self, width: int, height: int, texture_filter: str = "linear",
+                 cull_back_faces: bool = False) -> None:
         mgl = _moderngl()
         self.width, self.height = int(width), int(height)
         try:
@@ -144,13 +147,16 @@ class Rasterizer:
             ) from None
         self._filter = {"linear": mgl.LINEAR, "nearest": mgl.NEAREST}[texture_filter]
         self._triangles = mgl.TRIANGLES
+        self.cull_back_faces = bool(cull_back_faces)
         ctx = self.ctx
         self.prog = ctx.program(vertex_shader=_VERT, fragment_shader=_FRAG)
         size = (self.width, self.height)
         self._targets = [ctx.texture(size, 4, dtype="f1"), ctx.texture(size, 4, dtype="f4"),
                          ctx.texture(size, 4, dtype="f4")]
         self._depth = ctx.depth_renderbuffer(size)
-        self.fbo = ctx.framebuffer(color_attachments=self._targets, depth_attachment=self._depth)
+        # Framebuffers with the first 1, 2 or 3 targets: a draw writes (and reads back) only what is asked.
+        self._fbos = {n: ctx.framebuffer(color_attachments=self._targets[:n], depth_attachment=self._depth)
+                      for n in (1, 2, 3)}
         self.vao = None
         self._textures: list = []
 
@@ -273,45 +279,46 @@ class Rasterizer:
         self.prog["u_view"].write(camera.view_matrix(frame).T.astype("f4").tobytes())
         self.prog["u_proj"].write(camera.projection_matrix().T.astype("f4").tobytes())
         ctx = self.ctx
-        self.fbo.use()
+        n = 3 if "normal" in buffers else 2 if {"depth", "attr", "part", "face_id"} & set(buffers) else 1
+        fbo = self._fbos[n]
+        fbo.use()
         ctx.viewport = (0, 0, self.width, self.height)
         ctx.enable(ctx.DEPTH_TEST)
-        ctx.disable(ctx.CULL_FACE)
-        self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        if self.cull_back_faces:
+            ctx.front_face, ctx.cull_face = "ccw", "back"
+            ctx.enable(ctx.CULL_FACE)
+        else:
+            ctx.disable(ctx.CULL_FACE)
+        bg = [float(c) / 255.0 for c in background]
+        fbo.clear(bg[0], bg[1], bg[2], 0.0, depth=1.0)  # colour target: background, alpha 0
         self.vao.render(self._triangles)
-        return self._read(buffers, background)
+        return self._read(fbo, buffers)
 
-    def _read_target(self, i: int, dtype: str) -> np.ndarray:
-        comp = 4
-        raw = self.fbo.read(components=comp, attachment=i, dtype=dtype)
+    def _read_target(self, fbo, i: int, dtype: str) -> np.ndarray:
+        raw = fbo.read(components=4, attachment=i, dtype=dtype)
         arr = np.frombuffer(raw, dtype=np.uint8 if dtype == "f1" else np.float32)
-        return arr.reshape(self.height, self.width, comp)[::-1]
+        return arr.reshape(self.height, self.width, 4)[::-1]
 
-    def _read(self, buffers, background) -> dict[str, np.ndarray]:
+    def _read(self, fbo, buffers) -> dict[str, np.ndarray]:
         out: dict[str, np.ndarray] = {}
-        c = self._read_target(0, "f1")
+        c = self._read_target(fbo, 0, "f1")
         alpha = c[..., 3] > 0
         if "color" in buffers:
-            col = np.empty((self.height, self.width, 3), np.uint8)
-            col[:] = np.asarray(background, np.uint8)
-            col[alpha] = c[..., :3][alpha]
-            out["color"] = col
+            out["color"] = np.ascontiguousarray(c[..., :3])
         if "alpha" in buffers:
-            out["alpha"] = alpha.copy()
-        if "depth" in buffers or "normal" in buffers:
-            g = self._read_target(1, "f4")
+            out["alpha"] = alpha
+        if {"depth", "attr", "part", "face_id"} & set(buffers):
+            ids = self._read_target(fbo, 1, "f4")
             if "depth" in buffers:
-                out["depth"] = np.where(alpha, g[..., 3], np.inf).astype(np.float32)
-            if "normal" in buffers:
-                out["normal"] = np.where(alpha[..., None], g[..., :3], 0).astype(np.float32)
-        if {"part", "face_id", "attr"} & set(buffers):
-            ids = self._read_target(2, "f4")
+                out["depth"] = np.where(alpha, ids[..., 0], np.float32(np.inf))
             if "attr" in buffers:
-                out["attr"] = np.where(alpha, ids[..., 0], 0).astype(np.float32)
+                out["attr"] = np.where(alpha, ids[..., 1], np.float32(0))
             if "part" in buffers:
-                out["part"] = np.where(alpha, np.rint(ids[..., 1]), -1).astype(np.int16)
+                out["part"] = np.where(alpha, np.rint(ids[..., 2]), -1).astype(np.int16)
             if "face_id" in buffers:
-                out["face_id"] = np.where(alpha, np.rint(ids[..., 2]), -1).astype(np.int32)
+                out["face_id"] = np.where(alpha, np.rint(ids[..., 3]), -1).astype(np.int32)
+        if "normal" in buffers:
+            out["normal"] = np.where(alpha[..., None], self._read_target(fbo, 2, "f4")[..., :3], np.float32(0))
         return out
 
     def release(self) -> None:
