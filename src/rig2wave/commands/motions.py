@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import rig2wave.runtime as runtime
 
@@ -12,12 +13,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mapping", help="joint mapping YAML (canonical_name: source_joint) used with BVH files")
     parser.add_argument("--up-axis", default="auto", choices=["auto", "y", "z"], help="source up axis")
     parser.add_argument("--export", metavar="DIR", help="write every built-in motion as DIR/<name>.bvh (cm, Y-up)")
+    parser.add_argument("--preview", metavar="DIR", help="write stick-figure previews (DIR/<name>.gif and "
+                        "DIR/motions.png) of the built-in motions, or of the given BVH files, on the reference "
+                        "skeleton")
 
 
 def run(args: argparse.Namespace) -> int:
     from rig2wave.motion import MotionConfig, export_builtin, list_motions, load_source
 
     runtime.QUIET = args.quiet
+    if args.preview:
+        from rig2wave.motion import reference_skeleton, retarget
+        from rig2wave.motion.preview import write_previews
+
+        cfg = MotionConfig(mapping=args.mapping, up_axis=args.up_axis).validate()
+        sk = reference_skeleton()
+        names = args.bvh or [n for n, _ in list_motions()]
+        items = [(Path(n).stem, retarget(load_source(n, cfg), sk, cfg))
+                 for n in runtime.progress(names, "retarget")]
+        for p in write_previews(args.preview, items, sk):
+            runtime.info(f"wrote {p}")
+        return 0
     if args.bvh:
         cfg = MotionConfig(mapping=args.mapping, up_axis=args.up_axis).validate()
         for path in args.bvh:
