@@ -8,9 +8,9 @@ black-hat above ``min_darkness`` inside the foreground (plus a band of ``band_px
 stroke candidates; thick dark blobs (filled eyes, dark fills) are removed with a morphological
 opening of diameter ``max_width_px``: whatever survives the opening is not thin.
 
-Removal: Telea inpainting (``cv2.inpaint``) of the (slightly dilated) line pixels. A ring outside the
-silhouette is inpainted as well, so rim colours come from the fills and not from the paper; outside
-the silhouette I_nc is white.
+Removal: Telea inpainting (``cv2.inpaint``) of the (slightly dilated) line pixels, with the outside of
+the silhouette replaced by the nearest fill colour first, so rim colours come from the fills and not
+from the paper; outside the silhouette I_nc is white.
 """
 
 from __future__ import annotations
@@ -145,22 +145,30 @@ def remove_contours(rgb: np.ndarray, mask: np.ndarray, contour: np.ndarray, radi
                     dilate_px: int = 1) -> np.ndarray:
     """Contour-free image I_nc: (H, W, 3) uint8, white outside ``mask``.
 
-    contour: (H, W) bool line pixels, dilated by ``dilate_px`` before Telea inpainting of radius
-    ``radius_px``; a ring of ``radius_px + 1`` px outside the mask is inpainted too.
+    contour: (H, W) bool line pixels, dilated by ``dilate_px`` (to take the strokes' soft edges), then
+    filled by Telea inpainting of radius ``radius_px``. Outside the silhouette the source image holds
+    the colour of the nearest kept fill pixel instead of paper, so no paper colour bleeds into the rim.
     """
-    m = mask.astype(np.uint8)
+    mask = mask.astype(bool)
     hole = contour.astype(np.uint8)
     if dilate_px > 0:
         hole = cv2.dilate(hole, _disk(2 * dilate_px + 1))
-    ring = cv2.dilate(m, _disk(2 * (radius_px + 1) + 1)) & (1 - m)
-    hole = (hole & m) | ring
-    # pixels known to be paper beyond the ring must not bleed in: they are outside the radius
-    if not (hole & m).any():
+    hole = hole.astype(bool) & mask
+    known = mask & ~hole
+    if not hole.any() or not known.any():
         out = rgb.copy()
     else:
-        bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-        out = cv2.cvtColor(cv2.inpaint(bgr, hole, radius_px, cv2.INPAINT_TELEA), cv2.COLOR_BGR2RGB)
-    out[~mask.astype(bool)] = 255
+        # nearest kept pixel of every pixel (a Voronoi fill) for the outside of the silhouette
+        _, lab = cv2.distanceTransformWithLabels((~known).astype(np.uint8), cv2.DIST_L2, 5,
+                                                 labelType=cv2.DIST_LABEL_PIXEL)
+        ky, kx = np.nonzero(known)
+        lut = np.zeros((int(lab.max()) + 1, 3), np.uint8)
+        lut[lab[ky, kx]] = rgb[ky, kx]
+        src = rgb.copy()
+        src[~mask] = lut[lab[~mask]]
+        bgr = cv2.cvtColor(src, cv2.COLOR_RGB2BGR)
+        out = cv2.cvtColor(cv2.inpaint(bgr, hole.astype(np.uint8), radius_px, cv2.INPAINT_TELEA), cv2.COLOR_BGR2RGB)
+    out[~mask] = 255
     return out
 
 

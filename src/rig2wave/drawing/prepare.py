@@ -108,6 +108,7 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
             except InputError as exc:
                 raise InputError(f"{exc}. Give the character's mask with --mask (255 = character)") from None
             source = "segmentation"
+        paper = rgb.copy()  # the drawing on its own background: strokes are measured against it
         rgb[~mask] = 255
         hair_front = _optional_mask(cfg.hair_front, "hair_front mask", shape, cfg.image, mask)
         hair_right = _optional_mask(cfg.hair_right, "hair_right mask", shape, cfg.image)
@@ -123,11 +124,12 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
             except InputError as exc:
                 raise InputError(f"drawing '{cfg.image}': {exc}") from None
     with t("drawing.contours"):
-        contour = detect_contours(rgb, mask, cfg.line_max_width_px, cfg.line_min_darkness,
+        contour = detect_contours(paper, mask, cfg.line_max_width_px, cfg.line_min_darkness,
                                   color_tol=cfg.line_color_tol)
-        color, width = line_style(rgb, contour)
+        color, width = line_style(paper, contour)
     with t("drawing.inpaint"):
-        image_nc = remove_contours(rgb, mask, contour, cfg.inpaint_radius_px)
+        # wide strokes have wider soft edges: dilate the line mask by 1 px per 8 px of line width
+        image_nc = remove_contours(rgb, mask, contour, cfg.inpaint_radius_px, dilate_px=1 + int(width // 8))
     meta = {"mask_source": source, "joints_source": "char_cfg" if cfg.joints else "auto",
             "image_size": [int(shape[1]), int(shape[0])]}
     return Drawing(image=rgb, mask=mask, image_nc=image_nc, contour_mask=contour, joints2d=joints,
