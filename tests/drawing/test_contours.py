@@ -36,8 +36,8 @@ def test_contour_free_image_is_close_to_fills(example):
     before = np.abs(ex.image.astype(int) - fills.astype(int)).max(axis=2)
     print(f"I_nc error in mask: mean {err[ex.mask].mean():.2f}, on lines {err[ex.line_mask].mean():.1f} "
           f"(drawing: {before[ex.line_mask].mean():.1f})")
-    assert err[ex.mask].mean() < 8.0
-    assert err[ex.line_mask].mean() < 0.2 * before[ex.line_mask].mean()
+    assert err[ex.mask].mean() < 4.0
+    assert err[ex.line_mask].mean() < 0.15 * before[ex.line_mask].mean()
     assert np.all(nc[~ex.mask] == 255)
 
 
