@@ -242,6 +242,15 @@ def test_bad_input_is_a_clear_error_and_leaves_dir_untouched(tmp_path, case, cap
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]
 
 
+def test_six_arms_build_when_extra_joints_are_ignored(tmp_path, capsys):
+    """The other documented outcome for extra limbs: they follow the nearest body bones."""
+    ex = example_paths()
+    cfg = _yaml(tmp_path / "ignore.yaml", {"drawing": {"extra_joints": "ignore"}, **FAST})
+    rc = _cli_build([ex["drawing"], "--joints", _char_cfg(tmp_path / "six.yaml", _six_arms)], tmp_path / "c", cfg)
+    assert rc == 0, capsys.readouterr().err
+    check_character(load_character(tmp_path / "c"))
+
+
 def test_out_is_a_file(tmp_path, capsys):
     (tmp_path / "f").write_text("x")
     assert main(["build", str(example_paths()["drawing"]), "--out", str(tmp_path / "f"), "--quiet"]) == 2

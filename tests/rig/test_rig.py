@@ -175,3 +175,18 @@ def test_mesh_without_body_refused():
     m = dbl.make_mesh(0.04)
     with pytest.raises(InputError, match="body"):
         lift_skeleton(dbl.joints2d(), Mesh(m.vertices, m.faces, np.ones(m.num_vertices, np.uint8)), dbl.FRAMING)
+
+
+def test_preview_views_and_skeleton_overlay():
+    from rig2wave.rig.preview import BONE_COLOUR, render_preview
+
+    ch = dbl.make_character(0.03)
+    img = render_preview(ch, size=160)
+    assert img.shape == (160, 480, 3) and img.dtype == np.uint8
+    front, side, back = img[:, :160], img[:, 160:320], img[:, 320:]
+    fg = [(p[20:] < 250).any(axis=2) for p in (front, side, back)]  # below the view labels
+    # the double is left/right symmetric: the back view's silhouette mirrors the front's
+    mirrored = np.roll(fg[2][:, ::-1], 1, axis=1)  # back column c shows world x of front column size - c
+    iou = (fg[0] & mirrored).sum() / (fg[0] | mirrored).sum()
+    assert iou > 0.95 and fg[1].sum() < 0.6 * fg[0].sum()  # the side view is narrower
+    assert (np.abs(front.astype(int) - BONE_COLOUR).sum(axis=2) < 30).sum() > 50  # bones drawn
