@@ -141,9 +141,7 @@ def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None 
                 O[j] = Fs_rest @ Ft.T
                 G[:, j] = Fs @ Ft.T
                 kind = "frame"
-        if kind == "follow" and name in LANDMARK_JOINTS:
-            pass
-        elif kind == "follow" and name in sj:
+        if kind == "follow" and name in sj and name not in LANDMARK_JOINTS:
             c = BONE_CHILD.get(name)
             Delta = W[:, sj[name]]
             if (c is not None and mapped(c) and sj[c] != sj[name]
@@ -234,7 +232,7 @@ def _foot_cleanup(skeleton: Skeleton, tj: dict[str, int], offsets: np.ndarray, L
         nb = cfg.contact_blend_frames
         for a, b in segs:
             anchor = A[a:b].mean(axis=0)
-            anchor[1] = rest_y + max(float(np.mean(A[a:b, 1] - rest_y)), 0.0)
+            anchor[1] = rest_y + max(float(np.min(A[a:b, 1] - rest_y)), 0.0)  # on the ground
             lo, hi = max(a - nb, 0), min(b + nb, F)
             w = np.ones(hi - lo)
             f = np.arange(lo, hi)
