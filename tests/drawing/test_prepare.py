@@ -120,3 +120,13 @@ def test_imports_without_torch():
 
     code = "import sys, rig2wave.drawing, rig2wave.assets; sys.exit('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_prepare_every_shared_character(shared_data):
+    for char in ("char1", "char2", "char3"):
+        d = shared_data / "characters" / char
+        drawing = prepare_drawing(DrawingConfig(image=str(d / "texture.png"), joints=str(d / "char_cfg.yaml")))
+        assert drawing.meta["mask_source"] == "segmentation" and drawing.meta["joints_source"] == "char_cfg"
+        for n, (x, y) in drawing.joints2d.items():
+            assert drawing.mask[int(round(y)), int(round(x))], (char, n)
+        assert drawing.contour_mask.any() and 1.0 <= drawing.line_width_px <= 25.0
