@@ -99,6 +99,14 @@ def test_example_glb_matches_character(example_build):
     assert sum(len(g.faces) for g in scene.geometry.values()) == len(ch.mesh.faces)
 
 
+def test_same_character_same_bytes(example_build, tmp_path):
+    ch, out = example_build
+    again = save_character(ch, tmp_path / "again")
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(p.name for p in again.iterdir())
+    assert all((out / n).read_bytes() == (again / n).read_bytes() for n in names)
+
+
 def test_failed_save_leaves_earlier_folder_intact(example_build, tmp_path, monkeypatch):
     ch, _ = example_build
     out = save_character(ch, tmp_path / "c")
