@@ -106,3 +106,20 @@ def test_motions_command(capsys, tmp_path):
     assert "left_up_leg" in capsys.readouterr().out
     assert main(["motions", str(tmp_path / "nope.bvh")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_motion_arguments_reach_the_config(shared_data, capsys):
+    import argparse
+
+    from rig2wave.commands.motions import add_motion_arguments, motion_overrides
+
+    p = argparse.ArgumentParser()
+    add_motion_arguments(p)
+    assert motion_overrides(p.parse_args([])) == {}
+    o = motion_overrides(p.parse_args(["--up-axis", "y", "--unit", "0.01", "--heading", "source", "--no-foot-cleanup"]))
+    assert o == {"up_axis": "y", "unit": 0.01, "heading": "source", "foot_cleanup": False}
+    assert motion_overrides(p.parse_args(["--unit", "cm"]))["unit"] == "cm"
+    bvh = str(shared_data / "bvh" / "fair1" / "dab.bvh")
+    assert main(["motions", bvh, "--unit", "cm"]) == 0
+    assert "up axis z, 0.01 m per unit" in capsys.readouterr().out
+    assert main(["motions", bvh, "--up-axis", "y"]) == 2  # wrong axis: the rest pose lies down, clear error

@@ -8,10 +8,38 @@ from pathlib import Path
 import rig2wave.runtime as runtime
 
 
+def add_motion_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """How a BVH source is read and retargeted (MotionConfig fields); reusable by animate/demo
+    together with ``motion_overrides``. Every default is None = keep the config's value."""
+    parser.add_argument("--mapping", metavar="YAML", help="joint mapping file, 'canonical_name: source_joint' per "
+                        "line, for BVH skeletons rig2wave does not recognise")
+    parser.add_argument("--up-axis", choices=["auto", "y", "z"], help="the BVH's up axis (default auto)")
+    parser.add_argument("--unit", help="metres per BVH unit: auto (default), m, cm, mm, inch, ft or a number")
+    parser.add_argument("--heading", choices=["first_frame", "source"],
+                        help="first_frame (default): face the camera at the first frame; source: keep the file's")
+    parser.add_argument("--no-foot-cleanup", action="store_true", help="do not pin planted feet")
+
+
+def motion_overrides(args: argparse.Namespace) -> dict:
+    """MotionConfig fields given on the command line (for dataclasses.replace)."""
+    out: dict = {}
+    for k in ("mapping", "up_axis", "heading"):
+        if getattr(args, k, None) is not None:
+            out[k] = getattr(args, k)
+    unit = getattr(args, "unit", None)
+    if unit is not None:
+        try:
+            out["unit"] = float(unit)
+        except ValueError:
+            out["unit"] = unit
+    if getattr(args, "no_foot_cleanup", False):
+        out["foot_cleanup"] = False
+    return out
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bvh", nargs="*", help="BVH files to inspect (frames, fps, axes, joint mapping)")
-    parser.add_argument("--mapping", help="joint mapping YAML (canonical_name: source_joint) used with BVH files")
-    parser.add_argument("--up-axis", default="auto", choices=["auto", "y", "z"], help="source up axis")
+    add_motion_arguments(parser)
     parser.add_argument("--export", metavar="DIR", help="write every built-in motion as DIR/<name>.bvh (cm, Y-up)")
     parser.add_argument("--preview", metavar="DIR", help="write stick-figure previews (DIR/<name>.gif and "
                         "DIR/motions.png) of the built-in motions, or of the given BVH files, on the reference "
@@ -22,11 +50,11 @@ def run(args: argparse.Namespace) -> int:
     from rig2wave.motion import MotionConfig, export_builtin, list_motions, load_source
 
     runtime.QUIET = args.quiet
+    cfg = MotionConfig(**motion_overrides(args)).validate()
     if args.preview:
         from rig2wave.motion import reference_skeleton, retarget
         from rig2wave.motion.preview import write_previews
 
-        cfg = MotionConfig(mapping=args.mapping, up_axis=args.up_axis).validate()
         sk = reference_skeleton()
         names = args.bvh or [n for n, _ in list_motions()]
         items = [(Path(n).stem, retarget(load_source(n, cfg), sk, cfg))
@@ -35,7 +63,6 @@ def run(args: argparse.Namespace) -> int:
             runtime.info(f"wrote {p}")
         return 0
     if args.bvh:
-        cfg = MotionConfig(mapping=args.mapping, up_axis=args.up_axis).validate()
         for path in args.bvh:
             s = load_source(path, cfg)
             m = s.meta

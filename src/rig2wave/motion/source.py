@@ -122,13 +122,16 @@ def _snap_fps(frame_time: float) -> float:
     return float(r) if r > 0 and abs(1.0 / r - frame_time) < 5e-5 else fps
 
 
-def _detect_up(rest: np.ndarray, hips: int, head: int, path: str) -> str:
+def _detect_up(rest: np.ndarray, hips: int, head: int, path: str, quiet: bool = False) -> str:
+    """'y' or 'z' from the rest pose's hips -> head direction (``quiet``: 'none' instead of raising)."""
     v = rest[head] - rest[hips]
     axis = int(np.argmax(np.abs(v)))
     if axis == 1 and v[1] > 0:
         return "y"
     if axis == 2 and v[2] > 0:
         return "z"
+    if quiet:
+        return "none"
     raise InputError(f"BVH file '{path}': cannot tell its up axis (hips -> head points along "
                      f"{'-' if v[axis] < 0 else '+'}{'XYZ'[axis]}); set motion.up_axis to 'y' or 'z'")
 
@@ -155,6 +158,11 @@ def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None) -> Source
     up = cfg.up_axis if cfg.up_axis != "auto" else _detect_up(rest_file, idx[jmap["hips"]], idx[jmap["head"]], str(path))
     B = UP_BASIS[up]
     rest = rest_file @ B.T
+    if _detect_up(rest, idx[jmap["hips"]], idx[jmap["head"]], str(path), quiet=True) != "y":
+        v = rest_file[idx[jmap["head"]]] - rest_file[idx[jmap["hips"]]]
+        raise InputError(f"BVH file '{path}': with up_axis '{up}' the character would not stand upright "
+                         f"(hips -> head points along {'XYZ'[int(np.argmax(np.abs(v)))]} in the file); "
+                         f"use up_axis 'auto' (--up-axis auto)")
     if cfg.unit == "auto":
         hip_height = rest[idx[jmap["hips"]], 1] - rest[:, 1].min()
         if hip_height <= 1e-9:
