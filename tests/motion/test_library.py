@@ -123,3 +123,14 @@ def test_motion_arguments_reach_the_config(shared_data, capsys):
     assert main(["motions", bvh, "--unit", "cm"]) == 0
     assert "up axis z, 0.01 m per unit" in capsys.readouterr().out
     assert main(["motions", bvh, "--up-axis", "y"]) == 2  # wrong axis: the rest pose lies down, clear error
+
+
+def test_motion_stage_imports_without_torch_or_scipy():
+    import subprocess
+    import sys
+
+    code = ("import sys; from rig2wave.motion import load_source, retarget, reference_skeleton; "
+            "retarget(load_source('walk'), reference_skeleton()); "
+            "print('torch' in sys.modules, 'scipy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["False", "False"]  # pure numpy
