@@ -107,3 +107,11 @@ def test_bad_input_clear_errors(tmp_path, case):
 def test_unreadable_file(tmp_path):
     with pytest.raises(InputError, match="cannot be read"):
         parse_bvh(tmp_path / "missing.bvh")
+
+
+def test_bom_crlf_and_names_with_spaces(tmp_path):
+    text = "\ufeff" + TINY.replace("JOINT Slider", "JOINT Left Slider").replace("\n", "\r\n")
+    p = tmp_path / "w.bvh"
+    p.write_bytes(text.encode("utf-8"))
+    d = parse_bvh(p)
+    assert d.names[1] == "Left Slider" and d.num_frames == 2

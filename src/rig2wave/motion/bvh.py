@@ -132,7 +132,7 @@ def parse_bvh(path: str | Path) -> BvhData:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
         raise InputError(f"BVH file '{path}' cannot be read: {exc.strerror or exc}") from None
-    lines = text.splitlines()
+    lines = text.lstrip("\ufeff").splitlines()
     motion_line = next((n for n, l in enumerate(lines) if l.strip().upper().startswith("MOTION")), None)
     tk = _Tokens(lines, str(path))
     if not lines or not lines[0].strip().upper().startswith("HIERARCHY") and "HIERARCHY" not in text[:200]:
