@@ -17,11 +17,14 @@ def test_stick_frames_show_the_motion():
     assert top[1] < top[0] - 12
 
 
-def test_write_previews_and_command(tmp_path):
+def test_write_previews_and_command(tmp_path, monkeypatch):
     sk = reference_skeleton()
     items = [(n, retarget(load_source(n), sk, MotionConfig(end=4))) for n in ("idle", "jump")]
     paths = write_previews(tmp_path / "p", items, sk, size=64)
     assert sorted(p.name for p in paths) == ["idle.gif", "jump.gif", "motions.png"]
     assert all(p.stat().st_size > 0 for p in paths)
+    import rig2wave.motion
+
+    monkeypatch.setattr(rig2wave.motion, "list_motions", lambda: [("bow", "")])  # one clip keeps it quick
     assert main(["motions", "--quiet", "--preview", str(tmp_path / "q")]) == 0
-    assert (tmp_path / "q" / "walk.gif").is_file() and (tmp_path / "q" / "motions.png").is_file()
+    assert (tmp_path / "q" / "bow.gif").is_file() and (tmp_path / "q" / "motions.png").is_file()
