@@ -95,3 +95,32 @@ def push_out(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray) ->
     out = p.copy()
     np.add.at(out, i, pen[:, None] * (p[i] - q) / np.maximum(d, 1e-12)[:, None])
     return out
+
+
+def push_out_frames(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray, rounds: int = 4) -> np.ndarray:
+    """``push_out`` for every frame at once: points p (F, N, 3), capsules A, B (F, K, 3), radius
+    (N, K); repeated ``rounds`` times for the points still pushed (neighbouring capsules)."""
+    from rig2wave.dynamics.chains import point_segment_distance
+
+    out = p.copy()
+    c = 0.5 * (A + B)  # (F, K, 3)
+    R = 0.5 * np.linalg.norm(B - A, axis=-1)[:, None, :] + radius[None]  # (F, N, K)
+    f, i, k = np.nonzero(np.sum((out[:, :, None, :] - c[:, None]) ** 2, -1) < R * R)
+    for _ in range(rounds):
+        if len(f) == 0:
+            break
+        pts = out[f, i]
+        d, q = point_segment_distance(pts, A[f, k], B[f, k])
+        pen = radius[i, k] - d
+        hit = pen > 0
+        if not hit.any():
+            break
+        f, i, k, pen, d, q, pts = f[hit], i[hit], k[hit], pen[hit], d[hit], q[hit], pts[hit]
+        np.add.at(out, (f, i), pen[:, None] * (pts - q) / np.maximum(d, 1e-12)[:, None])
+        # next round: every capsule near the points that moved
+        moved = np.unique(f * out.shape[1] + i)
+        fm, im = moved // out.shape[1], moved % out.shape[1]
+        near = np.sum((out[fm, im][:, None, :] - c[fm]) ** 2, -1) < R[fm, im] ** 2  # (m, K)
+        a, k = np.nonzero(near)
+        f, i = fm[a], im[a]
+    return out

@@ -18,7 +18,7 @@ import numpy as np
 
 from rig2wave.domain import Character, skinning_transforms
 from rig2wave.dynamics.chains import Binding, Chains, bind_vertices, build_chains
-from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out
+from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out_frames
 from rig2wave.dynamics.config import DynamicsConfig
 from rig2wave.dynamics.regions import Region, find_regions
 from rig2wave.dynamics.springbone import ChainParams, relax, step, swing
@@ -166,7 +166,7 @@ def swing_matrices(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.ndarray,
-                   joint_pos: np.ndarray, collide: bool) -> np.ndarray:
+                   joint_pos: np.ndarray, collide: bool, chunk: int = 16) -> np.ndarray:
     """Region vertices moved by fade * (chain-driven - skinned), pushed out of the capsules.
 
     A vertex bound to segment s with weight w_s goes to  sum_s w_s (h_s + R_s (x - h_kin_s)),  x its
@@ -180,31 +180,33 @@ def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.nd
     F = skinned.shape[0]
     C, D1 = joints.shape[1:3]
     n_seg = C * (D1 - 1)
-    Wb = np.zeros((len(b.vertex), n_seg))
-    np.add.at(Wb, (np.arange(len(b.vertex))[:, None], b.seg), b.w)
     h_dyn = joints[:, :, :-1].reshape(F, n_seg, 3)
     h_kin = kin[:, :, :-1].reshape(F, n_seg, 3)
     M = swing_matrices(_unit(np.diff(kin, axis=2)).reshape(F, n_seg, 3),
                        _unit(np.diff(joints, axis=2)).reshape(F, n_seg, 3)) - np.eye(3)
     t = h_dyn - h_kin - np.einsum("fsab,fsb->fsa", M, h_kin)
-    T = np.concatenate([M.reshape(F, n_seg, 9), t], -1)  # (F, S, 12)
-    blend = np.matmul(Wb, T)  # (F, n, 12)
+    T = np.concatenate([M.reshape(F, n_seg, 9), t], -1).astype(np.float32)  # (F, S, 12)
+    w = b.w.astype(np.float32)
+    disp = np.empty((F, len(b.vertex), 3), np.float32)
+    for f0 in range(0, F, chunk):  # (n, f, 12) row gathers in float32 chunks: memory-bound, keep it small
+        Tc = np.ascontiguousarray(T[f0:f0 + chunk].transpose(1, 0, 2))
+        blend = Tc[b.seg[:, 0]] * w[:, 0, None, None]
+        for j in range(1, b.seg.shape[1]):
+            blend += Tc[b.seg[:, j]] * w[:, j, None, None]
+        xc = skinned[f0:f0 + chunk, b.vertex].transpose(1, 0, 2).astype(np.float32)
+        Mb = blend[..., :9].reshape(blend.shape[:2] + (3, 3))
+        dc = Mb[..., 0] * xc[..., :1] + Mb[..., 1] * xc[..., 1:2] + Mb[..., 2] * xc[..., 2:] + blend[..., 9:]
+        disp[f0:f0 + chunk] = dc.transpose(1, 0, 2)
     x = skinned[:, b.vertex].astype(np.float64)
-    Mb = blend[..., :9].reshape(F, -1, 3, 3)
-    disp = (Mb[..., 0] * x[..., :1] + Mb[..., 1] * x[..., 1:2] + Mb[..., 2] * x[..., 2:]) + blend[..., 9:]
     y = x + b.fade[None, :, None] * disp
     if collide and len(rig.capsules.radius):
+        # only vertices the dynamics moved (> 0.5 mm) can newly enter the body; the others stay skinned
         A_all, B_all = rig.capsules.endpoints(joint_pos)
         rad = rig.vertex_radius[b.region]  # (n, K)
-        for f in range(F):
-            idx = np.arange(y.shape[1])
-            for _ in range(4):  # a push out of one capsule may end in a neighbouring one: repeat for those
-                new = push_out(y[f, idx], A_all[f], B_all[f], rad[idx])
-                moved = np.any(new != y[f, idx], axis=1)
-                y[f, idx] = new
-                idx = idx[moved]
-                if len(idx) == 0:
-                    break
+        live = np.nonzero((np.abs(b.fade[None, :, None] * disp) > 5e-4).any(axis=(0, 2)))[0]
+        for f0 in range(0, F, chunk):
+            sl = slice(f0, f0 + chunk)
+            y[sl, live] = push_out_frames(y[sl, live], A_all[sl], B_all[sl], rad[live])
     out[:, b.vertex] = y.astype(out.dtype)
     return out
 
