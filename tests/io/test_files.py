@@ -46,3 +46,15 @@ def test_read_mask_roundtrip(tmp_path):
     write_image(tmp_path / "m.png", m)
     got = read_mask(tmp_path / "m.png")
     assert got.shape == (32, 40) and got.sum() == 5 * 13
+
+
+def test_atomic_outputs_have_usual_permissions(tmp_path):
+    import os
+    import stat
+
+    from rig2wave.io.files import write_text
+
+    p = write_text(tmp_path / "x.txt", "hi")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~umask

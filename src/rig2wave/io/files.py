@@ -18,6 +18,9 @@ import numpy as np
 
 from rig2wave.errors import InputError
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
 #: Largest accepted image side in pixels; larger inputs are refused with a resize hint.
 MAX_IMAGE_SIDE = 8192
 
@@ -34,6 +37,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
+    os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600 files; give outputs the usual permissions
     try:
         yield tmp_path
         os.replace(tmp_path, path)
