@@ -4,9 +4,9 @@ For every joint j that skins (not a landmark) we solve, on each closed component
 
     (K + M H) w_j = M H p_j                                                        (bone heat)
 
-with K the cotangent stiffness matrix (= -Δ integrated), M the lumped vertex areas, H = diag(1/d_v²)
-where d_v is the distance from vertex v to its nearest *visible* bone (0 where no bone is visible),
-and p_j(v) = 1 when that bone is j. Visibility is tested with the even-odd rule on z-ray crossings
+with K the cotangent stiffness matrix (= -Δ integrated), M the lumped vertex areas,
+H = diag(c / d_v²) (c = ``heat_scale``; Pinocchio uses c = 1) where d_v is the distance from vertex v
+to its nearest *visible* bone (H = 0 where no bone is visible), and p_j(v) = 1 when that bone is j. Visibility is tested with the even-odd rule on z-ray crossings
 of the component itself (``ZCrossings``): the segment from the vertex to the bone must stay inside.
 One sparse LU factorisation serves every bone.
 
@@ -40,6 +40,9 @@ class RigConfig:
 
     max_influences: joints kept per vertex (glTF JOINTS_0 holds 4);
     min_weight: weights below this are dropped before renormalising (removes far, tiny influences);
+    heat_scale: c in H = c / d² (Pinocchio: 1); larger keeps weights more local, so an arm drags
+    less of the torso or a wide skirt beside it (3: mean arm weight on the example's waist 0.05
+    instead of 0.10), at the price of sharper bends;
     candidates: nearest bones tested for visibility per vertex;
     visibility_samples: points tested along each vertex-to-bone segment;
     hand_extension / foot_extension: length of the end bone past the wrist / ankle, as a fraction
@@ -48,6 +51,7 @@ class RigConfig:
 
     max_influences: int = 4
     min_weight: float = 0.01
+    heat_scale: float = 3.0
     candidates: int = 3
     visibility_samples: int = 10
     hand_extension: float = 0.5
@@ -57,6 +61,7 @@ class RigConfig:
         if not 1 <= int(self.max_influences) <= 4:
             raise ConfigError(f"rig.max_influences = {self.max_influences!r} must be 1..4 (glTF JOINTS_0)")
         check_range("rig", "min_weight", self.min_weight, 0.0, 0.2)
+        check_range("rig", "heat_scale", self.heat_scale, 0.01, 1000.0)
         check_range("rig", "candidates", self.candidates, 1, 16)
         check_range("rig", "visibility_samples", self.visibility_samples, 2, 64)
         check_range("rig", "hand_extension", self.hand_extension, 0.0, 2.0)
@@ -168,7 +173,7 @@ def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None =
             if (vis_col >= 0).any():
                 nearest, d_near = vis_col, vis_d
         seen = nearest >= 0
-        h = 1.0 / np.maximum(d_near, 1e-4) ** 2
+        h = cfg.heat_scale / np.maximum(d_near, 1e-4) ** 2
         H = np.where(seen, h, 0.0)
         Pm = np.zeros((len(p), B))
         Pm[np.nonzero(seen)[0], nearest[seen]] = 1.0
