@@ -190,3 +190,12 @@ def test_preview_views_and_skeleton_overlay():
     iou = (fg[0] & mirrored).sum() / (fg[0] | mirrored).sum()
     assert iou > 0.95 and fg[1].sum() < 0.6 * fg[0].sum()  # the side view is narrower
     assert (np.abs(front.astype(int) - BONE_COLOUR).sum(axis=2) < 30).sum() > 50  # bones drawn
+
+
+def test_arms_barely_drag_the_waist(mesh, rig):
+    skel, sj, sw = rig
+    v = mesh.vertices
+    waist = (v[:, 1] > 0.95) & (v[:, 1] < 1.15) & (np.abs(v[:, 0]) < 0.13) & (mesh.part == 0)
+    arms = [skel.index(n) for n in skel.names if n.endswith(("_arm", "_forearm", "_hand", "_shoulder"))]
+    wa = np.where(np.isin(sj[waist], arms), sw[waist], 0).sum(1)
+    assert waist.sum() > 100 and wa.max() < 0.05  # 0.065 with Pinocchio's heat_scale = 1
