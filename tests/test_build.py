@@ -263,6 +263,8 @@ def test_out_is_a_file(tmp_path, capsys):
     (tmp_path / "f").write_text("x")
     assert main(["build", str(example_paths()["drawing"]), "--out", str(tmp_path / "f"), "--quiet"]) == 2
     assert "not a folder" in capsys.readouterr().err
+    assert main(["build", str(example_paths()["drawing"]), "--out", str(tmp_path / "f" / "sub"), "--quiet"]) == 2
+    assert "not writable" in capsys.readouterr().err
 
 
 def test_load_character_errors(example_build, tmp_path):
