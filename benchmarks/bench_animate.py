@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import sys
 import tempfile
 import time
@@ -113,31 +114,38 @@ def main() -> None:
     print(f"setup: build {setup['build']:.2f} s, retarget {setup['retarget']:.2f} s")
 
     with tempfile.TemporaryDirectory() as tmp:
-        # 1. AnimatedDrawings-equivalent: 500x500, every frame, mp4 only
+        # 1. AnimatedDrawings-equivalent: 500x500, every frame, mp4 only, no secondary dynamics (AD has none)
         t = Timings()
-        t0 = time.perf_counter()
-        animate(character, motion, AnimateConfig(size="500x500", formats=("mp4",), write_guidance=False, glb=False),
-                Path(tmp) / "ad", timings=t)
-        wall = time.perf_counter() - t0
+        cfg = AnimateConfig(size="500x500", formats=("mp4",), write_guidance=False, glb=False)
+        cfg.dynamics.mode = "off"
+        t0, c0 = time.perf_counter(), _cpu()
+        animate(character, motion, cfg, Path(tmp) / "ad", timings=t)
+        wall, cpu = time.perf_counter() - t0, _cpu() - c0
         fps = F / wall
         e2e = sum(setup.values()) + wall
         ad_e2e = [F / (s + F / r) for s, r in ((AD_SETUP_S[1], AD_FPS[0]), (AD_SETUP_S[0], AD_FPS[1]))]
         ours_e2e = F / e2e
-        print(f"[AD-equivalent 500x500 mp4] animate {wall:.2f} s = {fps:.1f} frames/s "
-              f"(stages: {', '.join(f'{k} {v:.2f}' for k, v in t.seconds.items())})")
+        print(f"[AD-equivalent 500x500 mp4] animate {wall:.2f} s wall = {fps:.1f} frames/s; "
+              f"{cpu:.2f} CPU-s incl. ffmpeg (stages: {', '.join(f'{k} {v:.2f}' for k, v in t.seconds.items())})")
         print(f"  end to end incl. setup: {e2e:.2f} s = {ours_e2e:.1f} frames/s; AnimatedDrawings "
               f"{ad_e2e[0]:.1f}-{ad_e2e[1]:.1f} frames/s end to end for {F} frames -> "
               f"{ours_e2e / ad_e2e[1]:.0f}x-{ours_e2e / ad_e2e[0]:.0f}x (target >= 10x)")
         # full output
         t = Timings()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu()
         animate(character, motion, AnimateConfig(size="500x500"), Path(tmp) / "full", timings=t)
-        wall = time.perf_counter() - t0
-        print(f"[full animate 500x500: guidance + frames + mp4 + gif + glb] {wall:.2f} s = {F / wall:.1f} frames/s "
-              f"({', '.join(f'{k} {v:.2f}' for k, v in t.seconds.items())})")
+        wall, cpu = time.perf_counter() - t0, _cpu() - c0
+        print(f"[full animate 500x500, default dynamics: guidance + frames + mp4 + gif + glb] {wall:.2f} s wall = "
+              f"{F / wall:.1f} frames/s; {cpu:.2f} CPU-s ({', '.join(f'{k} {v:.2f}' for k, v in t.seconds.items())})")
 
         # 2. guidance C, M, P, depth of 32 frames at 768x512
         bench_guidance(character, motion, Path(tmp) / "g")
+
+
+def _cpu() -> float:
+    """CPU seconds of this process (all threads) and its finished children (ffmpeg)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def bench_guidance(character, motion, out: Path, n: int = 32, size=(768, 512)) -> None:
@@ -151,12 +159,14 @@ def bench_guidance(character, motion, out: Path, n: int = 32, size=(768, 512)) -
     m = Motion(motion.rotations[:n], motion.root_positions[:n], motion.fps)
     W, H = size
     cfg = GuidanceConfig()
-    t0 = time.perf_counter()
-    world, verts = deform(character, m, AnimateConfig())
+    t0, c0 = time.perf_counter(), _cpu()
+    acfg = AnimateConfig()
+    acfg.dynamics.mode = "off"
+    world, verts = deform(character, m, acfg)
     cam = Camera.fit(W, H, character.mesh.vertices, verts, num_frames=n)
     t1 = time.perf_counter()
     images = []
-    with Rasterizer(W, H) as r:
+    with Rasterizer(W, H, cull_back_faces=True) as r:
         r.set_character(character)
         t2 = time.perf_counter()
         for f in range(n):
@@ -174,7 +184,8 @@ def bench_guidance(character, motion, out: Path, n: int = 32, size=(768, 512)) -
     pool.close()
     t4 = time.perf_counter()
     total = t4 - t0
-    print(f"[guidance C, M, P, depth: {n} frames at {W}x{H}] total {total:.2f} s (target < 2 s): "
+    print(f"[guidance C, M, P, depth: {n} frames at {W}x{H}] total {total:.2f} s wall, {_cpu() - c0:.2f} CPU-s "
+          f"(target < 2 s): "
           f"skinning+camera {t1 - t0:.2f} s, GL setup {t2 - t1:.2f} s, render+pose {t3 - t2:.2f} s "
           f"({n / (t3 - t2):.0f} frames/s), PNG writing {t4 - t3:.2f} s")
 
