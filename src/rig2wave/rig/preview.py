@@ -44,15 +44,17 @@ def render_view(character: Character, view: str, size: int, scale: float, centre
     sx = (v - centre) @ ax * scale + size / 2
     sy = size / 2 - (v[:, 1] - centre[1]) * scale
     depth = v @ dz
-    f, r, c, bary = triangle_coverage(np.stack([sx, sy], 1), mesh.faces, (size, size))
+    # closed meshes: faces turned away from the camera are always hidden (back-face culling)
+    faces = mesh.faces[mesh.face_normals() @ dz > 0]
+    f, r, c, bary = triangle_coverage(np.stack([sx, sy], 1), faces, (size, size))
     img = np.full((size, size, 3), 255.0)
     if len(f):
-        d = np.einsum("nk,nk->n", bary, depth[mesh.faces[f]])
+        d = np.einsum("nk,nk->n", bary, depth[faces[f]])
         pix = r * size + c
         order = np.lexsort((d, pix))
         last = np.r_[pix[order][1:] != pix[order][:-1], True]  # nearest sample of each pixel
         sel = order[last]
-        tri = mesh.faces[f[sel]]
+        tri = faces[f[sel]]
         p = np.einsum("nk,nkd->nd", bary[sel], v[tri])
         nn = np.einsum("nk,nkd->nd", bary[sel], n[tri])
         nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
