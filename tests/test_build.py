@@ -288,3 +288,20 @@ def test_load_character_errors(example_build, tmp_path):
     (old / "character.json").write_text(json.dumps(meta))
     with pytest.raises(InputError, match="format_version"):
         load_character(old)
+
+
+def test_build_config_from_args_for_other_commands(tmp_path):
+    """animate reuses the build options: the command line wins over the YAML, which wins over defaults."""
+    import argparse
+
+    from rig2wave.commands.build import add_build_arguments, build_config_from_args
+
+    p = argparse.ArgumentParser()
+    add_build_arguments(p)
+    cfg_file = _yaml(tmp_path / "b.yaml", {"drawing": {"mask": "yaml_mask.png"}, "rig": {"heat_scale": 2.0}})
+    args = p.parse_args(["--mask", "cli_mask.png", "--build-config", str(cfg_file), "--sdi-back", "b.png"])
+    cfg = build_config_from_args(args, drawing="d.png")
+    assert (cfg.drawing.image, cfg.drawing.mask, cfg.drawing.sdi_back) == ("d.png", "cli_mask.png", "b.png")
+    assert cfg.rig.heat_scale == 2.0 and cfg.rig.max_influences == 4 and cfg.drawing.joints is None
+    args = p.parse_args(["--build-config", str(cfg_file)])
+    assert build_config_from_args(args, drawing="d.png").drawing.mask == "yaml_mask.png"
