@@ -76,3 +76,20 @@ def test_refine_cli_mismatching_weights(tmp_path, tiny_weights, capsys):
     assert main(["refine", str(anim), "--weights", str(bad), *ARGS]) == 2
     err = capsys.readouterr().err
     assert "v_theta.safetensors" in err and dropped in err
+
+
+@pytest.mark.slow
+def test_refine_bundled_example_guidance(tmp_path, tiny_weights):
+    """The real `animate` output of the bundled example (rig2wave demo) refines deterministically."""
+    pytest.importorskip("rig2wave.assets")
+    anim = tmp_path / "demo"
+    assert main(["demo", "--out", str(anim), "--size", "64x64", "--end", "4", "--no-glb", "--quiet"]) == 0
+    argv = ["refine", str(anim), "--weights", str(tiny_weights), "--model-size", "64", "128", "--steps", "4",
+            "--alpha", "0.75", "--beta", "0.25", "--quiet", "--seed", "1"]
+    assert main(argv + ["--out", str(tmp_path / "a")]) == 0
+    assert main(argv + ["--out", str(tmp_path / "b")]) == 0
+    a, b = frames(tmp_path / "a"), frames(tmp_path / "b")
+    assert len(a) == 4 and a[0].shape == (64, 64, 3)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    rec = json.loads((tmp_path / "a" / "run.json").read_text())
+    assert rec["forwards_total"] == 2 * (2 * 4 + 3 - 2 * 1)
