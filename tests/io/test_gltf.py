@@ -115,3 +115,27 @@ def test_foreign_file_is_a_clear_error(tmp_path):
     p.write_bytes(b"not a glb at all")
     with pytest.raises(InputError, match="x.glb"):
         import_glb(p)
+
+
+def test_many_joints_use_unsigned_short(tmp_path):
+    """Beyond 256 joints JOINTS_0 switches from UNSIGNED_BYTE to UNSIGNED_SHORT; a tetrahedron on a
+    300-joint chain round-trips exactly."""
+    import pygltflib
+
+    from rig2wave.domain import Character, Framing, Mesh, Skeleton
+
+    J = 300
+    skel = Skeleton([f"j{k}" for k in range(J)], np.arange(-1, J - 1), np.column_stack(
+        [np.zeros(J), np.linspace(0, 1.7, J), np.zeros(J)]))
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], np.float32) * 0.1
+    f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], np.int32)
+    sj = np.array([[299, 5, 0, 0], [1, 0, 0, 0], [280, 281, 0, 0], [0, 0, 0, 0]], np.int32)
+    sw = np.array([[0.5, 0.5, 0, 0], [1, 0, 0, 0], [0.25, 0.75, 0, 0], [1, 0, 0, 0]], np.float32)
+    tex = np.full((32, 32, 3), 128, np.uint8)
+    ch = Character(Mesh(v, f), skel, sj, sw, tex, tex, Framing((32, 32), (16.0, 31.5), 0.01))
+    path = export_glb(ch, tmp_path / "chain.glb")
+    gl = pygltflib.GLTF2.load_binary(str(path))
+    assert gl.accessors[gl.meshes[0].primitives[0].attributes.JOINTS_0].componentType == 5123
+    r = import_glb(path)
+    assert np.array_equal(r.skin_joints, sj) and np.array_equal(r.skin_weights, sw)
+    assert np.array_equal(r.parents, skel.parents) and np.allclose(r.global_rest()[:, :3, 3], skel.rest_positions, atol=1e-5)
