@@ -130,3 +130,108 @@ def test_config_errors():
         AnimateConfig(skinning="cor").validate()
     with pytest.raises(ConfigError, match="formats"):
         AnimateConfig(formats=("avi",)).validate()
+
+
+# ------------------------------------------------------------------ command line, real characters
+def _have_build():
+    import importlib.util
+
+    return importlib.util.find_spec("rig2wave.build") is not None
+
+
+def _gif_duration_ms(path):
+    """Total play time (Pillow merges identical consecutive frames, adding their durations)."""
+    with Image.open(path) as im:
+        total = 0
+        for i in range(im.n_frames):
+            im.seek(i)
+            total += im.info["duration"]
+    return total
+
+
+needs_build = pytest.mark.skipif(not _have_build(), reason="rig2wave.build not available")
+SMALL = ["--size", "64x64", "--end", "4", "--quiet", "--no-glb"]
+
+
+@pytest.fixture(scope="module")
+def example_character_dir(tmp_path_factory):
+    from rig2wave.assets import example_paths
+    from rig2wave.cli import main
+
+    p = example_paths()
+    out = tmp_path_factory.mktemp("ex") / "anim"
+    rc = main(["animate", str(p["drawing"]), "--joints", str(p["joints"]), "--hair-front", str(p["hair_front"]),
+               "--sdi-front", str(p["sdi_front"]), "--motion", "wave", "--format", "mp4", *SMALL, "--out", str(out)])
+    assert rc == 0
+    return out
+
+
+@needs_build
+def test_cli_builds_a_drawing_then_animates(example_character_dir):
+    out = example_character_dir
+    assert (out / "character" / "character.json").is_file() and (out / "video.mp4").is_file()
+    assert len(list((out / "guidance" / "pose").iterdir())) == 4
+    m = np.asarray(Image.open(out / "guidance" / "mask" / "0002.png"))
+    assert m.max() == 255  # the example's SDI regions are masked
+    assert not (out / "video.gif").exists()
+
+
+@needs_build
+def test_cli_animates_a_character_folder_with_dqs(example_character_dir, tmp_path):
+    from rig2wave.cli import main
+
+    out = tmp_path / "b"
+    rc = main(["animate", str(example_character_dir / "character"), "--motion", "jump", "--skinning", "dqs",
+               "--format", "gif,png", "--pose-channel-order", "rgb", *SMALL, "--out", str(out)])
+    assert rc == 0
+    meta = json.loads((out / "guidance" / "meta.json").read_text())
+    assert meta["pose_channel_order"] == "rgb" and meta["skinning"] == "dqs" and meta["num_frames"] == 4
+    assert _gif_duration_ms(out / "video.gif") == pytest.approx(4 * 1000 / meta["fps"], abs=4 * 10)
+
+
+@needs_build
+def test_demo_runs_end_to_end(tmp_path):
+    from rig2wave.cli import main
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--format", "gif", *SMALL]) == 0
+    assert _gif_duration_ms(out / "video.gif") == pytest.approx(4 * 1000 / 30, abs=4 * 10)
+    assert (out / "guidance" / "ref" / "pose.png").is_file()
+
+
+@needs_build
+def test_cli_bad_inputs_are_clear_errors(example_character_dir, tmp_path, capsys):
+    from rig2wave.cli import main
+
+    char = str(example_character_dir / "character")
+    blocker = tmp_path / "f"
+    blocker.write_text("x")
+    assert main(["animate", char, "--motion", "wave", *SMALL, "--out", str(blocker / "x")]) == 2
+    assert "not writable" in capsys.readouterr().err
+    bad = tmp_path / "bad.bvh"
+    bad.write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition\n")
+    assert main(["animate", char, "--motion", str(bad), *SMALL, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.bvh" in err and "Traceback" not in err
+    assert main(["animate", char, "--motion", "wave", "--size", "0x5", *SMALL[2:], "--out", str(tmp_path / "o")]) == 2
+    assert "size" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists() and not any(p.name.startswith(".") for p in tmp_path.iterdir())
+
+
+@needs_build
+@pytest.mark.slow
+def test_every_shared_bvh_on_a_shared_character(shared_data, tmp_path):
+    from conftest import SHARED_BVH
+
+    from rig2wave.cli import main
+
+    c = shared_data / "characters" / "char2"
+    char_dir = tmp_path / "char2"
+    assert main(["build", str(c / "texture.png"), "--mask", str(c / "mask.png"), "--joints",
+                 str(c / "char_cfg.yaml"), "--out", str(char_dir), "--quiet"]) == 0
+    for bvh in SHARED_BVH:
+        out = tmp_path / Path(bvh).stem
+        assert main(["animate", str(char_dir), "--motion", str(shared_data / "bvh" / bvh), "--format", "mp4",
+                     *SMALL, "--out", str(out)]) == 0
+        sil = np.asarray(Image.open(out / "guidance" / "silhouette" / "0003.png"))
+        assert sil.max() == 255 and sil[0].max() == 0 and sil[-1].max() == 0  # in frame, not cut off

@@ -8,6 +8,7 @@ The format follows the suffix of ``path`` (dispatch table :data:`FORMATS`):
   to even by repeating the last row/column (yuv420p needs even sizes); RGBA is composited on white.
 * ``.gif``: Pillow; each frame quantised with FASTOCTREE (fast, per-frame palette); RGBA frames keep
   their transparency (alpha < 128 -> the transparent palette index 255).
+  Pillow stores identical consecutive frames once with their durations added (same playback).
 * no suffix: a folder of ``0000.png`` ... (RGB or RGBA), low compression.
 """
 
