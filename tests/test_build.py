@@ -305,3 +305,19 @@ def test_build_config_from_args_for_other_commands(tmp_path):
     assert cfg.rig.heat_scale == 2.0 and cfg.rig.max_influences == 4 and cfg.drawing.joints is None
     args = p.parse_args(["--build-config", str(cfg_file)])
     assert build_config_from_args(args, drawing="d.png").drawing.mask == "yaml_mask.png"
+
+
+def test_same_inputs_same_files(tmp_path, fast_cfg):
+    ex = example_paths()
+    outs = [tmp_path / "a", tmp_path / "b"]
+    for out in outs:
+        assert _cli_build([ex["drawing"], "--hair-front", ex["hair_front"], "--joints", ex["joints"]], out, fast_cfg) == 0
+    names = sorted(p.name for p in outs[0].iterdir())
+    for n in names:
+        if n in ("character.json", "run.json"):  # they hold wall-clock timings
+            continue
+        assert (outs[0] / n).read_bytes() == (outs[1] / n).read_bytes(), n
+    a, b = (json.loads((o / "character.json").read_text()) for o in outs)
+    for d in (a, b):
+        d.pop("timings_s"), d["meta"].pop("timings_s")
+    assert a == b
