@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import importlib
+import importlib.metadata
 import platform
 
 from rig2wave import __version__
 
-PACKAGES = ["numpy", "scipy", "cv2", "skimage", "PIL", "trimesh", "pygltflib", "moderngl",
-            "imageio", "imageio_ffmpeg", "yaml", "tqdm", "torch", "safetensors"]
+#: distributions whose versions are recorded (read from package metadata: nothing is imported)
+PACKAGES = ["numpy", "scipy", "opencv-python-headless", "scikit-image", "pillow", "trimesh", "pygltflib",
+            "moderngl", "imageio", "imageio-ffmpeg", "pyyaml", "tqdm", "torch", "safetensors"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -20,9 +21,8 @@ def versions() -> dict[str, str]:
     out = {"rig2wave": __version__, "python": platform.python_version()}
     for name in PACKAGES:
         try:
-            mod = importlib.import_module(name)
-            out[name] = str(getattr(mod, "__version__", getattr(mod, "VERSION", "installed")))
-        except Exception:  # noqa: BLE001 - any import failure means "not available"
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
             out[name] = "not installed"
     return out
 
