@@ -72,7 +72,7 @@ def test_30_and_60_fps_agree(ch):
 def test_sdi_regions_replace_suggestions():
     ch = synth.character(sdi=True)
     skinned, r = run(ch, "sway", 0.5)
-    assert [x["name"] for x in r.report["regions"]] == ["sdi_hair"]
+    assert [x["name"] for x in r.report["regions"]] == ["sdi_hair_0"]
     assert r.report["suggested"] is False
     # only SDI-painted hair (and its feathered border) moves; the skirt stays rigid
     assert np.all(r.weight[ch.mesh.part == 0] == 0)

@@ -98,3 +98,14 @@ def test_inputs_and_config_checked():
         stylize(buf, None)
     with pytest.raises(ConfigError):
         from_dict(StyleConfig, {"crease_deg": 0.0})
+
+
+def test_specks_are_dropped():
+    buf = discs(depth_b=2.0)
+    buf["depth"][32, 25] = 1.0  # one noisy pixel in front
+    inner, _, _ = edge_map(buf, StyleConfig())
+    assert inner[32, 25]
+    out = stylize(buf, None, StyleConfig(line_color=(0, 0, 0), scale_width=False))
+    assert np.array_equal(out[32, 25], buf["color"][32, 25])
+    kept = stylize(buf, None, StyleConfig(line_color=(0, 0, 0), scale_width=False, min_line_px=0))
+    assert kept[32, 25, 0] == 0

@@ -130,16 +130,38 @@ def suggest_skirt(character: Character) -> np.ndarray | None:
     return w if (w > 0).any() else None
 
 
+TRUNK = ("hips", "spine", "chest", "neck", "head")
+
+
 def _anchor(character: Character, w: np.ndarray, default: str) -> int:
-    """Most common dominant skinning joint among the top fifth (by height) of the region."""
+    """The trunk joint a region hangs from: the most common dominant skinning joint among the top
+    fifth (by height) of the region, moved up the hierarchy to the first trunk joint (a skirt
+    skinned to the thighs hangs from the hips, a sleeve ribbon from the chest)."""
+    sk = character.skeleton
     sel = np.nonzero(w > 0)[0]
     y = character.mesh.vertices[sel, 1]
     top = sel[y >= np.quantile(y, 0.8)]
     dom = _dominant_joint(character)[top]
-    fallback = _joint(character, default)
-    if len(dom) == 0:
-        return int(fallback or 0)
-    return int(np.bincount(dom).argmax())
+    j = int(np.bincount(dom).argmax()) if len(dom) else int(_joint(character, default) or 0)
+    while sk.names[j] not in TRUNK and sk.parents[j] >= 0:
+        j = int(sk.parents[j])
+    return j
+
+
+def components(w: np.ndarray, faces: np.ndarray, min_vertices: int = 20) -> list[np.ndarray]:
+    """Connected pieces (vertex index arrays) of the vertices with w > 0, along mesh edges,
+    keeping those with at least ``min_vertices`` vertices."""
+    from scipy.sparse.csgraph import connected_components
+
+    inside = w > 0
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e = e[inside[e[:, 0]] & inside[e[:, 1]]]
+    n = len(w)
+    g = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    label = np.where(inside, label, -1)
+    ids, counts = np.unique(label[inside], return_counts=True)
+    return [np.nonzero(label == i)[0] for i, c in zip(ids, counts) if c >= min_vertices]
 
 
 def find_regions(character: Character, source: str, fade_m: float) -> tuple[list[Region], list[str]]:
@@ -151,12 +173,18 @@ def find_regions(character: Character, source: str, fade_m: float) -> tuple[list
     have_sdi = sdi is not None and np.any(np.asarray(sdi) > 0)
     if source in ("auto", "sdi") and have_sdi:
         sdi = np.clip(np.asarray(sdi, np.float32), 0.0, 1.0)
+        dropped = 0
         for kind, part, default in (("hair", HAIR, "head"), ("skirt", BODY, "hips")):
-            w = np.where(mesh.part == part, sdi, 0.0).astype(np.float32)
-            if (w > 0).any():
+            w_all = np.where(mesh.part == part, sdi, 0.0).astype(np.float32)
+            pieces = components(w_all, mesh.faces)
+            dropped += int((w_all > 0).sum()) - sum(len(c) for c in pieces)
+            for k, piece in enumerate(pieces):  # each connected piece hangs from its own anchor
+                w = np.zeros_like(w_all)
+                w[piece] = w_all[piece]
                 w = feather(w, mesh.faces, mesh.vertices, fade_m)
-                regions.append(Region(f"sdi_{kind}", kind, _anchor(character, w, default), w, "sdi"))
-        notes.append(f"dynamics: {len(regions)} region(s) from the SDI masks")
+                regions.append(Region(f"sdi_{kind}_{k}", kind, _anchor(character, w, default), w, "sdi"))
+        notes.append(f"dynamics: {len(regions)} region(s) from the SDI masks"
+                     + (f" ({dropped} vertices in pieces too small for a chain stay rigid)" if dropped else ""))
     elif source in ("auto", "suggested"):
         for kind, fn, default in (("hair", suggest_hair, "head"), ("skirt", suggest_skirt, "hips")):
             w = fn(character)

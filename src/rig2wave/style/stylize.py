@@ -37,7 +37,8 @@ class StyleConfig:
     line_color: (3,) RGB or None = the drawing's; line_width_px: width in *drawing* pixels or None =
     the drawing's; scale_width: scale the width by the render's resolution relative to the drawing;
     min_width_px: lower bound of the drawn width (output pixels); depth_jump_m: occlusion contour
-    threshold; crease_deg: normal crease angle; silhouette / occlusion / creases / parts: which lines."""
+    threshold; crease_deg: normal crease angle; min_line_px: inner lines shorter than this
+    (8-connected pixels; specks of folded skinning or mesh noise) are dropped; silhouette / occlusion / creases / parts: which lines."""
 
     enabled: bool = True
     line_color: tuple[int, int, int] | None = None
@@ -46,6 +47,7 @@ class StyleConfig:
     min_width_px: float = 1.0
     depth_jump_m: float = 0.04
     crease_deg: float = 70.0
+    min_line_px: int = 8
     silhouette: bool = True
     occlusion: bool = True
     creases: bool = True
@@ -60,6 +62,7 @@ class StyleConfig:
         check_range("style", "min_width_px", self.min_width_px, 0.0, 100.0)
         check_range("style", "depth_jump_m", self.depth_jump_m, 1e-4, 10.0)
         check_range("style", "crease_deg", self.crease_deg, 1.0, 180.0)
+        check_range("style", "min_line_px", self.min_line_px, 0, 10_000)
 
 
 def _inner_edges(a: dict, b: dict, both: np.ndarray, cfg: StyleConfig, cos_crease: float) -> np.ndarray:
@@ -103,6 +106,16 @@ def edge_map(buffers: dict, cfg: StyleConfig) -> tuple[np.ndarray, np.ndarray, n
     return inner, sil_in, sil_out
 
 
+def drop_short(edges: np.ndarray, min_px: int) -> np.ndarray:
+    """Edge pixels without the 8-connected pieces of fewer than ``min_px`` pixels."""
+    if min_px <= 1 or not edges.any():
+        return edges
+    n, label, stats, _ = cv2.connectedComponentsWithStats(edges.astype(np.uint8), connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_px
+    keep[0] = False
+    return keep[label]
+
+
 def _distance(mask: np.ndarray) -> np.ndarray:
     """(H, W) float32 Euclidean distance (px) of every pixel centre to the nearest True pixel."""
     if not mask.any():
@@ -140,6 +153,7 @@ def stylize(buffers: dict, character: Character | None, cfg: StyleConfig | None 
     H, W = color.shape[:2]
     line_rgb, width = line_style(character, cfg, px_per_m, H)
     inner, sil_in, sil_out = edge_map(buffers, cfg)
+    inner = drop_short(inner, cfg.min_line_px)
     if not (inner.any() or sil_in.any()):
         return color.copy()
     # distance (px) to the line centre: inner lines are centred on their front pixels; the
