@@ -157,3 +157,19 @@ def test_bad_inputs(ch):
     bad[1, 0, 0, 3] = np.nan
     with pytest.raises(InputError, match="NaN"):
         simulate(ch, bad, skinned, 30, DynamicsConfig())
+
+
+def test_sdi_pieces_hang_from_trunk_anchors():
+    from rig2wave.dynamics.regions import find_regions
+
+    ch = synth.character()
+    sk = ch.skeleton
+    dom = ch.skin_joints[:, 0]
+    sdi = np.zeros(ch.mesh.num_vertices, np.float32)
+    sdi[dom == sk.index("hips")] = 1.0  # the skirt
+    sdi[dom == sk.index("left_forearm")] = 1.0  # a sleeve piece, skinned to the forearm
+    ch.sdi_weight = sdi
+    regions, notes = find_regions(ch, "auto", 0.05)
+    anchors = sorted(sk.names[r.anchor] for r in regions)
+    assert anchors == ["chest", "hips"]  # the forearm piece climbs to the first trunk joint
+    assert all(r.source == "sdi" for r in regions)
