@@ -114,22 +114,27 @@ def main() -> None:
     print(f"setup: build {setup['build']:.2f} s, retarget {setup['retarget']:.2f} s")
 
     with tempfile.TemporaryDirectory() as tmp:
-        # 1. AnimatedDrawings-equivalent: 500x500, every frame, mp4 only, no secondary dynamics (AD has none)
-        t = Timings()
-        cfg = AnimateConfig(size="500x500", formats=("mp4",), write_guidance=False, glb=False)
-        cfg.dynamics.mode = "off"
-        t0, c0 = time.perf_counter(), _cpu()
-        animate(character, motion, cfg, Path(tmp) / "ad", timings=t)
-        wall, cpu = time.perf_counter() - t0, _cpu() - c0
-        fps = F / wall
-        e2e = sum(setup.values()) + wall
-        ad_e2e = [F / (s + F / r) for s, r in ((AD_SETUP_S[1], AD_FPS[0]), (AD_SETUP_S[0], AD_FPS[1]))]
-        ours_e2e = F / e2e
-        print(f"[AD-equivalent 500x500 mp4] animate {wall:.2f} s wall = {fps:.1f} frames/s; "
-              f"{cpu:.2f} CPU-s incl. ffmpeg (stages: {', '.join(f'{k} {v:.2f}' for k, v in t.seconds.items())})")
-        print(f"  end to end incl. setup: {e2e:.2f} s = {ours_e2e:.1f} frames/s; AnimatedDrawings "
-              f"{ad_e2e[0]:.1f}-{ad_e2e[1]:.1f} frames/s end to end for {F} frames -> "
-              f"{ours_e2e / ad_e2e[1]:.0f}x-{ours_e2e / ad_e2e[0]:.0f}x (target >= 10x)")
+        # 1. AnimatedDrawings-equivalent: 500x500, every frame, mp4 only, no secondary dynamics (AD has none);
+        #    once with our drawing-style contours (the default look) and once as a plain textured render (AD's)
+        for contours in (False, True):
+            t = Timings()
+            cfg = AnimateConfig(size="500x500", formats=("mp4",), write_guidance=False, glb=False)
+            cfg.dynamics.mode = "off"
+            cfg.style.enabled = contours
+            t0, c0 = time.perf_counter(), _cpu()
+            animate(character, motion, cfg, Path(tmp) / f"ad{int(contours)}", timings=t)
+            wall, cpu = time.perf_counter() - t0, _cpu() - c0
+            fps = F / wall
+            e2e = sum(setup.values()) + wall
+            ad_e2e = [F / (s + F / r) for s, r in ((AD_SETUP_S[1], AD_FPS[0]), (AD_SETUP_S[0], AD_FPS[1]))]
+            ours_e2e = F / e2e
+            label = "with contours" if contours else "plain render"
+            print(f"[AD-equivalent 500x500 mp4, {label}] animate {wall:.2f} s wall = {fps:.1f} frames/s; "
+                  f"{cpu:.2f} CPU-s incl. ffmpeg = {F / cpu:.1f} frames per CPU-s "
+                  f"(stages: {', '.join(f'{k} {v:.2f}' for k, v in t.seconds.items())})")
+            print(f"  end to end incl. setup: {e2e:.2f} s = {ours_e2e:.1f} frames/s; AnimatedDrawings "
+                  f"{ad_e2e[0]:.1f}-{ad_e2e[1]:.1f} frames/s end to end for {F} frames -> "
+                  f"{ours_e2e / ad_e2e[1]:.1f}x-{ours_e2e / ad_e2e[0]:.1f}x (target >= 10x)")
         # full output
         t = Timings()
         t0, c0 = time.perf_counter(), _cpu()

@@ -6,7 +6,8 @@ A draw takes the deformed vertices of one frame and returns per-pixel buffers:
 * ``color`` (H, W, 3) uint8 — the texture rule of :class:`rig2wave.domain.Character`: the front
   texture where the *rest* normal faces the camera (n_z >= 0), else the back texture, both indexed
   by the *rest* position through ``character.framing``; evaluated per fragment from the interpolated
-  rest position / rest normal vertex attributes. Background is ``background`` (default white).
+  Framing pixel of the rest position and the rest normal's z (one look-up in a front|back atlas).
+  Background is ``background`` (default white).
 * ``alpha`` (H, W) bool; ``depth`` (H, W) float32 camera-space metres, +inf on the background;
   ``normal`` (H, W, 3) float32 camera-space unit *face* normal of the visible triangle (outward,
   from the counter-clockwise winding; flat per triangle, computed on the GPU from the deformed
@@ -30,14 +31,22 @@ BUFFERS = ("color", "alpha", "depth", "normal", "part", "face_id", "attr")
 #: Most joints the GPU skinning path takes (uniform arrays); larger skeletons skin on the CPU.
 MAX_GPU_JOINTS = 64
 
+#: Vertex positions: given per frame, or skinned in the vertex shader (LBS / DQS).
+MODES = {"given": 0, "lbs": 1, "dqs": 2}
+
+# One source, specialised per (MODE, TARGETS) with #defines, so each draw runs only the work its
+# buffers need (llvmpipe's cost grows with every varying and fragment output).
 _VERT = """
-#version 330
 uniform mat4 u_view;
 uniform mat4 u_proj;
-uniform int u_mode;           // 0: positions given (in_pos); 1: LBS of in_rest; 2: DQS of in_rest
-uniform mat4 u_S[64];         // skinning transforms S_j
-uniform vec4 u_qr[64];        // DQS real parts (w, x, y, z)
-uniform vec4 u_qd[64];        // DQS dual parts
+uniform vec2 u_origin_px;     // Framing.origin_px
+uniform float u_metres_per_px;
+#if MODE == 1
+uniform mat4 u_S[%(J)d];      // skinning transforms S_j
+#elif MODE == 2
+uniform vec4 u_qr[%(J)d];     // dual quaternions: real parts (w, x, y, z)
+uniform vec4 u_qd[%(J)d];     // dual parts
+#endif
 in vec3 in_pos;
 in vec3 in_rest;
 in vec3 in_rest_normal;
@@ -45,73 +54,79 @@ in float in_part;
 in float in_attr;
 in ivec4 in_joints;           // influences sorted by decreasing weight
 in vec4 in_weights;
+out vec2 v_px;                // Framing.to_pixels(rest position)
+out float v_side;             // rest normal z: front texture where >= 0
+#if TARGETS >= 2
 out vec3 v_cam;
-out vec3 v_rest;
-out vec3 v_rest_normal;
 flat out float v_part;
 out float v_attr;
-vec3 qrot(vec4 q, vec3 v) {
-    return v + 2.0 * cross(q.yzw, cross(q.yzw, v) + q.x * v);
-}
+#endif
 vec3 skinned() {
-    if (u_mode == 1) {
-        mat4 M = in_weights.x * u_S[in_joints.x] + in_weights.y * u_S[in_joints.y]
-               + in_weights.z * u_S[in_joints.z] + in_weights.w * u_S[in_joints.w];
-        return (M * vec4(in_rest, 1.0)).xyz;
+#if MODE == 1
+    mat4 M = in_weights.x * u_S[in_joints.x] + in_weights.y * u_S[in_joints.y]
+           + in_weights.z * u_S[in_joints.z] + in_weights.w * u_S[in_joints.w];
+    return (M * vec4(in_rest, 1.0)).xyz;
+#elif MODE == 2
+    vec4 r0 = u_qr[in_joints.x];
+    vec4 br = vec4(0.0), bd = vec4(0.0);
+    for (int k = 0; k < 4; k++) {
+        vec4 qr = u_qr[in_joints[k]];
+        float s = dot(qr, r0) < 0.0 ? -in_weights[k] : in_weights[k];
+        br += s * qr;
+        bd += s * u_qd[in_joints[k]];
     }
-    if (u_mode == 2) {
-        vec4 r0 = u_qr[in_joints.x];
-        vec4 br = vec4(0.0), bd = vec4(0.0);
-        for (int k = 0; k < 4; k++) {
-            vec4 qr = u_qr[in_joints[k]];
-            float s = dot(qr, r0) < 0.0 ? -in_weights[k] : in_weights[k];
-            br += s * qr;
-            bd += s * u_qd[in_joints[k]];
-        }
-        float n = length(br);
-        br /= n;
-        bd /= n;
-        vec3 t = 2.0 * (br.x * bd.yzw - bd.x * br.yzw + cross(br.yzw, bd.yzw));
-        return qrot(br, in_rest) + t;
-    }
+    float n = length(br);
+    br /= n;
+    bd /= n;
+    vec3 t = 2.0 * (br.x * bd.yzw - bd.x * br.yzw + cross(br.yzw, bd.yzw));
+    return in_rest + 2.0 * cross(br.yzw, cross(br.yzw, in_rest) + br.x * in_rest) + t;
+#else
     return in_pos;
+#endif
 }
 void main() {
     vec4 cam = u_view * vec4(skinned(), 1.0);
+    v_px = vec2(in_rest.x / u_metres_per_px + u_origin_px.x, u_origin_px.y - in_rest.y / u_metres_per_px);
+    v_side = in_rest_normal.z;
+#if TARGETS >= 2
     v_cam = cam.xyz;
-    v_rest = in_rest;
-    v_rest_normal = in_rest_normal;
     v_part = in_part;
     v_attr = in_attr;
+#endif
     gl_Position = u_proj * cam;
 }
 """
 
 _FRAG = """
-#version 330
-uniform sampler2D u_front;
-uniform sampler2D u_back;
-uniform vec2 u_origin_px;     // Framing.origin_px
-uniform float u_metres_per_px;
-uniform vec2 u_tex_size;      // (W, H) of the textures
+uniform sampler2D u_atlas;    // front | back texture side by side, (2W, H)
+uniform vec2 u_tex_size;      // (W, H) of one texture
+in vec2 v_px;
+in float v_side;
+#if TARGETS >= 2
 in vec3 v_cam;
-in vec3 v_rest;
-in vec3 v_rest_normal;
 flat in float v_part;
 in float v_attr;
+#endif
 layout(location = 0) out vec4 out_color;
+#if TARGETS >= 2
 layout(location = 1) out vec4 out_ids;     // depth, attr, part, face id
+#endif
+#if TARGETS >= 3
 layout(location = 2) out vec4 out_normal;  // camera normal xyz, 1
+#endif
 void main() {
-    // Framing.to_pixels of the rest position, then texel centres -> uv (row 0 = top = v 0).
-    vec2 px = vec2(v_rest.x / u_metres_per_px + u_origin_px.x, u_origin_px.y - v_rest.y / u_metres_per_px);
-    vec2 uv = (px + 0.5) / u_tex_size;
-    vec3 c = v_rest_normal.z >= 0.0 ? texture(u_front, uv).rgb : texture(u_back, uv).rgb;
-    out_color = vec4(c, 1.0);
+    // clamp to the texel centres of one half (= CLAMP_TO_EDGE per texture, no bleeding across halves)
+    vec2 px = clamp(v_px, vec2(0.0), u_tex_size - 1.0);
+    px.x += v_side >= 0.0 ? 0.0 : u_tex_size.x;
+    out_color = vec4(texture(u_atlas, (px + 0.5) / vec2(2.0 * u_tex_size.x, u_tex_size.y)).rgb, 1.0);
+#if TARGETS >= 2
+    out_ids = vec4(-v_cam.z, v_attr, v_part, float(gl_PrimitiveID));
+#endif
+#if TARGETS >= 3
     // exact face normal of the drawn triangle (v_cam is planar over it); outward by the CCW winding
     vec3 n = normalize(cross(dFdx(v_cam), dFdy(v_cam)));
-    out_ids = vec4(-v_cam.z, v_attr, v_part, float(gl_PrimitiveID));
     out_normal = vec4(gl_FrontFacing ? n : -n, 1.0);
+#endif
 }
 """
 
@@ -124,11 +139,18 @@ def _moderngl():
     return moderngl
 
 
+def _targets_for(buffers) -> int:
+    """How many render targets a set of buffers needs (1 colour+alpha, 2 +ids/depth, 3 +normal)."""
+    b = set(buffers)
+    return 3 if "normal" in b else 2 if {"depth", "attr", "part", "face_id"} & b else 1
+
+
 class Rasterizer:
     """A reusable headless GL context of size (width, height) pixels.
 
     ``set_mesh`` uploads the static per-vertex data of a character once; ``render(vertices, camera,
-    frame)`` draws one frame. ``texture_filter``: "linear" or "nearest" (exact texel look-up).
+    frame)`` draws one frame; ``render_skinned(S, camera, frame, method)`` skins on the GPU.
+    ``texture_filter``: "linear" or "nearest" (exact texel look-up).
     ``cull_back_faces``: skip triangles facing away from the camera (about half the work); the image
     is unchanged for closed, consistently wound meshes (the build's contract), wrong for open ones.
     """
@@ -149,7 +171,6 @@ class Rasterizer:
         self._triangles = mgl.TRIANGLES
         self.cull_back_faces = bool(cull_back_faces)
         ctx = self.ctx
-        self.prog = ctx.program(vertex_shader=_VERT, fragment_shader=_FRAG)
         size = (self.width, self.height)
         self._targets = [ctx.texture(size, 4, dtype="f1"), ctx.texture(size, 4, dtype="f4"),
                          ctx.texture(size, 4, dtype="f4")]
@@ -157,10 +178,31 @@ class Rasterizer:
         # Framebuffers with the first 1, 2 or 3 targets: a draw writes (and reads back) only what is asked.
         self._fbos = {n: ctx.framebuffer(color_attachments=self._targets[:n], depth_attachment=self._depth)
                       for n in (1, 2, 3)}
-        self.vao = None
-        self._textures: list = []
+        self._programs: dict[tuple[int, int], object] = {}
+        self._vaos: dict[tuple[int, int], object] = {}
+        self._buffers: list = []
+        self._atlas = None
+        self._framing = None
+        self.num_vertices = 0
+        self.num_joints = 0
 
     # ------------------------------------------------------------------ setup
+    def _program(self, mode: int, targets: int):
+        key = (mode, targets)
+        if key not in self._vaos:
+            if key not in self._programs:
+                head = f"#version 330\n#define MODE {mode}\n#define TARGETS {targets}\n"
+                self._programs[key] = self.ctx.program(vertex_shader=head + _VERT % {"J": MAX_GPU_JOINTS},
+                                                       fragment_shader=head + _FRAG)
+            prog = self._programs[key]
+            self._vaos[key] = self.ctx.vertex_array(
+                prog, [(self._vbo_dyn, "3f", "in_pos"),
+                       (self._vbo_static, "3f 3f 1f", "in_rest", "in_rest_normal", "in_part"),
+                       (self._vbo_attr, "1f", "in_attr"),
+                       (self._vbo_skin, "4i 4f", "in_joints", "in_weights")],
+                index_buffer=self._ibo, index_element_size=4, skip_errors=True)  # unused inputs are optimised out
+        return self._programs[key], self._vaos[key]
+
     def set_mesh(self, faces: np.ndarray, rest_vertices: np.ndarray, rest_normals: np.ndarray,
                  part: np.ndarray | None = None, attr: np.ndarray | None = None) -> None:
         """Upload the static data: faces (T, 3) int, rest vertices / normals (V, 3), part (V,), attr (V,)."""
@@ -168,10 +210,11 @@ class Rasterizer:
         V = len(rest_vertices)
         part = np.zeros(V, np.float32) if part is None else np.asarray(part, np.float32)
         attr = np.zeros(V, np.float32) if attr is None else np.asarray(attr, np.float32)
-        if self.vao is not None:
-            self.vao.release()
-            for b in self._buffers:
-                b.release()
+        for vao in self._vaos.values():
+            vao.release()
+        for b in self._buffers:
+            b.release()
+        self._vaos = {}
         self.num_vertices = V
         static = np.concatenate([np.asarray(rest_vertices, np.float32), np.asarray(rest_normals, np.float32),
                                  part[:, None]], 1)
@@ -181,12 +224,6 @@ class Rasterizer:
         self._ibo = ctx.buffer(np.ascontiguousarray(faces, np.int32).tobytes())
         self._vbo_skin = ctx.buffer(reserve=V * 32)  # zeros until set_skin
         self._buffers = [self._vbo_dyn, self._vbo_static, self._vbo_attr, self._ibo, self._vbo_skin]
-        self.vao = ctx.vertex_array(self.prog, [(self._vbo_dyn, "3f", "in_pos"),
-                                                (self._vbo_static, "3f 3f 1f", "in_rest", "in_rest_normal",
-                                                 "in_part"),
-                                                (self._vbo_attr, "1f", "in_attr"),
-                                                (self._vbo_skin, "4i 4f", "in_joints", "in_weights")],
-                                    index_buffer=self._ibo, index_element_size=4)
         self.num_joints = 0
 
     def set_skin(self, skin_joints: np.ndarray, skin_weights: np.ndarray, num_joints: int) -> None:
@@ -210,21 +247,17 @@ class Rasterizer:
         self._vbo_attr.write(np.ascontiguousarray(attr, np.float32).tobytes())
 
     def set_textures(self, front: np.ndarray, back: np.ndarray, framing) -> None:
-        """front/back (H, W, 3) uint8 in the drawing's framing (domain.Framing)."""
-        for t in self._textures:
-            t.release()
-        self._textures = []
-        for unit, img in enumerate((front, back)):
-            img = np.ascontiguousarray(img[..., :3], np.uint8)
-            t = self.ctx.texture((img.shape[1], img.shape[0]), 3, img.tobytes())
-            t.filter = (self._filter, self._filter)
-            t.repeat_x = t.repeat_y = False
-            t.use(unit)
-            self._textures.append(t)
-        self.prog["u_front"].value, self.prog["u_back"].value = 0, 1
-        self.prog["u_origin_px"].value = tuple(float(x) for x in framing.origin_px)
-        self.prog["u_metres_per_px"].value = float(framing.metres_per_px)
-        self.prog["u_tex_size"].value = (float(front.shape[1]), float(front.shape[0]))
+        """front/back (H, W, 3) uint8 of one size, in the drawing's framing (domain.Framing)."""
+        if front.shape[:2] != back.shape[:2]:
+            raise ValueError(f"front texture {front.shape} and back texture {back.shape} differ in size")
+        if self._atlas is not None:
+            self._atlas.release()
+        atlas = np.ascontiguousarray(np.concatenate([front[..., :3], back[..., :3]], axis=1), np.uint8)
+        self._atlas = self.ctx.texture((atlas.shape[1], atlas.shape[0]), 3, atlas.tobytes())
+        self._atlas.filter = (self._filter, self._filter)
+        self._atlas.repeat_x = self._atlas.repeat_y = False
+        self._framing = (tuple(float(x) for x in framing.origin_px), float(framing.metres_per_px),
+                         (float(front.shape[1]), float(front.shape[0])))
 
     def set_character(self, character, attr: np.ndarray | None = None) -> None:
         """Mesh, rest normals, parts, textures of a domain.Character; attr defaults to sdi_weight."""
@@ -240,47 +273,50 @@ class Rasterizer:
     def render(self, vertices: np.ndarray, camera: Camera, frame: int = 0,
                buffers: tuple[str, ...] = BUFFERS, background=(255, 255, 255)) -> dict[str, np.ndarray]:
         """Draw one frame. vertices (V, 3) deformed world positions (metres) -> dict of buffers."""
-        if self.vao is None:
+        if not self._buffers:
             raise RuntimeError("Rasterizer.render: call set_mesh/set_character first")
         self._vbo_dyn.write(np.ascontiguousarray(vertices, np.float32).tobytes())
-        self.prog["u_mode"].value = 0
-        return self._draw(camera, frame, buffers, background)
+        return self._draw(MODES["given"], None, camera, frame, buffers, background)
 
     def render_skinned(self, S: np.ndarray, camera: Camera, frame: int = 0, method: str = "lbs",
                        buffers: tuple[str, ...] = BUFFERS, background=(255, 255, 255)) -> dict[str, np.ndarray]:
         """Draw one frame skinned on the GPU from the rest mesh: S (J, 4, 4) skinning transforms of
         the frame, method "lbs" or "dqs" (the same formulas as rig2wave.render.skinning)."""
+        if not self._buffers or self.num_joints == 0:
+            raise RuntimeError("Rasterizer.render_skinned: call set_character/set_skin first")
+        if method not in ("lbs", "dqs"):
+            raise ValueError(f"skinning method {method!r}; use 'lbs' or 'dqs'")
+        return self._draw(MODES[method], np.asarray(S, np.float32), camera, frame, buffers, background)
+
+    def _draw(self, mode: int, S: np.ndarray | None, camera: Camera, frame: int, buffers: tuple[str, ...],
+              background) -> dict[str, np.ndarray]:
         from rig2wave.render.skinning import dual_quaternions
 
-        if self.vao is None or self.num_joints == 0:
-            raise RuntimeError("Rasterizer.render_skinned: call set_character/set_skin first")
-        S = np.asarray(S, np.float32)
-        pad = np.zeros((MAX_GPU_JOINTS, 4, 4), np.float32)
-        pad[: len(S)] = S
-        if method == "lbs":
-            self.prog["u_mode"].value = 1
-            self.prog["u_S"].write(np.ascontiguousarray(pad.transpose(0, 2, 1)).tobytes())
-        elif method == "dqs":
-            self.prog["u_mode"].value = 2
-            dq = np.zeros((MAX_GPU_JOINTS, 8), np.float32)
-            dq[: len(S)] = dual_quaternions(S)
-            self.prog["u_qr"].write(np.ascontiguousarray(dq[:, :4]).tobytes())
-            self.prog["u_qd"].write(np.ascontiguousarray(dq[:, 4:]).tobytes())
-        else:
-            raise ValueError(f"skinning method {method!r}; use 'lbs' or 'dqs'")
-        return self._draw(camera, frame, buffers, background)
-
-    def _draw(self, camera: Camera, frame: int, buffers: tuple[str, ...], background) -> dict[str, np.ndarray]:
         unknown = set(buffers) - set(BUFFERS)
         if unknown:
             raise ValueError(f"unknown buffers {sorted(unknown)}; valid: {BUFFERS}")
-        for unit, tex in enumerate(self._textures):
-            tex.use(unit)
-        self.prog["u_view"].write(camera.view_matrix(frame).T.astype("f4").tobytes())
-        self.prog["u_proj"].write(camera.projection_matrix().T.astype("f4").tobytes())
+        if self._atlas is None:
+            raise RuntimeError("Rasterizer: call set_textures/set_character first")
+        targets = _targets_for(buffers)
+        prog, vao = self._program(mode, targets)
+        if mode == MODES["lbs"]:
+            pad = np.zeros((MAX_GPU_JOINTS, 4, 4), np.float32)
+            pad[: len(S)] = S
+            prog["u_S"].write(np.ascontiguousarray(pad.transpose(0, 2, 1)).tobytes())
+        elif mode == MODES["dqs"]:
+            dq = np.zeros((MAX_GPU_JOINTS, 8), np.float32)
+            dq[: len(S)] = dual_quaternions(S)
+            prog["u_qr"].write(np.ascontiguousarray(dq[:, :4]).tobytes())
+            prog["u_qd"].write(np.ascontiguousarray(dq[:, 4:]).tobytes())
+        origin, mpp, tex_size = self._framing
+        prog["u_origin_px"].value, prog["u_metres_per_px"].value = origin, mpp
+        prog["u_tex_size"].value = tex_size
+        prog["u_atlas"].value = 0
+        self._atlas.use(0)
+        prog["u_view"].write(camera.view_matrix(frame).T.astype("f4").tobytes())
+        prog["u_proj"].write(camera.projection_matrix().T.astype("f4").tobytes())
         ctx = self.ctx
-        n = 3 if "normal" in buffers else 2 if {"depth", "attr", "part", "face_id"} & set(buffers) else 1
-        fbo = self._fbos[n]
+        fbo = self._fbos[targets]
         fbo.use()
         ctx.viewport = (0, 0, self.width, self.height)
         ctx.enable(ctx.DEPTH_TEST)
@@ -291,7 +327,7 @@ class Rasterizer:
             ctx.disable(ctx.CULL_FACE)
         bg = [float(c) / 255.0 for c in background]
         fbo.clear(bg[0], bg[1], bg[2], 0.0, depth=1.0)  # colour target: background, alpha 0
-        self.vao.render(self._triangles)
+        vao.render(self._triangles)
         return self._read(fbo, buffers)
 
     def _read_target(self, fbo, i: int, dtype: str) -> np.ndarray:
