@@ -52,3 +52,22 @@ def test_animate_records_dynamics(tmp_path):
 
 def test_default_is_auto():
     assert AnimateConfig().dynamics.mode == "auto"
+
+
+def test_contours_only_in_frames_not_in_guidance(tmp_path):
+    from rig2wave.style import StyleConfig
+
+    ch = synth.character()
+    m = synth.motion(ch.skeleton, "sway", 0.2, 30)
+    outs = {}
+    for on in (True, False):
+        cfg = AnimateConfig(size="64x64", formats=("png",), glb=False, dynamics=DynamicsConfig(mode="off"),
+                            style=StyleConfig(enabled=on))
+        outs[on] = animate(ch, m, cfg, tmp_path / str(on))
+    for seq in ("coarse", "mask", "coarse_masked"):
+        assert np.array_equal(read_image(outs[True] / "guidance" / seq / "0003.png"),
+                              read_image(outs[False] / "guidance" / seq / "0003.png"))
+    styled = read_image(outs[True] / "frames" / "0003.png")
+    plain = read_image(outs[False] / "frames" / "0003.png")
+    assert not np.array_equal(styled, plain)
+    assert np.array_equal(plain[..., :3], read_image(outs[False] / "guidance" / "coarse" / "0003.png")[..., :3])

@@ -105,7 +105,8 @@ def push_out_frames(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndar
     out = p.copy()
     c = 0.5 * (A + B)  # (F, K, 3)
     R = 0.5 * np.linalg.norm(B - A, axis=-1)[:, None, :] + radius[None]  # (F, N, K)
-    f, i, k = np.nonzero(np.sum((out[:, :, None, :] - c[:, None]) ** 2, -1) < R * R)
+    d2 = np.sum(out * out, -1)[:, :, None] + np.sum(c * c, -1)[:, None, :] - 2.0 * out @ c.transpose(0, 2, 1)
+    f, i, k = np.nonzero(d2 < R * R)
     for _ in range(rounds):
         if len(f) == 0:
             break
