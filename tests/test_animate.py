@@ -83,15 +83,42 @@ def test_bad_motion_is_clear_error_and_writes_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_malformed_bvh_surfaces_motion_error(tmp_path):
-    if not hasattr(pytest.importorskip("rig2wave.motion"), "retarget"):
-        pytest.skip("rig2wave.motion.retarget not landed yet")
+ZERO_FRAME_BVH = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Spine
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 10 0
+    }
+  }
+}
+MOTION
+Frames: 0
+Frame Time: 0.0333333
+"""
+
+
+@pytest.mark.parametrize("text", ["HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n", ZERO_FRAME_BVH],
+                         ids=["truncated", "zero-frames"])
+def test_malformed_bvh_surfaces_motion_error(tmp_path, text):
     bvh = tmp_path / "bad.bvh"
-    bvh.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n")
+    bvh.write_text(text)
     c = boxes_character()
-    with pytest.raises(Rig2WaveError):
+    with pytest.raises(Rig2WaveError, match="bad.bvh"):
         animate(c, bvh, AnimateConfig(**CFG), tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_too_long_motion_is_refused(tmp_path):
+    c = boxes_character()
+    with pytest.raises(InputError, match="more than 10000"):
+        animate(c, rest_motion(c.skeleton, 10_001), AnimateConfig(**CFG), tmp_path / "long")
 
 
 def test_unwritable_output_and_failure_midway(tmp_path, monkeypatch):

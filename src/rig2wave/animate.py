@@ -11,8 +11,6 @@ leaves no partial output and keeps an earlier one intact. The folder layout is d
 from __future__ import annotations
 
 import dataclasses
-import importlib
-import importlib.util
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,8 +20,10 @@ import numpy as np
 from rig2wave import FORMAT_VERSION
 from rig2wave.config import check_range, to_dict, validate
 from rig2wave.domain import Character, Motion, forward_kinematics, skinning_transforms
-from rig2wave.errors import ConfigError, InputError, Rig2WaveError
+from rig2wave.dynamics import DynamicsConfig
+from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import atomic_dir, check_writable_dir, write_json
+from rig2wave.motion import MotionConfig, load_source, retarget
 from rig2wave.render.camera import Camera, CameraConfig
 from rig2wave.render.guidance import GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, PngPool, frame_guidance
 from rig2wave.render.openpose import draw_openpose, keypoints_from_world
@@ -39,47 +39,12 @@ MAX_FRAMES = 10_000
 VIDEO_FORMATS = {"mp4": "video.mp4", "gif": "video.gif", "png": "frames"}
 
 
-def _optional_config(module: str, name: str, fallback: type) -> type:
-    """A config class of a stage that may not be installed in this version yet."""
-    if importlib.util.find_spec(module) is None:
-        return fallback
-    return getattr(importlib.import_module(module), name, fallback)
-
-
-@dataclass
-class _MotionConfigFallback:
-    """Stand-in for rig2wave.motion.MotionConfig (fps None = source fps; start/end in output frames)."""
-
-    fps: float | None = None
-    start: int | None = None
-    end: int | None = None
-
-    def validate(self) -> None:
-        if self.fps is not None:
-            check_range("motion", "fps", self.fps, 1.0, 240.0)
-
-
-@dataclass
-class _DynamicsOff:
-    """Stand-in for rig2wave.dynamics.DynamicsConfig: only mode "off" without the dynamics stage."""
-
-    mode: str = "off"
-
-    def validate(self) -> None:
-        if self.mode != "off":
-            raise ConfigError(f"dynamics.mode = {self.mode!r}, but rig2wave.dynamics is not available; use 'off'")
-
-
-MotionConfig = _optional_config("rig2wave.motion", "MotionConfig", _MotionConfigFallback)
-DynamicsConfig = _optional_config("rig2wave.dynamics", "DynamicsConfig", _DynamicsOff)
-
-
 @dataclass
 class AnimateConfig:
     """size: "WxH" pixels; fps: output frame rate (None: the motion's own; overrides motion.fps);
     skinning: "lbs" | "dqs"; formats: subset of mp4, gif, png (png = the frames/ folder);
     transparent: RGBA frames in png/gif (mp4 is composited on white); guidance: write guidance/;
-    glb: also write the animated character.glb (needs rig2wave.io.gltf); cull_back_faces: skip
+    glb: also write the animated character.glb (rig2wave.io.gltf); cull_back_faces: skip
     back-facing triangles in the rasterizer (exact for the build's closed meshes, about 2x faster)."""
 
     size: str = "512x512"
@@ -125,12 +90,8 @@ def load_motion(motion: str | Path | Motion, character: Character, cfg: AnimateC
         m = motion
         what = f"motion '{m.meta.get('source', 'given as data')}'"
     else:
-        mot = importlib.import_module("rig2wave.motion") if importlib.util.find_spec("rig2wave.motion") else None
-        if mot is None or not hasattr(mot, "retarget"):
-            raise Rig2WaveError("the motion stage (rig2wave.motion) is not available in this installation; "
-                                "pass a domain.Motion or install a version with it")
         mcfg = cfg.motion if cfg.fps is None else dataclasses.replace(cfg.motion, fps=cfg.fps)
-        m = mot.retarget(mot.load_source(motion), character.skeleton, mcfg)
+        m = retarget(load_source(motion), character.skeleton, mcfg)
         what = f"motion '{motion}'"
     if m.num_frames == 0:
         raise InputError(f"{what} has no frames (after trimming); check the file or --start/--end")
@@ -220,22 +181,20 @@ def _write_reference(stage: Path, raster, character: Character, world0: np.ndarr
 
 
 def _save_character(character: Character, source_dir: Path | None, dest: Path) -> str:
+    """OUT/character: a copy of the character folder it was loaded from, else saved anew."""
     if source_dir is not None:
         shutil.copytree(source_dir, dest)
         return "copied"
-    if importlib.util.find_spec("rig2wave.build") is not None:
-        build = importlib.import_module("rig2wave.build")
-        if hasattr(build, "save_character"):
-            build.save_character(character, dest)
-            return "saved"
-    return "skipped: rig2wave.build.save_character is not available"
+    from rig2wave.build import save_character
+
+    save_character(character, dest)
+    return "saved"
 
 
 def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path) -> str:
-    if importlib.util.find_spec("rig2wave.io.gltf") is None:
-        return "skipped: rig2wave.io.gltf is not available"
-    gltf = importlib.import_module("rig2wave.io.gltf")
-    gltf.export_glb(character, path, world_transforms=world, fps=fps)
+    from rig2wave.io.gltf import export_glb
+
+    export_glb(character, path, world_transforms=world, fps=fps)
     return path.name
 
 
