@@ -5,6 +5,8 @@
 Builds the bundled example (512 x 512, with hair and SDI masks) and, when present, the shared
 AnimatedDrawings characters (about 500 x 600) with their masks and char_cfg.yaml; prints the median
 seconds per stage over ``--repeat`` runs, the mesh size and the total against the 5 s target.
+Last, the bone-heat solve of the example's body on its own (CPU seconds, one factorisation for all
+bones): SuperLU's per-column solve (before) against ``rig.weights.lu_solve_many`` (now).
 """
 
 from __future__ import annotations
@@ -69,7 +71,53 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{label:<22}{f'{w}x{h}':>10}{nv:>8}{nh:>7}" + "".join(f"{med[s]:>12.3f}" for s in STAGES) +
               f"{total:>9.2f}{total / TARGET_S:>7.2f}x")
     print(f"(median of {args.repeat} runs, seconds; 'vs 5 s' is total / target, below 1.00x meets it)")
+    bench_heat_solve(args.repeat)
     return 0
+
+
+def bench_heat_solve(repeat: int) -> None:
+    """CPU seconds of the bone-heat system of the example's body: factorise once, solve all bones."""
+    import time
+
+    import numpy as np
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    from rig2wave.assets import example_paths
+    from rig2wave.build import BuildConfig, build_character
+    from rig2wave.config import from_dict
+    from rig2wave.rig import weights as rw
+    from rig2wave.rig.geometry import cotan_laplacian
+
+    ex = example_paths()
+    ch = build_character(from_dict(BuildConfig, {"drawing": {"image": str(ex["drawing"]),
+                                                             "joints": str(ex["joints"])}}))
+    seen = []
+    solve = rw._heat_solve
+    rw._heat_solve = lambda v, f, H, P: seen.append((v, f, H, P)) or solve(v, f, H, P)
+    try:
+        rw.compute_skin_weights(ch.mesh, ch.skeleton)
+    finally:
+        rw._heat_solve = solve
+    v, f, H, P = max(seen, key=lambda s: len(s[0]) * s[3].any(axis=0).sum())
+    K, mass = cotan_laplacian(v, f)
+    A = (K + sp.diags(mass * H)).tocsc()
+    cols = np.nonzero(P.any(axis=0))[0][:-1]
+    R = (mass * H)[:, None] * P[:, cols]
+    best = {"factorise": np.inf, "superlu solve (before)": np.inf, "lu_solve_many (now)": np.inf}
+    for _ in range(repeat):
+        t0 = time.process_time()
+        lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        t1 = time.process_time()
+        lu.solve(R)
+        t2 = time.process_time()
+        rw.lu_solve_many(lu, R)
+        t3 = time.process_time()
+        for k, dt in zip(best, (t1 - t0, t2 - t1, t3 - t2)):
+            best[k] = min(best[k], dt)
+    print(f"bone heat, body component ({len(v)} vertices, {len(cols) + 1} bones), CPU s: " +
+          ", ".join(f"{k} {s:.3f}" for k, s in best.items()) +
+          f"; solve speed-up {best['superlu solve (before)'] / best['lu_solve_many (now)']:.1f}x")
 
 
 if __name__ == "__main__":

@@ -199,3 +199,21 @@ def test_arms_barely_drag_the_waist(mesh, rig):
     arms = [skel.index(n) for n in skel.names if n.endswith(("_arm", "_forearm", "_hand", "_shoulder"))]
     wa = np.where(np.isin(sj[waist], arms), sw[waist], 0).sum(1)
     assert waist.sum() > 100 and wa.max() < 0.05  # 0.065 with Pinocchio's heat_scale = 1
+
+
+def test_lu_solve_many_matches_superlu_per_column_solve(mesh):
+    """The fast all-columns triangular solve against SuperLU's own solve (the slow reference)."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    from rig2wave.rig.weights import lu_solve_many
+
+    v, f = mesh.vertices.astype(np.float64), mesh.faces.astype(np.int64)
+    K, mass = cotan_laplacian(v, f)
+    H = np.random.default_rng(0).uniform(0.0, 50.0, len(v))
+    A = (K + sp.diags(mass * H)).tocsc()
+    B = np.random.default_rng(1).normal(size=(len(v), 5))
+    lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    X = lu_solve_many(lu, B)
+    np.testing.assert_allclose(X, lu.solve(B), rtol=0, atol=1e-9 * np.abs(X).max())
+    np.testing.assert_allclose(A @ X, B, rtol=0, atol=1e-8 * np.abs(B).max())
