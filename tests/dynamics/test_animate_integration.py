@@ -4,7 +4,6 @@ and the secondary-motion figure in run.json."""
 import json
 
 import numpy as np
-import pytest
 
 from rig2wave.animate import AnimateConfig, animate, deform
 from rig2wave.dynamics import DynamicsConfig

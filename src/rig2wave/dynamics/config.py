@@ -1,17 +1,18 @@
 """Configuration of the secondary dynamics (spring-bone chains), metric units.
 
-The spring model (see ``springbone.py``): every chain segment is a rigid rod of length L whose
-tail obeys   x'' = a_k - drag * x'   projected onto the sphere of radius L around its head, with
+The spring model (details in ``springbone.py``): each chain is a string of particles joined by
+inextensible segments; its root is rigid with the anchor bone, and every free particle j is
+pulled towards its rigid position by a spring K_j = stiffness / R_j (R_j its rest distance from
+the root), feels ``gravity`` and is damped relative to the root:
 
-    a_k = R_k(t) u_k + gravity,        u_k = stiffness * r_k  (- gravity_rest, if hold_shape)
+    x_j'' = K_j (x^_j - x_j) + g (- R_anchor g, with hold_shape) - drag (x_j' - x_root')
 
-where r_k is the segment's rest direction in the frame of its parent (the anchor bone for the
-first segment, the parent segment for the others) and R_k(t) that frame's rotation.  Hence
-``stiffness`` is an acceleration (m/s^2) pulling the segment towards its rest direction, the
-segment swings like a pendulum in the field a_k (angular frequency sqrt(|a_k| / L)), and a
-horizontal segment without shape holding droops by exactly atan(|gravity| / stiffness).
-``drag`` (1/s) damps the tail velocity by exp(-drag * dt) per internal step, so the envelope of a
-swing decays like exp(-drag * t / 2), whatever the output frame rate.
+Hence ``stiffness`` is an acceleration (m/s^2): a strand deflected rigidly by a small angle is
+pulled back like a pendulum in a field of strength ``stiffness`` (angular frequency
+sqrt(stiffness / L) for one segment of length L), and a horizontal one-segment chain without
+shape holding droops by exactly atan(|gravity| / stiffness).  ``drag`` (1/s) damps the motion
+relative to the root by exp(-drag * dt) per internal step, so a swing's envelope decays like
+exp(-drag * t / 2) whatever the output frame rate; a steady translation drags nothing.
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@ A region is a per-vertex weight w(v) in [0, 1] (0 = rigid skinning, bit-for-bit;
 driven by the chains) plus an anchor joint.  Sources, in order (``DynamicsConfig.regions``):
 
 * the user's SDI masks back-projected to vertices (``character.sdi_weight``, 1 = regenerate, the
-  paper's M_sdi): hair-layer vertices form a "hair" region, body vertices a "skirt" region
-  (several anchors are split by their dominant skinning joint near the region's top);
+  paper's M_sdi): each connected piece of it is a region, of kind "hair" on the hair layer and
+  "skirt" (cloth) on the body, hanging from the trunk joint above its top's skinning joint;
 * suggestions when no SDI mask is given: the hair layer (``mesh.part == 1``) below mid-head, and
   a skirt, i.e. mesh that fills the gap between the legs below the hips.
 

@@ -21,7 +21,7 @@ from rig2wave.dynamics.chains import Binding, Chains, bind_vertices, build_chain
 from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out_frames
 from rig2wave.dynamics.config import DynamicsConfig
 from rig2wave.dynamics.regions import Region, find_regions
-from rig2wave.dynamics.springbone import ChainParams, relax, step, swing
+from rig2wave.dynamics.springbone import ChainParams, relax, step
 from rig2wave.errors import ConfigError, InputError
 from rig2wave import runtime
 

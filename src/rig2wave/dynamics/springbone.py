@@ -47,13 +47,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
-def swing(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Apply the minimal rotation taking unit a to unit b (..., 3) to vectors v (..., 3) (Rodrigues)."""
-    c = np.sum(a * b, -1, keepdims=True)
-    axis = np.cross(a, b)
-    return v * c + np.cross(axis, v) + axis * (np.sum(axis * v, -1, keepdims=True) / np.maximum(1.0 + c, 1e-6))
-
-
 def external(X: np.ndarray, xhat: np.ndarray, R: np.ndarray, p: ChainParams) -> np.ndarray:
     """(C, D, 3) acceleration of particles 1..D: spring to x^, gravity, shape holding."""
     hold = np.einsum("cab,cb->ca", R, p.hold)
