@@ -99,3 +99,19 @@ def test_keypoints_from_world_face_points_follow_head():
         p = head[:3, :3] @ (sk.rest_positions[j] - sk.rest_positions[sk.index("head")]) + head[:3, 3]
         np.testing.assert_allclose(kp[k], cam.project(p[None])[0][0], atol=1e-4)
     assert d[0] < d[16]  # the nose is nearer than the ears
+
+
+def test_face_points_hidden_when_seen_from_behind():
+    from rig2wave.render.camera import Camera, CameraConfig
+    from synthetic import skeleton
+
+    sk = skeleton()
+    cam = Camera.fit(64, 64, sk.rest_positions, cfg=CameraConfig(orbit_deg=360.0), num_frames=4)
+    _, _, front = keypoints_from_world(sk.names, sk.rest_positions, cam, 0)
+    _, _, side = keypoints_from_world(sk.names, sk.rest_positions, cam, 1)  # camera on the character's left
+    _, _, back = keypoints_from_world(sk.names, sk.rest_positions, cam, 2)
+    assert front.all()
+    assert not back[[0, 14, 15]].any() and back[[16, 17]].all() and back[1:14].all()
+    assert side[17] and not side[16]  # the left ear faces the camera, the right one is behind the head
+    _, _, all_back = keypoints_from_world(sk.names, sk.rest_positions, cam, 2, hide_occluded_face=False)
+    assert all_back.all()

@@ -48,15 +48,28 @@ LIMB_INTENSITY = 0.6
 _LIMB_LUT = (np.arange(256) * LIMB_INTENSITY).astype(np.uint8)
 
 
-def keypoints_from_world(skeleton_names: list[str], joint_positions: np.ndarray, camera, frame: int = 0):
+#: OpenPose indices of the face points (nose, eyes, ears).
+FACE_POINTS = (0, 14, 15, 16, 17)
+#: A face point farther from the camera than the head joint by more than this (metres) is hidden
+#: behind the head, as a keypoint detector would miss it (back and side views).
+FACE_OCCLUSION_M = 0.02
+
+
+def keypoints_from_world(skeleton_names: list[str], joint_positions: np.ndarray, camera, frame: int = 0,
+                         hide_occluded_face: bool = True):
     """Project the 3D joints of one frame. joint_positions (J, 3) world metres ->
-    keypoints (18, 2) float32 pixels, depth (18,) float32 metres, valid (18,) bool
-    (False where the skeleton lacks the joint)."""
+    keypoints (18, 2) float32 pixels, depth (18,) float32 metres, valid (18,) bool: False where the
+    skeleton lacks the joint, and (``hide_occluded_face``) for face points behind the head joint
+    (depth > head depth + FACE_OCCLUSION_M: the face seen from behind, the far ear from the side)."""
     idx = [skeleton_names.index(n) if n in skeleton_names else -1 for n in OPENPOSE_JOINTS]
     valid = np.array([i >= 0 for i in idx])
     pts = np.zeros((18, 3), np.float32)
     pts[valid] = np.asarray(joint_positions, np.float32)[[i for i in idx if i >= 0]]
     kp, depth = camera.project(pts, frame)
+    if hide_occluded_face and "head" in skeleton_names:
+        _, head_depth = camera.project(np.asarray(joint_positions)[skeleton_names.index("head")][None], frame)
+        face = np.array(FACE_POINTS)
+        valid[face] &= depth[face] <= head_depth[0] + FACE_OCCLUSION_M
     return kp, depth, valid
 
 
