@@ -212,6 +212,10 @@ def _six_arms(d):
                 prev = name
 
 
+def _antenna(d):
+    d["skeleton"].append({"name": "antenna", "parent": "neck", "loc": [256, 60]})
+
+
 BAD = {  # case -> (function of tmp_path giving extra CLI args, the file the message must name)
     "corrupt image": lambda t: ([(t / "bad.png").write_bytes(b"\x89PNG garbage") and t / "bad.png"], "bad.png"),
     "empty mask": lambda t: ([None, "--mask", _mask(t / "empty.png", np.zeros((512, 512)))], "empty.png"),
@@ -220,7 +224,7 @@ BAD = {  # case -> (function of tmp_path giving extra CLI args, the file the mes
     "joint outside": lambda t: ([None, "--joints", _char_cfg(t / "outside.yaml", _move_hand)], "outside.yaml"),
     "missing parent": lambda t: ([None, "--joints", _char_cfg(t / "orphan.yaml", _orphan)], "orphan.yaml"),
     "huge image": lambda t: ([_png_header(t / "huge.png", 20000, 20000)], "huge.png"),
-    "six arms": lambda t: ([None, "--joints", _char_cfg(t / "six_arms.yaml", _six_arms)], "six_arms.yaml"),
+    "extra joint on no limb": lambda t: ([None, "--joints", _char_cfg(t / "antenna.yaml", _antenna)], "antenna.yaml"),
     "huge mask": lambda t: ([None, "--mask", _png_header(t / "hugemask.png", 20000, 20000)], "hugemask.png"),
     "bad build config": lambda t: ([None, "--build-config", _yaml(t / "cfg.yaml", {"rig": {"max_influences": 9}})],
                                    "cfg.yaml"),
@@ -251,7 +255,7 @@ def test_bad_input_is_a_clear_error_and_leaves_dir_untouched(tmp_path, case, cap
 
 
 def test_six_arms_build_when_extra_joints_are_ignored(tmp_path, capsys):
-    """The other documented outcome for extra limbs: they follow the nearest body bones."""
+    """extra_joints='ignore': extra limbs follow the nearest body bones."""
     ex = example_paths()
     cfg = _yaml(tmp_path / "ignore.yaml", {"drawing": {"extra_joints": "ignore"}, **FAST})
     rc = _cli_build([ex["drawing"], "--joints", _char_cfg(tmp_path / "six.yaml", _six_arms)], tmp_path / "c", cfg)
@@ -321,3 +325,77 @@ def test_same_inputs_same_files(tmp_path, fast_cfg):
     for d in (a, b):
         d.pop("timings_s"), d["meta"].pop("timings_s")
     assert a == b
+
+
+# ------------------------------------------------------------------------------------ extra limbs
+
+#: a second pair of (raised) arms, AD-style names; a second pair of legs with names of no convention
+EXTRA_ARMS = {"right": [(206, 214), (160, 160), (122, 112)], "left": [(306, 214), (352, 160), (390, 112)]}
+EXTRA_LEGS = {"r": [(243, 352), (241, 410), (240, 458)], "l": [(269, 352), (271, 410), (272, 458)]}
+
+
+def _many_limbs(tmp_path: Path) -> tuple[Path, Path, Path]:
+    """The bundled example with two more arms and two more legs drawn on (drawing, mask, char_cfg)."""
+    import cv2
+
+    from rig2wave.assets import make_example as mk
+
+    ex = mk.render_example()
+    img, mask = ex.image.copy(), ex.mask.astype(np.uint8) * 255
+    data = yaml.safe_load(example_paths()["joints"].read_text())
+    limbs = [(pts, 14) for pts in EXTRA_ARMS.values()] + [(pts, 12) for pts in EXTRA_LEGS.values()]
+    for pts, width in limbs:
+        poly = np.array(pts, np.int32).reshape(-1, 1, 2)
+        for target, colour, w in ((img, (70, 40, 40), width + 4), (mask, 255, width + 4), (img, (250, 214, 182), width)):
+            cv2.polylines(target, [poly], False, colour, w)
+    for side, pts in EXTRA_ARMS.items():
+        for part, xy, parent in zip(("shoulder", "elbow", "hand"), pts, ("torso", f"{side}_shoulder2", f"{side}_elbow2")):
+            data["skeleton"].append({"name": f"{side}_{part}2", "parent": parent, "loc": list(xy)})
+    for side, pts in EXTRA_LEGS.items():
+        for k, xy in enumerate(pts):
+            data["skeleton"].append({"name": f"hindleg_{side}{k}", "parent": "root" if k == 0 else f"hindleg_{side}{k - 1}",
+                                     "loc": list(xy)})
+    return (_mask(tmp_path / "many.png", img), _mask(tmp_path / "many_mask.png", mask),
+            _yaml(tmp_path / "many.yaml", data))
+
+
+def test_extra_arms_and_legs_build_a_sensible_skeleton_and_move_like_their_twins(tmp_path, fast_cfg, capsys):
+    from rig2wave.domain import forward_kinematics
+    from rig2wave.motion import load_source, retarget
+    from rig2wave.motion.config import MotionConfig
+
+    drawing, mask, joints = _many_limbs(tmp_path)
+    rc = _cli_build([drawing, "--mask", mask, "--joints", joints], tmp_path / "c", fast_cfg)
+    assert rc == 0, capsys.readouterr().err
+    ch = load_character(tmp_path / "c")
+    check_character(ch)
+    sk = ch.skeleton
+    parent = {n: sk.names[p] if p >= 0 else None for n, p in zip(sk.names, sk.parents)}
+    for s in ("right", "left"):  # extra limbs hang like their canonical twins
+        assert parent[f"{s}_shoulder_2"] == "chest" and parent[f"{s}_arm_2"] == f"{s}_shoulder_2"
+        assert parent[f"{s}_forearm_2"] == f"{s}_arm_2" and parent[f"{s}_hand_2"] == f"{s}_forearm_2"
+        assert parent[f"{s}_up_leg_2"] == "hips" and parent[f"{s}_leg_2"] == f"{s}_up_leg_2"
+        assert parent[f"{s}_foot_2"] == f"{s}_leg_2"
+    assert len(sk.names) == len(CANONICAL_JOINTS) + 14
+    for (s, pts), (t, legs) in zip(EXTRA_ARMS.items(), EXTRA_LEGS.items()):  # joints where they were drawn
+        for n, xy in zip((f"{s}_arm_2", f"{s}_forearm_2", f"{s}_hand_2", f"{s}_up_leg_2", f"{s}_leg_2", f"{s}_foot_2"),
+                         pts + legs):
+            assert np.abs(ch.framing.to_pixels(sk.rest_positions[sk.index(n)][None])[0] - xy).max() < 1.0, n
+    # the extra hands' vertices are skinned to the extra arms, the canonical hands' to the canonical ones
+    v = ch.mesh.vertices
+    d = np.linalg.norm(v[:, None] - sk.rest_positions[None], axis=2)
+    for s in ("right", "left"):
+        for arm in ("", "_2"):
+            chain = [sk.index(f"{s}_{b}{arm}") for b in ("forearm", "hand")]
+            r = 0.5 * np.linalg.norm(np.subtract(*sk.rest_positions[chain]))  # half the forearm
+            near = (np.argmin(d, axis=1) == chain[1]) & (d[:, chain[1]] < r) & (ch.mesh.part == 0)
+            assert near.sum() > 10 and np.isin(ch.skin_joints[near, 0], chain).mean() > 0.95, (s, arm)
+    # animation: an extra limb takes its twin's local rotations, so it moves (not rigid with the chest)
+    motion = retarget(load_source("wave"), sk, MotionConfig(end=30))
+    for n in ("right_arm_2", "left_forearm_2", "right_up_leg_2", "left_leg_2"):
+        assert np.array_equal(motion.rotations[:, sk.index(n)], motion.rotations[:, sk.index(n[:-2])])
+        assert motion.meta["kinds"][n] == "twin"
+    P = forward_kinematics(sk, motion)[..., :3, 3]
+    hand, chest = sk.index("right_hand_2"), sk.index("chest")
+    rel = P[:, hand] - P[:, chest]
+    assert np.linalg.norm(rel - rel[0], axis=1).max() > 0.05  # metres

@@ -124,9 +124,46 @@ def test_extra_limbs_error_or_ignore(tmp_path, example):
             d["skeleton"].append({"loc": loc, "name": n, "parent": "torso" if k == 0 else "right_shoulder2"})
     p = _cfg(tmp_path, six_arms)
     with pytest.raises(InputError, match="right_shoulder2, right_elbow2"):
-        read_char_cfg(p, example.mask.shape, mask=example.mask)
+        read_char_cfg(p, example.mask.shape, mask=example.mask, extra_joints="error")
     J = read_char_cfg(p, example.mask.shape, mask=example.mask, extra_joints="ignore")
     assert list(J) == NAMES
+    J = read_char_cfg(p, example.mask.shape)  # default "extend"
+    assert list(J) == NAMES + ["right_arm_2", "right_forearm_2", "right_shoulder_2"]
+    assert np.array_equal(J["right_arm_2"], [210, 230]) and np.array_equal(J["right_forearm_2"], [160, 280])
+    # its clavicle lies between the spine axis and the extra arm's shoulder joint, like the canonical one
+    assert J["right_arm_2"][0] < J["right_shoulder_2"][0] < J["chest"][0]
+
+
+def test_extra_limb_names_from_names_or_tree():
+    from rig2wave.drawing.joints import extra_limb_names
+
+    joints = {n: np.zeros(2) for n in AD_JOINTS}
+    joints["torso"] = np.array([100.0, 100.0])
+    parents = dict(AD_JOINTS)
+
+    def names(extra):  # extra: name -> (parent, x)
+        J, P = dict(joints), dict(parents)
+        for n, (p, x) in extra.items():
+            J[n], P[n] = np.array([x, 0.0]), p
+        return extra_limb_names(J, P, "cfg.yaml")
+
+    # AD-style names, with or without "_"; numbering kept when free
+    assert names({"left_shoulder_3": ("torso", 150), "left_elbow_3": ("left_shoulder_3", 160)}) == \
+        {"left_shoulder_3": "left_arm_3", "left_elbow_3": "left_forearm_3"}
+    # names of no convention: the tree and the side decide (image left = the character's right)
+    got = names({"a": ("torso", 50), "b": ("a", 40), "c": ("b", 30), "d": ("torso", 60), "e": ("root", 150)})
+    assert got == {"a": "right_arm_2", "b": "right_forearm_2", "c": "right_hand_2", "d": "right_arm_3",
+                   "e": "left_up_leg_2"}
+    # an extra forearm on the canonical arm hangs from right_arm, so no right_arm_k may share its number
+    got = names({"x": ("torso", 50), "y": ("right_shoulder", 40)})
+    assert got == {"x": "right_arm_2", "y": "right_forearm_3"}
+    for extra, msg in [({"ant": ("neck", 100)}, "belongs to no arm or leg"),
+                       ({"finger": ("right_hand", 40)}, "belongs to no arm or leg"),
+                       ({"right_elbow2": ("torso", 40)}, "is not 'right_shoulder'"),
+                       ({"p": ("q", 1), "q": ("p", 1)}, "form a loop"),
+                       ({"z": (None, 1)}, "has no parent")]:
+        with pytest.raises(InputError, match=msg):
+            names(extra)
 
 
 def test_auto_joints_on_example(example):

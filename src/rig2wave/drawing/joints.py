@@ -15,11 +15,20 @@ the canonical set of :data:`rig2wave.domain.CANONICAL_JOINTS` and derives the jo
 * face points (OpenPose-18 nose, eyes, ears): on drawn eyes when the drawing shows a pair of dark
   dots on the head (:func:`find_eyes`), else at the head centre, scaled by the head's width.
 
+Extra limbs (a six-armed or four-legged drawing): joints of a char_cfg.yaml beyond AD's 16 become
+extended canonical limbs ``<canonical>_<k>`` (see :mod:`rig2wave.rig.skeleton`) by
+:func:`extra_limb_names`: each extra joint copies a canonical "twin", taken from its name
+(``right_shoulder2``, ``right_elbow_2``) or else from its place in the tree (a chain hanging from
+the torso is an arm, from the root a leg, on the side of the image it lies on; below an arm joint
+the next joint of the arm). An extra arm gets its own clavicle ``*_shoulder_<k>``, derived as for
+the canonical ones.
+
 :func:`canonical_to_ad` maps back (AD neck = head centre), e.g. to compare with AD annotations.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import cv2
@@ -44,8 +53,16 @@ AD_TO_CANONICAL = {
     "right_hip": "right_up_leg", "right_knee": "right_leg", "right_foot": "right_foot",
     "left_hip": "left_up_leg", "left_knee": "left_leg", "left_foot": "left_foot",
 }
+#: AD limb joint -> the next joint of its limb (None at the hand/foot); the joints extra limbs copy.
+AD_LIMB_CHILD: dict[str, str | None] = {
+    f"{s}_{a}": (f"{s}_{b}" if b else None) for s in ("right", "left")
+    for a, b in (("shoulder", "elbow"), ("elbow", "hand"), ("hand", None),
+                 ("hip", "knee"), ("knee", "foot"), ("foot", None))}
 #: Distance (px) within which a given joint outside the silhouette is snapped onto it.
 SNAP_PX = 6.0
+#: choices of DrawingConfig.extra_joints
+EXTRA_JOINTS_MODES = ("extend", "error", "ignore")
+_AD_COPY = re.compile(r"^(?P<base>[a-z_]+?)_?(?P<k>\d+)$")
 
 
 # --------------------------------------------------------------------------------------
@@ -55,15 +72,16 @@ SNAP_PX = 6.0
 
 def read_char_cfg(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarray | None = None,
                   hair: np.ndarray | None = None, snap_px: float = SNAP_PX,
-                  extra_joints: str = "error", image: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                  extra_joints: str = "extend", image: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Read an AnimatedDrawings char_cfg.yaml (keys width, height, skeleton: [{loc, name, parent}]).
 
     image_shape: (H, W, ...) of the drawing the joints belong to; mask: (H, W) bool silhouette (joints
     outside it are snapped when within ``snap_px`` px, refused beyond); hair: (H, W) bool front hair
     mask (improves the neck/head estimate); image: (H, W, 3) uint8 drawing (drawn eyes place the face
-    points). ``extra_joints``: "error" refuses joints AD does not define
-    (extra limbs), "ignore" drops them (their limbs then follow the nearest bones through skinning).
-    Returns canonical joint name -> (2,) float32 pixel (x, y).
+    points). ``extra_joints``: joints AD does not define (extra limbs) are, with "extend", rigged as
+    extra canonical limbs (:func:`extra_limb_names`); "error" refuses them, "ignore" drops them
+    (their limbs then follow the nearest bones through skinning).
+    Returns canonical joint name -> (2,) float32 pixel (x, y), extra limbs after the canonical joints.
     """
     import yaml
 
@@ -107,16 +125,17 @@ def read_char_cfg(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarr
         if parent is not None and parent not in joints:
             raise InputError(f"joints file '{path}': joint '{name}' has parent '{parent}', which is not a joint "
                              f"of the file; fix the parent name (joints: {', '.join(joints)})")
+    if extra_joints not in EXTRA_JOINTS_MODES:
+        raise InputError(f"extra_joints must be one of {', '.join(EXTRA_JOINTS_MODES)}, not {extra_joints!r}")
     extra = [n for n in joints if n not in AD_JOINTS]
-    if extra:
-        if extra_joints == "error":
-            raise InputError(
-                f"joints file '{path}' has joints beyond the AnimatedDrawings humanoid (two arms, two legs): "
-                f"{', '.join(extra)}. rig2wave rigs one head, two arms and two legs; remove these joints "
-                f"(the extra limbs then move with the nearest body bones) or pass extra_joints='ignore'")
-        if extra_joints != "ignore":
-            raise InputError(f"extra_joints must be 'error' or 'ignore', not {extra_joints!r}")
+    if extra and extra_joints == "error":
+        raise InputError(
+            f"joints file '{path}' has joints beyond the AnimatedDrawings humanoid (two arms, two legs): "
+            f"{', '.join(extra)}; remove them, or set drawing.extra_joints to 'extend' (rig them as extra "
+            f"limbs) or 'ignore' (they then move with the nearest body bones)")
+    if extra_joints == "ignore":
         joints = {n: v for n, v in joints.items() if n in AD_JOINTS}
+        extra = []
     if "root" not in joints and "hip" in joints:
         joints["root"] = joints["hip"]
     joints.setdefault("hip", joints.get("root"))
@@ -130,7 +149,91 @@ def read_char_cfg(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarr
                              f"{W}x{H} drawing; fix its loc")
     if mask is not None:
         joints = _snap_to_mask(joints, mask, snap_px, path)
-    return ad_to_canonical(joints, mask, hair, image)
+    out = ad_to_canonical({n: joints[n] for n in AD_JOINTS}, mask, hair, image)
+    if extra:
+        out.update(extend_limbs(out, {n: joints[n] for n in extra},
+                                extra_limb_names(joints, parents, path), mask))
+    return out
+
+
+def extra_limb_names(joints: dict[str, np.ndarray], parents: dict[str, object], path) -> dict[str, str]:
+    """Extended canonical name (``<canonical>_<k>``, k >= 2) for every joint of a char_cfg.yaml that
+    AD does not define (see the module doc). joints: name -> (2,) pixel (x, y); parents: name ->
+    parent name (None for the root). Raises InputError naming the joint when it fits no limb."""
+    extra = [n for n in joints if n not in AD_JOINTS]
+    depth: dict[str, int] = {n: 0 for n in AD_JOINTS}
+
+    def depth_of(n: str, seen=()) -> int:
+        if n not in depth:
+            if n in seen:
+                raise InputError(f"joints file '{path}': the parents of joint '{n}' form a loop "
+                                 f"({' -> '.join((*seen, n))}); fix the parent names")
+            depth[n] = depth_of(str(parents[n]), (*seen, n)) + 1 if parents[n] is not None else 0
+        return depth[n]
+
+    for n in extra:
+        if parents[n] is None:
+            raise InputError(f"joints file '{path}': extra joint '{n}' has no parent; an extra limb hangs "
+                             f"from 'torso' (an arm) or 'root' (a leg)")
+        depth_of(n)
+    fix = ("extra limbs are chains like the AD ones: shoulder -> elbow -> hand hanging from 'torso', "
+           "hip -> knee -> foot hanging from 'root' (e.g. right_shoulder2, right_elbow2, right_hand2)")
+    twin: dict[str, str] = {n: n for n in AD_JOINTS}
+    k_of: dict[str, int] = {}
+    names: dict[str, str] = {}
+    used = set(AD_TO_CANONICAL.values())
+    centre_x = float(joints["torso"][0])
+    for n in sorted(extra, key=lambda n: (depth[n], n)):
+        p = str(parents[n])
+        pt = twin[p]
+        m = _AD_COPY.match(n)
+        if m and m.group("base") in AD_LIMB_CHILD:
+            t = m.group("base")
+            if AD_JOINTS[t] != pt:
+                raise InputError(f"joints file '{path}': joint '{n}' is named as a copy of '{t}', but its "
+                                 f"parent '{p}' is not '{AD_JOINTS[t]}' or a copy of it; fix its parent "
+                                 f"({fix})")
+        elif pt in ("torso", "root", "hip"):
+            side = "right" if float(joints[n][0]) < centre_x else "left"  # the character's right: image left
+            t = f"{side}_shoulder" if pt == "torso" else f"{side}_hip"
+        elif AD_LIMB_CHILD.get(pt):
+            t = AD_LIMB_CHILD[pt]
+        else:
+            raise InputError(f"joints file '{path}': extra joint '{n}' (parent '{p}') belongs to no arm or "
+                             f"leg, so it cannot be rigged; remove it, or rename and re-parent it ({fix})")
+        base = AD_TO_CANONICAL[t]
+        if p in k_of:
+            k = k_of[p]
+        else:  # a new limb: the first free copy number (its canonical parent must have no copy k either)
+            parent_base = AD_TO_CANONICAL.get(AD_JOINTS[t])
+            k = int(m.group("k")) if m and int(m.group("k")) >= 2 else 2
+            while f"{base}_{k}" in used or (parent_base and f"{parent_base}_{k}" in used):
+                k += 1
+        if f"{base}_{k}" in used:
+            raise InputError(f"joints file '{path}': joint '{n}' is a second '{t}' on one extra limb; {fix}")
+        twin[n], k_of[n], names[n] = t, k, f"{base}_{k}"
+        used.add(names[n])
+    return names
+
+
+def extend_limbs(canonical: dict[str, np.ndarray], extra: dict[str, np.ndarray], names: dict[str, str],
+                 mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Extended-limb joints (name -> (2,) float32 pixel) from the extra AD joints ``extra`` renamed by
+    ``names`` (:func:`extra_limb_names`), plus a clavicle ``*_shoulder_<k>`` for each extra arm, 40% of
+    the way from the spine axis to its shoulder joint (as for the canonical arms)."""
+    chest = canonical["chest"].astype(np.float64)
+    u = _unit(canonical["head"].astype(np.float64) - chest)
+    out = {names[n]: np.asarray(xy, np.float64) for n, xy in extra.items()}
+    clavicles = {}
+    for name, arm in out.items():
+        m = _AD_COPY.match(name)
+        if m.group("base").endswith("_arm"):
+            anchor = chest + float(np.dot(arm - chest, u)) * u
+            clavicles[f"{m.group('base')[:-4]}_shoulder_{m.group('k')}"] = anchor + 0.4 * (arm - anchor)
+    if mask is not None:
+        clavicles = _nearest_inside(mask, clavicles)
+    out.update(clavicles)
+    return {n: np.asarray(v, np.float32) for n, v in sorted(out.items())}
 
 
 def _snap_to_mask(joints: dict[str, np.ndarray], mask: np.ndarray, snap_px: float, path) -> dict[str, np.ndarray]:

@@ -11,7 +11,7 @@ from rig2wave.config import check_range
 from rig2wave.domain import Drawing
 from rig2wave.drawing.contours import detect_contours, line_style, remove_contours
 from rig2wave.drawing.foreground import check_mask, composite_on_white, segment_paper
-from rig2wave.drawing.joints import SNAP_PX, auto_joints, read_char_cfg
+from rig2wave.drawing.joints import EXTRA_JOINTS_MODES, SNAP_PX, auto_joints, read_char_cfg
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import read_image, read_mask
 from rig2wave.runtime import Timings
@@ -49,7 +49,7 @@ class DrawingConfig:
     inpaint_radius_px: int = 3
     # joints
     snap_px: float = SNAP_PX
-    extra_joints: str = "error"
+    extra_joints: str = "extend"  # joints beyond AD's 16: "extend" (extra limbs), "error", "ignore"
 
     def validate(self) -> None:
         w = "drawing"
@@ -64,8 +64,9 @@ class DrawingConfig:
             check_range(w, "line_color_tol", self.line_color_tol, 0.0, 442.0)
         check_range(w, "inpaint_radius_px", self.inpaint_radius_px, 1, 32)
         check_range(w, "snap_px", self.snap_px, 0.0, 100.0)
-        if self.extra_joints not in ("error", "ignore"):
-            raise ConfigError(f"drawing.extra_joints = {self.extra_joints!r}; use 'error' or 'ignore'")
+        if self.extra_joints not in EXTRA_JOINTS_MODES:
+            raise ConfigError(f"drawing.extra_joints = {self.extra_joints!r}; use one of "
+                              f"{', '.join(repr(m) for m in EXTRA_JOINTS_MODES)}")
 
 
 def _optional_mask(path: str | None, what: str, shape, image_path, silhouette=None) -> np.ndarray | None:

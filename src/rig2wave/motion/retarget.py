@@ -19,6 +19,8 @@ ankle goes below its rest height. Landmark joints (face points, head_top) follow
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from rig2wave.domain import LANDMARK_JOINTS, Motion, Skeleton
@@ -90,8 +92,9 @@ def target_fk(parents: np.ndarray, offsets: np.ndarray, L: np.ndarray, root: np.
 def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None = None) -> Motion:
     """Retarget ``source`` onto ``skeleton`` -> domain.Motion at cfg.fps, trimmed to [start, end).
 
-    Target joints that are not canonical (extra limbs) or have no source joint keep their rest
-    orientation relative to their parent.
+    Target joints with no source joint keep their rest orientation relative to their parent,
+    except extra limbs (``right_arm_2`` ..., see rig.skeleton): they take the local rotations of
+    their canonical twin (``right_arm``), after foot cleanup, so an extra arm or leg moves like it.
     """
     cfg = (cfg or MotionConfig()).validate()
     if source.meta.get("format") == "bvh" and source.meta.get("read_with") != read_settings(cfg):
@@ -183,6 +186,11 @@ def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None 
             "source_meta": {k: v for k, v in src.meta.items() if k != "rotation_orders"}}
     if cfg.foot_cleanup:
         L, root, meta["contacts"], meta["root_lift_frames"] = _foot_cleanup(skeleton, tj, offsets, L, root, src.fps, cfg)
+    for j, name in enumerate(names):  # extra limbs move like their canonical twins
+        twin = re.sub(r"_\d+$", "", name)  # rig.skeleton's <canonical>_<k> naming of extra limbs
+        if twin != name and twin in tj and name not in sj:
+            L[:, j] = L[:, tj[twin]]
+            kinds[name] = "twin"
     return Motion(L.astype(np.float32), root.astype(np.float32), float(src.fps), meta)
 
 
