@@ -60,7 +60,7 @@ def sdi_mask(attr: np.ndarray, alpha: np.ndarray, threshold: float = 0.5) -> np.
 
 def masked_coarse(color: np.ndarray, M: np.ndarray) -> np.ndarray:
     """C_n * (1 - M_n) for color (H, W, 3) uint8 and M (H, W) bool."""
-    return np.where(M[..., None], np.uint8(0), color)
+    return color * ~M[..., None]  # uint8 x bool: 0 where regenerate, unchanged elsewhere
 
 
 def depth_to_uint16(depth: np.ndarray, near: float, far: float) -> np.ndarray:
