@@ -173,3 +173,22 @@ def test_sdi_pieces_hang_from_trunk_anchors():
     anchors = sorted(sk.names[r.anchor] for r in regions)
     assert anchors == ["chest", "hips"]  # the forearm piece climbs to the first trunk joint
     assert all(r.source == "sdi" for r in regions)
+
+
+def test_character_stops_hair_lags_then_settles(ch):
+    fps = 30.0
+    skinned, r = run(ch, "stop", 4.0, fps)
+    from rig2wave.dynamics.simulate import build_rig
+
+    rig = build_rig(ch, DynamicsConfig())
+    hair = [i for i, reg in enumerate(rig.regions) if reg.kind == "hair"][0]
+    chains = np.nonzero(rig.chains.region == hair)[0]
+    dev = np.linalg.norm(r.joints[:, chains, -1] - r.kin_joints[:, chains, -1], axis=-1).mean(1)  # (F,) m
+    stop = int(0.6 * fps)
+    after = dev[stop:]
+    peak = int(np.argmax(after))
+    assert peak > 0 and after[peak] > 0.01  # the hair tips keep going after the body stopped
+    band = 0.05 * after[peak]
+    # drag 3/s (soft hair): envelope exp(-1.5 t) reaches 5 % in 2 s = 60 frames; allow 1.3x
+    quiet = np.nonzero(np.convolve(after > band, np.ones(10), "valid") == 0)[0]
+    assert len(quiet) and quiet[0] <= peak + 1.3 * 60, (peak, quiet[:1])
