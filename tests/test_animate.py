@@ -247,13 +247,14 @@ def test_cli_bad_inputs_are_clear_errors(example_character_dir, tmp_path, capsys
 
 @needs_build
 @pytest.mark.slow
-def test_every_shared_bvh_on_a_shared_character(shared_data, tmp_path):
+@pytest.mark.parametrize("name", ["char1", "char2", "char3"])
+def test_every_shared_bvh_on_every_shared_character(shared_data, tmp_path, name):
     from conftest import SHARED_BVH
 
     from rig2wave.cli import main
 
-    c = shared_data / "characters" / "char2"
-    char_dir = tmp_path / "char2"
+    c = shared_data / "characters" / name
+    char_dir = tmp_path / name
     assert main(["build", str(c / "texture.png"), "--mask", str(c / "mask.png"), "--joints",
                  str(c / "char_cfg.yaml"), "--out", str(char_dir), "--quiet"]) == 0
     for bvh in SHARED_BVH:
