@@ -390,11 +390,20 @@ def test_extra_arms_and_legs_build_a_sensible_skeleton_and_move_like_their_twins
             r = 0.5 * np.linalg.norm(np.subtract(*sk.rest_positions[chain]))  # half the forearm
             near = (np.argmin(d, axis=1) == chain[1]) & (d[:, chain[1]] < r) & (ch.mesh.part == 0)
             assert near.sum() > 10 and np.isin(ch.skin_joints[near, 0], chain).mean() > 0.95, (s, arm)
-    # animation: an extra limb takes its twin's local rotations, so it moves (not rigid with the chest)
+    # animation: an extra limb turns as its twin does, from its own rest direction: its bone swings
+    # away from its rest direction (in the parent's axes) by the twin's angle in every frame
     motion = retarget(load_source("wave"), sk, MotionConfig(end=30))
-    for n in ("right_arm_2", "left_forearm_2", "right_up_leg_2", "left_leg_2"):
-        assert np.array_equal(motion.rotations[:, sk.index(n)], motion.rotations[:, sk.index(n[:-2])])
-        assert motion.meta["kinds"][n] == "twin"
+    Q = sk.rest_positions.astype(np.float64)
+    for n, child in (("right_arm", "right_forearm"), ("left_forearm", "left_hand"), ("right_up_leg", "right_leg"),
+                     ("left_leg", "left_foot")):
+        angles = []
+        for j, c in ((n, child), (f"{n}_2", f"{child}_2")):
+            d = Q[sk.index(c)] - Q[sk.index(j)]
+            d /= np.linalg.norm(d)
+            moved = motion.rotations[:, sk.index(j)].astype(np.float64) @ d
+            angles.append(np.degrees(np.arccos(np.clip(moved @ d, -1, 1))))
+        assert np.abs(angles[0] - angles[1]).max() < 0.1 and angles[0].max() > 2, n
+        assert motion.meta["kinds"][f"{n}_2"] == "twin"
     P = forward_kinematics(sk, motion)[..., :3, 3]
     hand, chest = sk.index("right_hand_2"), sk.index("chest")
     rel = P[:, hand] - P[:, chest]

@@ -186,12 +186,34 @@ def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None 
             "source_meta": {k: v for k, v in src.meta.items() if k != "rotation_orders"}}
     if cfg.foot_cleanup:
         L, root, meta["contacts"], meta["root_lift_frames"] = _foot_cleanup(skeleton, tj, offsets, L, root, src.fps, cfg)
-    for j, name in enumerate(names):  # extra limbs move like their canonical twins
-        twin = re.sub(r"_\d+$", "", name)  # rig.skeleton's <canonical>_<k> naming of extra limbs
-        if twin != name and twin in tj and name not in sj:
-            L[:, j] = L[:, tj[twin]]
-            kinds[name] = "twin"
+    L = _drive_extra_limbs(names, skeleton.parents, tj, sj, Q, L, kinds)
     return Motion(L.astype(np.float32), root.astype(np.float32), float(src.fps), meta)
+
+
+def _drive_extra_limbs(names: list[str], parents: np.ndarray, tj: dict[str, int], sj: dict[str, int], Q: np.ndarray,
+                       L: np.ndarray, kinds: dict[str, str]) -> np.ndarray:
+    """Extra limbs (rig.skeleton's ``<canonical>_<k>`` joints, no source joint) move like their twins.
+
+    L_e = R_e L_t R_e^T, with R_e the rest swing from the twin's bone direction onto the extra bone's
+    (a leaf takes its parent's R): the extra limb turns as its twin does, seen from its own rest
+    direction. (Copying L_t itself would turn the twin's twist into a swing of a differently
+    directed bone.) Q: (J, 3) rest positions; L: (F, J, 3, 3) local rotations, updated in place."""
+    R_of: dict[int, np.ndarray] = {}
+    for j, name in enumerate(names):
+        m = re.match(r"^(?P<twin>.+)_(?P<k>\d+)$", name)  # rig.skeleton's naming of extra limbs
+        if not m or m.group("twin") not in tj or name in sj:
+            continue
+        t = m.group("twin")
+        child = BONE_CHILD.get(t)
+        ce = f"{child}_{m.group('k')}" if child else None
+        if child in tj and ce in tj:
+            R = rot.swing(Q[tj[child]] - Q[tj[t]], Q[tj[ce]] - Q[j])
+        else:  # a hand or foot: its forearm's / shin's turn
+            R = R_of.get(int(parents[j]), np.eye(3))
+        R_of[j] = R
+        L[:, j] = R @ L[:, tj[t]] @ R.T
+        kinds[name] = "twin"
+    return L
 
 
 def detect_contacts(A: np.ndarray, rest_y: float, fps: float, cfg: MotionConfig) -> np.ndarray:
