@@ -16,6 +16,7 @@ cropped: at inference it is the drawing itself, in its own framing.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,9 @@ from rig2wave.training.masks import MaskConfig, sample_mask
 
 @dataclass
 class DataConfig:
+    """num_frames: frames per sample (a clip shorter than the span holds its last frame);
+    frame_stride: take every n-th frame (the released code samples every 2nd)."""
+
     num_frames: int = 16
     frame_stride: int = 1
     augment: AugmentConfig = field(default_factory=AugmentConfig)
@@ -62,6 +66,28 @@ def _read_gray(path: Path) -> np.ndarray:
     return img > 127
 
 
+def check_consistent(root: Path, rec: dict[str, Any]) -> None:
+    """The manifest record agrees with its clip folder: as many frames (listed and on disk) as
+    ``num_frames`` and, when the record has a size, frames of that size (first frame checked)."""
+    clip = root / rec["path"]
+    listed = [k for k in rec["files"] if Path(k).parent == Path(rec["path"]) / "frames"]
+    on_disk = sorted((clip / "frames").glob("*.png"))
+    n = int(rec["num_frames"])
+    if not (len(listed) == len(on_disk) == n):
+        raise InputError(f"the manifest does not match clip '{rec['clip']}': num_frames {n}, {len(listed)} frames "
+                         f"listed, {len(on_disk)} in {clip / 'frames'}; rebuild the manifest with "
+                         f"'rig2wave dataset merge {root}' (or rebuild the clip)")
+    if rec.get("size") and on_disk:
+        from PIL import Image
+
+        with Image.open(on_disk[0]) as im:
+            wh = list(im.size)
+        if wh != list(rec["size"]):
+            raise InputError(f"the manifest says clip '{rec['clip']}' is {rec['size'][0]}x{rec['size'][1]} but "
+                             f"'{on_disk[0]}' is {wh[0]}x{wh[1]}; rebuild the manifest with "
+                             f"'rig2wave dataset merge {root}'")
+
+
 def _frame_names(folder: Path) -> list[str]:
     names = sorted(p.name for p in folder.glob("*.png"))
     if not names:
@@ -70,47 +96,90 @@ def _frame_names(folder: Path) -> list[str]:
 
 
 class ClipDataset:
-    """Clips of one split of a dataset folder; ``sample(i, rng)`` draws one augmented sample."""
+    """Clips of one split of a dataset folder; ``sample(i, rng)`` draws one augmented sample.
 
-    def __init__(self, root: str | Path, split: str, cfg: DataConfig = DataConfig(), verify: bool = True):
+    verify: "exists" (every file of the manifest is there), "checksums" (and matches its sha256) or
+    "none"; the manifest must also agree with the clip folders (frame counts, frame size), else an
+    InputError names the clip and the fix. Decoded clips are kept in memory (least recently used
+    first out) up to ``cache_mb`` megabytes, so a clip's PNGs are read once, not once per step.
+    """
+
+    def __init__(self, root: str | Path, split: str, cfg: DataConfig = DataConfig(), verify: str | bool = "exists",
+                 cache_mb: float = 1024.0):
         self.root = Path(root)
         self.cfg = cfg
+        self.split = split
         self.records = [r for r in read_manifest(self.root) if r["split"] == split]
         if not self.records:
             raise InputError(f"dataset '{root}' has no clips in split '{split}'; add characters or change "
                              f"the eval fraction when building it")
-        if verify:
+        verify = {True: "exists", False: "none"}.get(verify, verify)
+        if verify not in ("exists", "checksums", "none"):
+            raise InputError(f"ClipDataset verify = {verify!r}; use 'exists', 'checksums' or 'none'")
+        if verify != "none":
             for rec in self.records:
-                verify_record(self.root, rec)
+                verify_record(self.root, rec, full=verify == "checksums")
+                check_consistent(self.root, rec)
+        self.cache_bytes = int(cache_mb * 2**20)
+        self._cache: OrderedDict[str, dict[str, np.ndarray]] = OrderedDict()
 
     def __len__(self) -> int:
         return len(self.records)
 
-    def sample(self, index: int, rng: np.random.Generator) -> dict[str, Any]:
-        rec = self.records[index % len(self.records)]
+    def _load(self, rec: dict[str, Any], names: list[str]) -> dict[str, np.ndarray]:
+        """Frames ``names`` of a clip: gt, coarse, pose (n, H, W, 3) uint8; sil, sdi (n, H, W) bool; refs."""
         clip = self.root / rec["path"]
-        names = _frame_names(clip / "frames")
-        F, stride = self.cfg.num_frames, self.cfg.frame_stride
-        span = (F - 1) * stride + 1
-        if len(names) < span:  # short clip: hold the last frame (stated, not silent: see docstring of DataConfig)
-            idx = np.minimum(np.arange(F) * stride, len(names) - 1)
-        else:
-            start = int(rng.integers(0, len(names) - span + 1))
-            idx = start + np.arange(F) * stride
-        picked = [names[i] for i in idx]
         try:
-            gt = np.stack([_read_rgb(clip / "frames" / n) for n in picked])
-            coarse = np.stack([_read_rgb(clip / "guidance" / "coarse" / n) for n in picked])
-            pose = np.stack([_read_rgb(clip / "guidance" / "pose" / n) for n in picked])
-            sil = np.stack([_read_gray(clip / "guidance" / "silhouette" / n) for n in picked])
-            sdi = np.stack([_read_gray(clip / "guidance" / "mask" / n) for n in picked])
-            ref_image = _read_rgb(clip / "guidance" / "ref" / "image.png")
-            ref_pose = _read_rgb(clip / "guidance" / "ref" / "pose.png")
-        except InputError as exc:
-            raise InputError(f"dataset clip '{rec['clip']}' is corrupt: {exc}") from None
-        shapes = {a.shape[1:3] for a in (gt, coarse, pose, sil, sdi)}
+            arrays = {
+                "gt": np.stack([_read_rgb(clip / "frames" / n) for n in names]),
+                "coarse": np.stack([_read_rgb(clip / "guidance" / "coarse" / n) for n in names]),
+                "pose": np.stack([_read_rgb(clip / "guidance" / "pose" / n) for n in names]),
+                "sil": np.stack([_read_gray(clip / "guidance" / "silhouette" / n) for n in names]),
+                "sdi": np.stack([_read_gray(clip / "guidance" / "mask" / n) for n in names]),
+                "ref_image": _read_rgb(clip / "guidance" / "ref" / "image.png"),
+                "ref_pose": _read_rgb(clip / "guidance" / "ref" / "pose.png"),
+            }
+        except (InputError, ValueError) as exc:
+            raise InputError(f"dataset clip '{rec['clip']}' is corrupt: {exc}; delete {clip} and rebuild it with "
+                             f"'rig2wave dataset build' (finished clips are skipped)") from None
+        shapes = {arrays[k].shape[1:3] for k in ("gt", "coarse", "pose", "sil", "sdi")}
         if len(shapes) != 1:
             raise InputError(f"dataset clip '{rec['clip']}' has frames of different sizes {sorted(shapes)}; rebuild it")
+        return arrays
+
+    def _clip(self, rec: dict[str, Any], pick) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """(arrays, frame indices into them) for the frames ``pick(n_frames)`` chooses: the whole clip
+        from the cache (loaded once) when it fits in ``cache_mb``, else only the picked frames."""
+        key = rec["clip"]
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            arrays = self._cache[key]
+            return arrays, pick(len(arrays["gt"]))
+        names = _frame_names(self.root / rec["path"] / "frames")
+        idx = pick(len(names))
+        W, H = rec.get("size") or (0, 0)
+        if len(names) * W * H * 11 > self.cache_bytes or not W:  # 3 RGB + 2 mask bytes per pixel
+            return self._load(rec, [names[i] for i in idx]), np.arange(len(idx))
+        arrays = self._load(rec, names)
+        self._cache[key] = arrays
+        while sum(a.nbytes for v in self._cache.values() for a in v.values()) > self.cache_bytes:
+            self._cache.popitem(last=False)
+        return arrays, idx
+
+    def sample(self, index: int, rng: np.random.Generator) -> dict[str, Any]:
+        rec = self.records[index % len(self.records)]
+        F, stride = self.cfg.num_frames, self.cfg.frame_stride
+        span = (F - 1) * stride + 1
+
+        def pick(n_frames: int) -> np.ndarray:
+            if n_frames < span:  # short clip: hold the last frame (see DataConfig)
+                return np.minimum(np.arange(F) * stride, n_frames - 1)
+            start = int(rng.integers(0, n_frames - span + 1))
+            return start + np.arange(F) * stride
+
+        clip, idx = self._clip(rec, pick)
+        gt, coarse, pose, sil, sdi = (clip[k][idx] for k in ("gt", "coarse", "pose", "sil", "sdi"))
+        ref_image, ref_pose = clip["ref_image"], clip["ref_pose"]
         mask, kind = sample_mask(sil, sdi, rng, self.cfg.masks)
         tf = sample_transform(gt.shape[1:3], rng, self.cfg.augment)
         aug = self.cfg.augment

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from rig2wave import FORMAT_VERSION
-from rig2wave.config import check_range, to_dict
+from rig2wave.config import check_range, to_dict, validate
 from rig2wave.errors import ConfigError, InputError, Rig2WaveError, require
 from rig2wave.runtime import Timings, info, progress
 from rig2wave.training.data import ClipDataset, DataConfig
@@ -59,6 +59,12 @@ class TrainConfig:
     val_samples: int = 4
     log_every: int = 10
     keep_checkpoints: int = 2
+    video_every: int = 0  # steps between validation videos (0 = none): out/val/step_XXXXXXXX.gif
+    video_steps: int = 10  # DDIM steps of the validation sampler
+    video_frames: int = 8  # frames of the held-out clip sampled
+    verify: str = "exists"  # dataset check at start: "exists", "checksums" or "none"
+    cache_mb: float = 1024.0  # decoded clips kept in memory per split
+    threads: int | None = None  # torch CPU threads (None: 1 for tiny models on the CPU, else torch's default)
     device: str = "auto"
     seed: int = 0
     data: DataConfig = field(default_factory=DataConfig)
@@ -74,6 +80,14 @@ class TrainConfig:
             raise ConfigError(f"train.precision = {self.precision!r}; use one of {sorted(PRECISIONS)}")
         if self.ema_decay is not None:
             check_range("train", "ema_decay", self.ema_decay, 0.0, 1.0)
+        for name in ("save_every", "val_every", "log_every", "keep_checkpoints", "video_steps", "video_frames"):
+            check_range("train", name, getattr(self, name), 1)
+        check_range("train", "video_every", self.video_every, 0)
+        check_range("train", "val_samples", self.val_samples, 1)
+        if self.verify not in ("exists", "checksums", "none"):
+            raise ConfigError(f"train.verify = {self.verify!r}; use 'exists', 'checksums' or 'none'")
+        if self.threads is not None:
+            check_range("train", "threads", self.threads, 1, 1024)
 
 
 PRECISIONS = {"fp32": None, "bf16": "bfloat16", "fp16": "float16"}
@@ -128,9 +142,40 @@ def lr_factor(step: int, warmup: int, total: int, min_ratio: float) -> float:
     return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress_))
 
 
+def weights_digest(unet, names: list[str]) -> str:
+    """sha256 of the named parameters' bytes (float32, in name order)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    params = dict(unet.named_parameters())
+    for n in names:
+        h.update(params[n].detach().float().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+def ranks_agree(unet, names: list[str]) -> bool:
+    """True when every DDP rank holds bit-identical trainable weights (all-gathered digests)."""
+    digest = weights_digest(unet, names)
+    gathered = [None] * torch.distributed.get_world_size()
+    torch.distributed.all_gather_object(gathered, digest)
+    return len(set(gathered)) == 1
+
+
 # ------------------------------------------------------------------------------------------ batches
-def to_model_inputs(samples: list[dict[str, Any]], models, device) -> tuple["torch.Tensor", dict[str, "torch.Tensor"]]:
-    """Numpy samples -> (z0 (B, 4, F, h, w), UNet conditions), with the frozen VAE and CLIP."""
+def encode_reference(ref: "torch.Tensor", models) -> tuple["torch.Tensor", "torch.Tensor"]:
+    """(B, 3, H, W) reference in [0, 1] -> (VAE latent (B, 4, 1, h, w), CLIP embedding (B, 1, D))."""
+    with torch.no_grad():
+        latent = models.vae.encode(ref * 2 - 1).float()[:, :, None]
+        emb = models.encode_image(ref).float().to(ref.device)
+    return latent, emb
+
+
+def to_model_inputs(samples: list[dict[str, Any]], models, device,
+                    ref_cache: dict | None = None) -> tuple["torch.Tensor", dict[str, "torch.Tensor"]]:
+    """Numpy samples -> (z0 (B, 4, F, h, w), UNet conditions), with the frozen VAE and CLIP.
+
+    ``ref_cache``: clip name -> encoded reference. A clip's reference is resized, never augmented
+    (data.py), so its VAE latent and CLIP embedding are the same for every sample and are encoded once."""
     def video(key):  # (B, 3, F, H, W) in [0, 1]
         arr = np.stack([s[key] for s in samples]).astype(np.float32) / 255.0
         return torch.from_numpy(arr).permute(0, 4, 1, 2, 3).to(device)
@@ -141,11 +186,22 @@ def to_model_inputs(samples: list[dict[str, Any]], models, device) -> tuple["tor
 
     gt, coarse, pose = video("gt"), video("coarse"), video("pose")
     M = torch.from_numpy(np.stack([s["mask"] for s in samples]).astype(np.float32))[:, None].to(device)
-    ref, ref_pose = image("ref_image"), image("ref_pose")
+    ref_pose = image("ref_pose")
     with torch.no_grad():
         z0 = models.vae.encode_video(gt * 2 - 1).float()
-        ref_latent = models.vae.encode(ref * 2 - 1).float()[:, :, None]
-        clip_emb = models.encode_image(ref).float().to(device)
+    refs = []
+    for i, s in enumerate(samples):
+        key = (s["clip"], s["ref_image"].shape)
+        if ref_cache is None or key not in ref_cache:
+            one = torch.from_numpy(s["ref_image"][None].astype(np.float32) / 255.0).permute(0, 3, 1, 2).to(device)
+            enc = encode_reference(one, models)
+            if ref_cache is None:
+                refs.append(enc)
+                continue
+            ref_cache[key] = enc
+        refs.append(ref_cache[key])
+    ref_latent = torch.cat([r[0] for r in refs]).to(device)
+    clip_emb = torch.cat([r[1] for r in refs]).to(device)
     conds = {
         "image": clip_emb,
         "dwpose": torch.cat([ref_pose[:, :, None], pose], dim=2),
@@ -299,19 +355,78 @@ def build_models(cfg: TrainConfig, device):
     return models
 
 
-@torch.no_grad()
-def validation_loss(unet, models, dataset: ClipDataset, cfg: TrainConfig, abar, device) -> float:
-    """Mean diffusion loss on fixed held-out samples with fixed noise: comparable across steps and runs."""
-    was_training = unet.training
-    unet.eval()
-    losses = []
+def validation_inputs(models, dataset: ClipDataset, cfg: TrainConfig, device) -> list:
+    """The fixed held-out samples of ``validation_loss``, encoded once (kept on the CPU)."""
+    out = []
     for i in range(cfg.val_samples):
         rng = np.random.default_rng([cfg.seed, 10_000_019, i])
         z0, conds = to_model_inputs([dataset.sample(i, rng)], models, device)
+        out.append((z0.cpu(), {k: v.cpu() for k, v in conds.items()}))
+    return out
+
+
+@torch.no_grad()
+def validation_loss(unet, inputs: list, cfg: TrainConfig, abar, device) -> float:
+    """Mean diffusion loss on fixed held-out samples with fixed noise (and fixed timesteps): comparable
+    across steps and runs. ``inputs`` from ``validation_inputs``."""
+    was_training = unet.training
+    unet.eval()
+    losses = []
+    for i, (z0, conds) in enumerate(inputs):
         gen = torch.Generator().manual_seed(cfg.seed * 7919 + i)
-        losses.append(float(diffusion_loss(unet, z0, conds, abar, gen, cfg.offset_noise)))
+        losses.append(float(diffusion_loss(unet, z0.to(device), {k: v.to(device) for k, v in conds.items()},
+                                           abar, gen, cfg.offset_noise)))
     unet.train(was_training)
     return float(np.mean(losses))
+
+
+def _short_animation(clip_dir: Path, num_frames: int, dest: Path) -> int:
+    """Copy the first ``num_frames`` frames of an animation folder's guidance (and its references) to
+    ``dest`` with a matching meta.json, so the sampler sees a short clip; returns the frame count."""
+    import shutil
+
+    meta = json.loads((clip_dir / "guidance" / "meta.json").read_text())
+    n = min(int(meta["num_frames"]), num_frames)
+    shutil.copytree(clip_dir / "guidance" / "ref", dest / "guidance" / "ref")
+    for seq in ("coarse", "mask", "pose", "silhouette"):
+        (dest / "guidance" / seq).mkdir(parents=True)
+        for f in range(n):
+            shutil.copy(clip_dir / "guidance" / seq / f"{f:04d}.png", dest / "guidance" / seq / f"{f:04d}.png")
+    meta["num_frames"] = n
+    (dest / "guidance" / "meta.json").write_text(json.dumps(meta))
+    return n
+
+
+def validation_video(models, dataset: ClipDataset, cfg: TrainConfig, step: int, out: Path, device) -> Path:
+    """Sample the first held-out clip with the current v_theta (the diffusion stage's ``refine``, plain
+    sampling without SDI so the video shows v_theta alone) and write ``out/val/step_XXXXXXXX.gif``:
+    ground truth (left) beside the sample (right)."""
+    import tempfile
+
+    from rig2wave.diffusion.pipeline import RefineConfig, refine
+    from rig2wave.diffusion.sdi import SDIConfig
+    from rig2wave.io.files import read_image
+    from rig2wave.render.video import write_video
+
+    rec = dataset.records[0]
+    clip_dir = dataset.root / rec["path"]
+    W, H = (max(64, int(round(s / 64)) * 64) for s in cfg.data.augment.size)
+    unet = models.v_theta
+    was_training = unet.training
+    unet.eval()
+    try:
+        with tempfile.TemporaryDirectory(dir=out, prefix=".val.") as tmp:
+            n = _short_animation(clip_dir, cfg.video_frames, Path(tmp) / "clip")
+            rcfg = RefineConfig(sdi=SDIConfig(steps=cfg.video_steps, alpha=0.0), context=n, overlap=0,
+                                model_size=(W, H), device=str(device))
+            res = refine(Path(tmp) / "clip", None, rcfg, Path(tmp) / "refined", seed=cfg.seed, models=models)
+            frames = []
+            for f in range(n):
+                gt = read_image(clip_dir / "frames" / f"{f:04d}.png")[..., :3]
+                frames.append(np.concatenate([gt, read_image(res / "frames" / f"{f:04d}.png")[..., :3]], axis=1))
+        return write_video(frames, out / "val" / f"step_{step:08d}.gif", float(rec.get("fps", 8)))
+    finally:
+        unet.train(was_training)
 
 
 def fit(cfg: TrainConfig, resume: bool = True) -> dict[str, Any]:
@@ -319,11 +434,17 @@ def fit(cfg: TrainConfig, resume: bool = True) -> dict[str, Any]:
     from rig2wave.diffusion.schedule import DDIMSchedule
     from rig2wave.io.files import check_writable_dir, write_json
 
+    validate(cfg)
     dist, device = setup_distributed(cfg.device)
+    threads = cfg.threads
+    if threads is None and cfg.weights is None and device.type == "cpu":
+        threads = 1  # tiny models: ops too small for intra-op threads, which only contend (bench_train.py)
+    if threads is not None:
+        torch.set_num_threads(threads)
     out = check_writable_dir(cfg.out)
     timings = Timings()
-    train_set = ClipDataset(cfg.dataset, "train", cfg.data)
-    val_set = ClipDataset(cfg.dataset, "eval", cfg.data)
+    train_set = ClipDataset(cfg.dataset, "train", cfg.data, verify=cfg.verify, cache_mb=cfg.cache_mb)
+    val_set = ClipDataset(cfg.dataset, "eval", cfg.data, verify=cfg.verify, cache_mb=cfg.cache_mb)
     models = build_models(cfg, device)
     unet = models.v_theta.to(device)
     unet.cfg.use_checkpoint = cfg.grad_checkpointing
@@ -343,7 +464,9 @@ def fit(cfg: TrainConfig, resume: bool = True) -> dict[str, Any]:
         info(f"resumed from {ckpts[-1]} at step {start}")
     model = unet
     if dist.world > 1:
-        model = torch.nn.parallel.DistributedDataParallel(unet, device_ids=[device.index] if device.type == "cuda" else None)
+        # find_unused_parameters: condition dropout can drop the coarse input, leaving its encoder unused
+        model = torch.nn.parallel.DistributedDataParallel(unet, device_ids=[device.index] if device.type == "cuda" else None,
+                                                          find_unused_parameters=True)
     abar = torch.from_numpy(DDIMSchedule().abar).float()
     amp = getattr(torch, PRECISIONS[cfg.precision]) if PRECISIONS[cfg.precision] else None
     scaler = torch.amp.GradScaler("cuda") if cfg.precision == "fp16" and device.type == "cuda" else None
@@ -353,8 +476,10 @@ def fit(cfg: TrainConfig, resume: bool = True) -> dict[str, Any]:
         write_json(out / "train_config.json", {"format_version": FORMAT_VERSION, "config": to_dict(cfg),
                                                "trainable_parameters": n_train, "total_parameters": n_total})
     val0 = None
+    ref_cache: dict = {}
+    val_inputs = validation_inputs(models, val_set, cfg, device) if dist.main else []
     if dist.main and start == 0:
-        val0 = validation_loss(unet, models, val_set, cfg, abar, device)
+        val0 = validation_loss(unet, val_inputs, cfg, abar, device)
         append_csv(out / "loss.csv", {"step": 0, "lr": 0.0, "loss": "", "val_loss": f"{val0:.6f}"})
     model.train()
     last_loss = float("nan")
@@ -369,9 +494,9 @@ def fit(cfg: TrainConfig, resume: bool = True) -> dict[str, Any]:
         with timings("data"):
             idx = rng.integers(0, len(train_set), cfg.batch_size)
             samples = [train_set.sample(int(i), rng) for i in idx]
-            z0, conds = to_model_inputs(samples, models, device)
         with timings("step"):
             try:
+                z0, conds = to_model_inputs(samples, models, device, ref_cache)
                 loss = diffusion_loss(model, z0, conds, abar, gen, cfg.offset_noise, amp)
                 opt.zero_grad(set_to_none=True)
                 if scaler is not None:
@@ -404,19 +529,30 @@ def fit(cfg: TrainConfig, resume: bool = True) -> dict[str, Any]:
         if dist.main:
             row = {"step": done, "lr": f"{lr:.3e}", "loss": f"{last_loss:.6f}", "val_loss": ""}
             if done % cfg.val_every == 0 or done == cfg.steps:
-                row["val_loss"] = f"{validation_loss(unet, models, val_set, cfg, abar, device):.6f}"
+                with timings("validation"):
+                    row["val_loss"] = f"{validation_loss(unet, val_inputs, cfg, abar, device):.6f}"
+            if cfg.video_every and (done % cfg.video_every == 0 or done == cfg.steps):
+                with timings("validation_video"):
+                    validation_video(models, val_set, cfg, done, out, device)
             if done % cfg.log_every == 0 or row["val_loss"] or done == cfg.steps:
                 append_csv(out / "loss.csv", row)
             if done % cfg.save_every == 0 or done == cfg.steps:
                 save_checkpoint(out, done, unet, trainable, opt, ema, cfg.keep_checkpoints)
                 plot_losses(out / "loss.csv", out / "loss.png")
+    ranks_identical = None
     if dist.world > 1:
         torch.distributed.barrier()
+        ranks_identical = ranks_agree(unet, trainable)
+        if not ranks_identical:
+            raise Rig2WaveError("DDP ranks ended with different trainable weights; this is a bug in the "
+                                "distributed setup (check that every rank runs the same rig2wave and config)")
     rows = read_csv(out / "loss.csv")
     vals = [float(r["val_loss"]) for r in rows if r.get("val_loss")]
     summary = {"steps": cfg.steps, "start_step": start, "last_loss": last_loss,
                "val_loss_initial": vals[0] if vals else val0, "val_loss_final": vals[-1] if vals else None,
-               "trainable_parameters": n_train, "total_parameters": n_total, "timings_s": timings.seconds}
+               "trainable_parameters": n_train, "total_parameters": n_total, "timings_s": timings.seconds,
+               "world_size": dist.world, "ranks_identical": ranks_identical,
+               "trainable_sha256": weights_digest(unet, trainable)}
     if dist.main:
         write_json(out / "summary.json", summary)
     return summary
