@@ -113,7 +113,7 @@ def deform(character: Character, motion: Motion, cfg: AnimateConfig,
     world = forward_kinematics(character.skeleton, motion)
     S = skinning_transforms(character.skeleton, world)
     skinned = SKINNING[cfg.skinning](character.mesh.vertices, character.skin_joints, character.skin_weights, S)
-    if getattr(cfg.dynamics, "mode", "off") != "off":
+    if cfg.dynamics.mode != "off":
         from rig2wave import dynamics
         from rig2wave.dynamics.metrics import secondary_motion
 
@@ -132,7 +132,7 @@ def gpu_skinning(character: Character, cfg: AnimateConfig) -> bool:
     deformed vertices: dynamics off and a skeleton within the GPU path's joint limit."""
     from rig2wave.render.raster import MAX_GPU_JOINTS
 
-    return getattr(cfg.dynamics, "mode", "off") == "off" and character.skeleton.num_joints <= MAX_GPU_JOINTS
+    return cfg.dynamics.mode == "off" and character.skeleton.num_joints <= MAX_GPU_JOINTS
 
 
 def clip_points(character: Character, S: np.ndarray, cfg: AnimateConfig, max_vertices: int = 4096) -> np.ndarray:
@@ -155,8 +155,8 @@ def _final_frame(buffers: dict[str, np.ndarray], character: Character, cfg: Anim
     return color
 
 
-def _write_reference(stage: Path, raster, character: Character, world0: np.ndarray, camera: Camera,
-                     cfg: AnimateConfig, pool: PngPool) -> None:
+def _write_reference(stage: Path, raster, character: Character, camera: Camera, cfg: AnimateConfig,
+                     pool: PngPool) -> None:
     """ref/: I_ref (the drawing, with contours), I_nc, P_ref (rest pose) and the rest silhouette, all
     in the animation's camera framing (the rest pose rendered with the drawing as front texture)."""
     ref = stage / "guidance" / "ref"
@@ -216,7 +216,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
     with timings("motion"):
         m = load_motion(motion, character, cfg)
     F = m.num_frames
-    dyn_report: dict = {"mode": getattr(cfg.dynamics, "mode", "off")}
+    dyn_report: dict = {"mode": cfg.dynamics.mode}
     with timings("skinning"):
         if gpu_skinning(character, cfg):
             world = forward_kinematics(character.skeleton, m)
@@ -244,7 +244,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                 if cfg.write_guidance:
                     for s in SEQUENCES:
                         (stage / "guidance" / s).mkdir(parents=True)
-                    _write_reference(stage, raster, character, world[0], camera, cfg, pool)
+                    _write_reference(stage, raster, character, camera, cfg, pool)
                 buffers_needed = GUIDANCE_BUFFERS if cfg.write_guidance else ("color", "alpha")
                 if cfg.style.enabled:
                     buffers_needed = tuple(dict.fromkeys(buffers_needed + STYLE_BUFFERS))
