@@ -227,32 +227,37 @@ def _attach_text(models_zero_text: torch.Tensor, *unets: VideoUNet) -> None:
 def load_models(weights_dir: str | Path, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32,
                 *, unet_config: UNetConfig | None = None, vae_config: VAEConfig | None = None,
                 clip_config: CLIPConfig | None = None, vae_dtype: torch.dtype = torch.float32,
-                clip_dtype: torch.dtype = torch.float32) -> Models:
+                clip_dtype: torch.dtype = torch.float32, v_theta_from_unianimate: bool = False) -> Models:
     """All models from ``weights_dir``: a rig2wave folder (``config.json`` present) or the official files.
 
     ``dtype`` applies to both UNets (fp16/bf16 on a GPU); the VAE and CLIP default to float32 as in
     UniAnimate. The ``*_config`` arguments override the official full sizes for official-layout folders.
+    ``v_theta_from_unianimate=True`` (training from UniAnimate, as the paper does) builds v_theta from the
+    UniAnimate file with a fresh coarse prior encoder when the R2W file is absent.
     """
     root = Path(weights_dir)
     if not root.is_dir():
         raise WeightsError(f"weights folder '{root}' does not exist; pass --weights DIR holding "
                            f"{', '.join(n[0] for n in OFFICIAL_FILES.values())} (or a rig2wave save_pretrained folder)")
-    if (root / CONFIG_NAME).is_file():
+    if (root / CONFIG_NAME).is_file() and (root / PRETRAINED_FILES["v_theta"]).is_file():
         return _load_pretrained(root, device, dtype, vae_dtype, clip_dtype)
     paths, missing = {}, []
     for slot, names in OFFICIAL_FILES.items():
         hit = next((root / n for n in names if (root / n).is_file()), None)
-        if hit is None:
+        if hit is None and not (slot == "v_theta" and v_theta_from_unianimate):
             missing.append(f"{names[0]} ({slot})")
         paths[slot] = hit
     if missing:
         raise WeightsError(f"weights folder '{root}' lacks {len(missing)} file(s): {', '.join(missing)}. "
                            "Put the official files there under these exact names (UniAnimate: "
                            "modelscope iic/unianimate; R2W: the paper's release; OpenCLIP ViT-H-14 laion2b_s32b_b79k), "
-                           f"or point to a rig2wave folder with {CONFIG_NAME}")
+                           f"or point to a rig2wave folder ({CONFIG_NAME} + *.safetensors, see save_pretrained)")
     clip = load_clip(paths["clip"], clip_config, device, clip_dtype)
     zero_text = clip.encode_empty_text().float()
-    v_theta = load_unet(paths["v_theta"], "r2w", unet_config, device, dtype)
+    if paths["v_theta"] is None:  # v_theta_from_unianimate
+        v_theta = load_unet(paths["u_theta"], "r2w", unet_config, device, dtype, init_coarse_from_unianimate=True)
+    else:
+        v_theta = load_unet(paths["v_theta"], "r2w", unet_config, device, dtype)
     u_theta = load_unet(paths["u_theta"], "unianimate", unet_config, device, dtype)
     vae = load_vae(paths["vae"], vae_config, device, vae_dtype)
     _attach_text(zero_text, v_theta, u_theta)

@@ -155,3 +155,14 @@ def test_r2w_from_unianimate_initialises_only_the_coarse_encoder(models, tmp_pat
     assert len(shared) == len(sv) - 15 and all(torch.equal(sv[k], su[k]) for k in shared)
     assert all(torch.count_nonzero(sv[k]) == 0 for k in sv if k.startswith("coarse_image_embedding_after"))
     assert torch.count_nonzero(sv["coarse_image_embedding.0.weight"]) > 0
+
+
+def test_load_models_can_start_v_theta_from_unianimate(models, tmp_path):
+    _write_official(models, tmp_path / "official")
+    (tmp_path / "official" / OFFICIAL_FILES["v_theta"][0]).unlink()
+    with pytest.raises(WeightsError, match="rigging2waving_non_ema_00040000.pth"):
+        load_models(tmp_path / "official", **TINY)
+    loaded = load_models(tmp_path / "official", **TINY, v_theta_from_unianimate=True)
+    sv, su = loaded.v_theta.state_dict(), models.u_theta.state_dict()
+    assert torch.equal(sv["input_blocks.1.1.proj_in.weight"], su["input_blocks.1.1.proj_in.weight"])
+    assert "coarse_image_embedding.0.weight" in sv and torch.equal(loaded.v_theta.zero_y, loaded.zero_text)
