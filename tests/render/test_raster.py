@@ -130,3 +130,18 @@ def test_back_face_culling_leaves_closed_meshes_unchanged():
             out.append(r.render(v, cam))
     for k in BUFFERS:
         np.testing.assert_array_equal(out[0][k], out[1][k], err_msg=k)
+
+
+def test_shader_variants_agree():
+    c = boxes_character()
+    cam = Camera.fit(48, 48, c.mesh.vertices)
+    S = np.tile(np.eye(4, dtype=np.float32), (c.skeleton.num_joints, 1, 1))
+    with Rasterizer(48, 48) as r:
+        r.set_character(c)
+        full = r.render(c.mesh.vertices, cam)
+        for buffers in (("color", "alpha"), ("color", "alpha", "depth", "attr")):
+            for out in (r.render(c.mesh.vertices, cam, buffers=buffers),
+                        r.render_skinned(S, cam, buffers=buffers, method="lbs")):
+                assert set(out) == set(buffers)
+                for k in buffers:
+                    np.testing.assert_array_equal(out[k], full[k], err_msg=k)
