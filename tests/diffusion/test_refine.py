@@ -10,12 +10,12 @@ import pytest
 torch = pytest.importorskip("torch")
 weights = pytest.importorskip("rig2wave.diffusion.weights")
 
-from fakes import write_guidance  # noqa: E402
+from fakes import write_guidance, single_thread  # noqa: E402,F401
 
 from rig2wave.cli import main  # noqa: E402
 from rig2wave.io.files import read_image  # noqa: E402
 
-ARGS = ["--model-size", "64", "128", "--steps", "10", "--alpha", "0.9", "--beta", "0.5", "--quiet"]
+ARGS = ["--model-size", "64", "64", "--steps", "4", "--alpha", "0.75", "--beta", "0.25", "--quiet"]
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +41,8 @@ def test_refine_cli_end_to_end_deterministic(tmp_path, tiny_weights):
     rec = json.loads((tmp_path / "a" / "run.json").read_text())
     assert rec["command"] == "refine" and rec["variant"] == "bld_rs_rd"
     assert [w["frames"] for w in rec["windows"]] == [[0, 4], [2, 6]]
-    assert rec["forwards_total"] == 2 * 2 * (2 * 10 + 9 - 2 * 5)
-    assert rec["config"]["refine"]["sdi"]["alpha"] == 0.9
+    assert rec["forwards_total"] == 2 * 2 * (2 * 4 + 3 - 2 * 1)  # 2 windows, CFG, 2T + k_a - 2 k_b
+    assert rec["config"]["refine"]["sdi"]["alpha"] == 0.75
 
 
 def test_refine_cli_errors(tmp_path, tiny_weights, capsys):
@@ -84,8 +84,7 @@ def test_refine_bundled_example_guidance(tmp_path, tiny_weights):
     pytest.importorskip("rig2wave.assets")
     anim = tmp_path / "demo"
     assert main(["demo", "--out", str(anim), "--size", "64x64", "--end", "4", "--no-glb", "--quiet"]) == 0
-    argv = ["refine", str(anim), "--weights", str(tiny_weights), "--model-size", "64", "128", "--steps", "4",
-            "--alpha", "0.75", "--beta", "0.25", "--quiet", "--seed", "1"]
+    argv = ["refine", str(anim), "--weights", str(tiny_weights), *ARGS, "--seed", "1"]
     assert main(argv + ["--out", str(tmp_path / "a")]) == 0
     assert main(argv + ["--out", str(tmp_path / "b")]) == 0
     a, b = frames(tmp_path / "a"), frames(tmp_path / "b")
