@@ -1,5 +1,9 @@
-"""Texture fidelity of the stylised rest pose against the bundled example drawing (measured:
-SSIM 0.736, PSNR 17.5 dB stylised vs 14.4 dB without lines, 512 px)."""
+"""Texture fidelity of the stylised rest pose against the input drawing, inside its mask.
+
+Measured (rest pose, the drawing's own framing): bundled example SSIM 0.833 / PSNR 18.7 dB with
+the contours vs 0.735 / 14.4 dB without; AnimatedDrawings char1 0.723 / 17.7 (plain 0.704 / 15.0),
+char2 0.459 / 12.6 (plain 0.508 / 14.3), char3 0.788 / 18.6 (plain 0.867 / 23.0): their hand-made
+masks run a few pixels outside the drawn outline, and our line follows the mask's silhouette."""
 
 import numpy as np
 import pytest
@@ -39,6 +43,25 @@ def test_rest_pose_reproduces_the_drawing(example_character):
     styled = rest_pose_fidelity(example_character)
     plain = rest_pose_fidelity(example_character, StyleConfig(silhouette=False, occlusion=False,
                                                               creases=False, parts=False))
-    assert styled["ssim"] >= 0.70
-    assert styled["psnr_db"] >= 16.0
-    assert styled["psnr_db"] > plain["psnr_db"] + 1.0  # the re-drawn contours bring it closer
+    assert styled["ssim"] >= 0.80
+    assert styled["psnr_db"] >= 18.0
+    # the re-drawn contours bring it closer to the drawing
+    assert styled["ssim"] > plain["ssim"] + 0.05
+    assert styled["psnr_db"] > plain["psnr_db"] + 3.0
+
+
+#: measured (SSIM, PSNR dB) minus a small margin
+SHARED_FLOORS = {"char1": (0.70, 17.0), "char2": (0.43, 12.0), "char3": (0.76, 18.0)}
+
+
+@pytest.mark.parametrize("name", sorted(SHARED_FLOORS))
+def test_rest_pose_fidelity_on_shared_characters(shared_data, name):
+    from rig2wave.build import BuildConfig, build_character
+    from rig2wave.config import from_dict
+
+    c = shared_data / "characters" / name
+    ch = build_character(from_dict(BuildConfig, {"drawing": {
+        "image": str(c / "texture.png"), "mask": str(c / "mask.png"), "joints": str(c / "char_cfg.yaml")}}))
+    f = rest_pose_fidelity(ch)
+    ssim, psnr = SHARED_FLOORS[name]
+    assert f["ssim"] >= ssim and f["psnr_db"] >= psnr, f

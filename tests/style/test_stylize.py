@@ -63,17 +63,22 @@ def test_part_boundary_and_creases():
 
 def test_lines_drawn_in_colour_and_width_antialiased():
     buf = discs()
-    cfg = StyleConfig(line_color=(10, 20, 30), line_width_px=3.0, scale_width=False)
+    cfg = StyleConfig(line_color=(10, 20, 30), line_width_px=3.5, scale_width=False)
     out = stylize(buf, None, cfg)
     assert out.shape == buf["color"].shape and out.dtype == np.uint8
     # far from any edge: untouched; on the silhouette: the line colour
     assert np.array_equal(out[32, 32], buf["color"][32, 32])
-    assert np.array_equal(out[32, 12 - 0], [10, 20, 30]) or np.array_equal(out[32, 13], [10, 20, 30])
-    # the line across the left silhouette (row 32): ~3 px dark, with partial coverage at the ends
+    assert np.array_equal(out[32, 13], [10, 20, 30])
+    # the line across the left silhouette (row 32, boundary between columns 12 and 13): 3.5 px,
+    # inside the silhouette like a drawn outline, the last half pixel antialiased
     row = out[32, 5:20, 0].astype(int)
-    dark = np.sum(row <= 10 + 1)
-    partial = np.sum((row > 11) & (row < 200))
-    assert 2 <= dark <= 4 and partial >= 1
+    dark = np.nonzero(row <= 11)[0] + 5
+    partial = np.nonzero((row > 11) & (row < 200))[0] + 5
+    assert list(dark) == [13, 14, 15] and list(partial) == [16]
+    centred = stylize(buf, None, StyleConfig(line_color=(10, 20, 30), line_width_px=3.0, scale_width=False,
+                                             silhouette_inside=False))
+    row = centred[32, 5:20, 0].astype(int)
+    assert set(np.nonzero(row <= 11)[0] + 5) == {12, 13}  # straddles the boundary
     thicker = stylize(buf, None, StyleConfig(line_color=(10, 20, 30), line_width_px=6.0, scale_width=False))
     assert np.sum(thicker[..., 0] < 100) > 1.6 * np.sum(out[..., 0] < 100)
     # background stays white far away from the character

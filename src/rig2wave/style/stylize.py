@@ -36,7 +36,9 @@ class StyleConfig:
     """enabled: draw the lines (False: frames are the plain coarse render);
     line_color: (3,) RGB or None = the drawing's; line_width_px: width in *drawing* pixels or None =
     the drawing's; scale_width: scale the width by the render's resolution relative to the drawing;
-    min_width_px: lower bound of the drawn width (output pixels); depth_jump_m: occlusion contour
+    min_width_px: lower bound of the drawn width (output pixels); silhouette_inside: the outline
+    lies inside the silhouette, as a drawn outline lies inside the drawing's mask (False: centred
+    on the boundary); depth_jump_m: occlusion contour
     threshold; crease_deg: normal crease angle; min_line_px: inner lines shorter than this
     (8-connected pixels; specks of folded skinning or mesh noise) are dropped; silhouette / occlusion / creases / parts: which lines."""
 
@@ -45,6 +47,7 @@ class StyleConfig:
     line_width_px: float | None = None
     scale_width: bool = True
     min_width_px: float = 1.0
+    silhouette_inside: bool = True
     depth_jump_m: float = 0.04
     crease_deg: float = 70.0
     min_line_px: int = 8
@@ -157,8 +160,13 @@ def stylize(buffers: dict, character: Character | None, cfg: StyleConfig | None 
     if not (inner.any() or sil_in.any()):
         return color.copy()
     # distance (px) to the line centre: inner lines are centred on their front pixels; the
-    # silhouette line on the boundary, half-way between its inside and outside pixels
-    dist = np.minimum(_distance(inner), 0.5 * (_distance(sil_in) + _distance(sil_out)))
+    # silhouette line runs along the boundary (half-way between its inside and outside pixels),
+    # centred on it or, with silhouette_inside, lying inside it like a drawn outline
+    boundary = 0.5 * (_distance(sil_in) + _distance(sil_out))
+    if cfg.silhouette_inside:
+        fg = np.asarray(buffers["alpha"], bool)
+        boundary = np.where(fg, np.abs(boundary - 0.5 * width), boundary + 0.5 * width)
+    dist = np.minimum(_distance(inner), boundary)
     coverage = np.clip(0.5 * width + 0.5 - dist, 0.0, 1.0)[..., None]
     out = color.astype(np.float32) * (1.0 - coverage) + line_rgb * coverage
     return np.clip(np.rint(out), 0, 255).astype(np.uint8)
