@@ -98,6 +98,12 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
                     "re-save its state_dict with torch.save(model.state_dict(), path) or as safetensors") from None
             raise WeightsError(f"weights file '{path}' cannot be read ({type(exc).__name__}: {exc}); it may be "
                                "truncated or not a PyTorch checkpoint: re-download it") from None
+    return unwrap_state_dict(obj, path)
+
+
+def unwrap_state_dict(obj, path: str | Path) -> dict[str, torch.Tensor]:
+    """The tensors of a loaded checkpoint object: nested ``'state_dict'`` wrappers unwrapped, non-tensor
+    entries (e.g. ``'step'``) skipped, ``module.`` (DDP) prefixes removed. ``path`` is only for messages."""
     while isinstance(obj, Mapping) and isinstance(obj.get("state_dict"), Mapping):
         obj = obj["state_dict"]
     if not isinstance(obj, Mapping):
@@ -172,31 +178,43 @@ def load_unet(path: str | Path, variant: str, cfg: UNetConfig | None = None, dev
         for name in ("coarse_image_embedding", "coarse_image_embedding_after"):
             for k, v in getattr(model, name).state_dict().items():
                 state[f"{name}.{k}"] = v
+    check_unet_state_dict(model, state, path)
+    return _assign(model, state, dtype, device)
+
+
+def check_unet_state_dict(model: VideoUNet, state: Mapping[str, torch.Tensor], path: str | Path) -> None:
+    """``check_state_dict`` for a UNet, recognising the other variant's checkpoint in the message."""
     names = {"unianimate": ("UniAnimate UNet (u_theta)", OFFICIAL_FILES["u_theta"][0]),
              "r2w": ("Rigging-to-Waving UNet (v_theta)", OFFICIAL_FILES["v_theta"][0])}
-    what, official = names[variant]
+    what, official = names[model.variant]
     hint = ""
-    if variant == "unianimate" and any(k.startswith("coarse_image_embedding") for k in state):
+    if model.variant == "unianimate" and any(k.startswith("coarse_image_embedding") for k in state):
         hint = f"this looks like the R2W checkpoint; it belongs under the name {OFFICIAL_FILES['v_theta'][0]}. "
-    if variant == "r2w" and any(k.startswith("local_image_embedding") for k in state):
-        hint = f"this looks like the UniAnimate checkpoint; it belongs under the name {OFFICIAL_FILES['u_theta'][0]}. "
+    if model.variant == "r2w" and any(k.startswith("local_image_embedding") for k in state):
+        hint = (f"this looks like the UniAnimate checkpoint; it belongs under the name {OFFICIAL_FILES['u_theta'][0]}"
+                " (to train v_theta from it, use init_coarse_from_unianimate). ")
     check_state_dict(model, state, path, what,
                      f"{hint}use the official '{official}' (complete, non-EMA) or a file saved by rig2wave with "
                      "the same config")
-    return _assign(model, state, dtype, device)
 
 
 def load_vae(path: str | Path, cfg: VAEConfig | None = None, device: str | torch.device = "cpu",
              dtype: torch.dtype = torch.float32) -> AutoencoderKL:
     """SD 2.1 VAE from ``v2-1_512-ema-pruned.ckpt`` (keys under ``first_stage_model.``) or a bare VAE file."""
     cfg = cfg or VAEConfig.full()
-    state = read_state_dict(path)
-    if any(k.startswith(VAE_PREFIX) for k in state):
-        state = {k[len(VAE_PREFIX):]: v for k, v in state.items() if k.startswith(VAE_PREFIX)}
+    state = vae_state_dict(read_state_dict(path))
     model = _meta(lambda: AutoencoderKL(cfg))
     check_state_dict(model, state, path, "SD 2.1 VAE (AutoencoderKL)",
                      f"use the official '{OFFICIAL_FILES['vae'][0]}' (its first_stage_model.* keys are read)")
     return _assign(model, state, dtype, device)
+
+
+def vae_state_dict(state: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The VAE part of a Stable Diffusion checkpoint: ``first_stage_model.*`` keys with the prefix cut (the
+    UNet and text-encoder weights are dropped); a bare VAE state_dict is returned as it is."""
+    if any(k.startswith(VAE_PREFIX) for k in state):
+        return {k[len(VAE_PREFIX):]: v for k, v in state.items() if k.startswith(VAE_PREFIX)}
+    return dict(state)
 
 
 def load_clip(path: str | Path, cfg: CLIPConfig | None = None, device: str | torch.device = "cpu",
@@ -334,5 +352,6 @@ def tiny_models(seed: int = 0, zero_init: bool = False) -> Models:
     return Models(v_theta, u_theta, vae, clip, zero_text)
 
 
-__all__ = ["FORMAT_VERSION", "Models", "OFFICIAL_FILES", "check_state_dict", "load_clip", "load_models",
-           "load_unet", "load_vae", "read_state_dict", "save_pretrained", "tiny_models"]
+__all__ = ["FORMAT_VERSION", "Models", "OFFICIAL_FILES", "check_state_dict", "check_unet_state_dict", "load_clip", "load_models",
+           "load_unet", "load_vae", "read_state_dict", "save_pretrained", "tiny_models", "unwrap_state_dict",
+           "vae_state_dict"]
