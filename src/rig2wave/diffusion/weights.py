@@ -89,7 +89,7 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
                                "re-download or re-convert it") from None
     else:
         try:
-            obj = torch.load(path, map_location="cpu", weights_only=True)
+            obj = _torch_load(path)
         except Exception as exc:  # noqa: BLE001
             if "Unsupported global" in str(exc):
                 raise WeightsError(
@@ -99,6 +99,15 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
             raise WeightsError(f"weights file '{path}' cannot be read ({type(exc).__name__}: {exc}); it may be "
                                "truncated or not a PyTorch checkpoint: re-download it") from None
     return unwrap_state_dict(obj, path)
+
+
+def _torch_load(path: Path):
+    """``torch.load`` restricted to tensors; memory-mapped when the file is in torch's zip format, so the
+    unused parts of a big file (the SD 2.1 UNet beside its VAE) are never read."""
+    import zipfile
+
+    mmap = zipfile.is_zipfile(path)
+    return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
 
 
 def unwrap_state_dict(obj, path: str | Path) -> dict[str, torch.Tensor]:
