@@ -152,3 +152,29 @@ def test_deterministic_and_hair_covering_everything_is_refused(example):
 
     with pytest.raises(InputError, match="whole character"):
         reconstruct(make_drawing(example.mask, hair_front=example.mask), CFG)
+
+
+def test_hair_below_the_chin_hangs_behind_the_back_attached_to_the_head(rec, example):
+    """Below the chin the hair is a thin sheet behind the body (strands drawn beside the torso do
+    not become blocks in front of its sides), and one closed piece with the hair on the head."""
+    from rig2wave.domain import CHARACTER_HEIGHT_M
+    from rig2wave.reconstruct.hlm import chin_row
+
+    m = rec.mesh
+    hair_f = layer_faces(m, 1)
+    n, label = face_components(hair_f, m.num_vertices)
+    assert len(np.unique(label[np.unique(hair_f)])) == 1
+    y_chin = chin_row({}, example.hair_front, example.mask & ~example.hair_front)
+    px = rec.framing.to_pixels(m.vertices[:, :2])
+    tau = CFG.hair_thickness * CHARACTER_HEIGHT_M
+    bands = 0
+    for y0 in np.arange(y_chin + 8, px[m.part == 1, 1].max(), 8.0):
+        band = (px[:, 1] >= y0) & (px[:, 1] < y0 + 8)
+        hair, body = band & (m.part == 1), band & (m.part == 0)
+        if hair.sum() < 10:
+            continue
+        bands += 1
+        z = m.vertices[:, 2]
+        assert z[hair].max() < -0.8 * z[body].max(), y0  # behind the back of the body's thickest point
+        assert np.ptp(z[hair]) < 2.0 * tau, y0  # a sheet
+    assert bands >= 10

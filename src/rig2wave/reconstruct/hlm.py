@@ -14,14 +14,21 @@ Views and their framing (world units: metres; +X image right, +Y up, +Z to the c
 
 * S_front masks are the drawing's pixels; extruded along z.
 * S_back^hair is S_front^hair with its interior filled (the paper), here also filled
-  row-wise between the outermost hair pixels, so hair that frames the face or hangs on both
-  sides of the body also covers the back of the head and the back (a documented heuristic;
+  column-wise, then row-wise between the outermost hair pixels, so hair that frames the face
+  or hangs on both sides of the body (and behind the shoulders) also covers the back of the
+  head and the back (a documented heuristic;
   the paper's hole filling alone leaves a face that is open at the chin unfilled).
 * S_right^hair is Wonder3D's "right" view, orthographic, the camera on +X looking towards
   -X: image columns are depth, column = origin_px[0] - z / metres_per_px (the character's
   front is on the image's left), rows are the drawing's rows. When it is not given it is
   derived: the hair occupies the back half (z < 0) of every row the hair spans -- the back
   half of the head and a layer hanging behind the back.
+
+Without a given S_right^hair, below the chin the hair hangs behind the back as a sheet (:func:`hanging_sheet_depth`): in
+those rows S_hair ∩ I is replaced by a slab of the hair thickness just behind the body's
+back, spanning S_front^hair ∪ S_back^hair, plus a front shell only where the drawing shows
+hair over the body. (Inflating the whole silhouette there would turn strands drawn beside the
+torso into thick blocks in front of the body's sides.)
 
 The body is not cut out of a shared field; it is its own inflation of the completed body
 mask (foreground minus hair, completed under the hair), so lifting the hair never exposes
@@ -35,6 +42,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from rig2wave.reconstruct.fields import disk, fill_holes, row_span
 
@@ -44,8 +52,10 @@ _HEAD_JOINTS = ("head", "head_top")
 
 def back_hair_mask(hair_front: np.ndarray) -> np.ndarray:
     """S_back^hair (H, W) bool: S_front^hair with holes filled and rows filled between the
-    outermost hair pixels."""
-    return fill_holes(hair_front) | row_span(hair_front)
+    outermost hair pixels, after filling columns too (hair seen above and below the shoulders
+    continues behind them)."""
+    hair = np.asarray(hair_front, bool)
+    return fill_holes(hair) | row_span(hair | row_span(hair.T).T)
 
 
 def head_ellipse(shape: tuple[int, int], joints2d: dict[str, np.ndarray], hair_front: np.ndarray,
@@ -112,6 +122,8 @@ def complete_body(mask: np.ndarray, hair_front: np.ndarray, joints2d: dict[str, 
     body = foreground minus hair; plus its morphological closing (radius ``close_px``) where
     the foreground is (thin strands over the shoulders); plus the head ellipse prior; the
     additions are kept ``margin_px`` inside the silhouette so the hair shell can cover them.
+    Below the chin (:func:`chin_row`), hair pieces that reach the background (strands hanging
+    beside the torso) get no body under them: they hang behind it (see the module doc).
     """
     body = mask & ~hair_front
     inner = cv2.erode(mask.astype(np.uint8), disk(margin_px)) > 0
@@ -121,10 +133,42 @@ def complete_body(mask: np.ndarray, hair_front: np.ndarray, joints2d: dict[str, 
     ell = head_ellipse(mask.shape, joints2d, hair_front, body)
     if ell is not None:
         add |= ell
-    done = body | (add & inner & hair_front)
+    add &= inner & hair_front
+    y_chin = chin_row(joints2d, hair_front, body)
+    if y_chin is not None:  # below the chin, strands reaching the background hang free: no body under them
+        below = np.zeros_like(body)
+        below[int(np.floor(y_chin)) + 1:] = True
+        n, lab = cv2.connectedComponents((hair_front & below).astype(np.uint8), connectivity=8)
+        free = np.unique(lab[cv2.dilate((~mask).astype(np.uint8), disk(1)) > 0])
+        add &= ~np.isin(lab, free[free > 0])
+    done = body | add
     # Keep only the body pieces connected to the visible body (drop islands under the hair).
     n, lab = cv2.connectedComponents(done.astype(np.uint8), connectivity=8)
     keep = np.zeros(n, bool)
     keep[np.unique(lab[body])] = True
     keep[0] = False
     return keep[lab]
+
+
+def chin_row(joints2d: dict[str, np.ndarray], hair_front: np.ndarray, body: np.ndarray) -> float | None:
+    """Pixel row (y) of the chin, below which hair hangs as a sheet: the ``head`` joint (skull
+    base / chin) when given, else the bottom of the visible face, else None."""
+    if "head" in joints2d:
+        return float(np.asarray(joints2d["head"], np.float64)[1])
+    face = visible_face(body, hair_front)
+    return None if face is None else float(np.nonzero(face.any(axis=1))[0].max())
+
+
+def hanging_sheet_depth(t_body: np.ndarray, tau: float, gap: float, step: float) -> np.ndarray:
+    """Depth z_c (ny,) px of the middle of the hanging hair sheet on each grid row.
+
+    t_body: (ny, nx) body half-thickness on the grid (px; 0 off the body); tau: hair
+    thickness (px); gap: hair-body gap (px); step: voxel size (px). The sheet lies behind the
+    thickest body point of its row, z in [-(T + gap + tau), -(T + gap)], with T the row maxima
+    taken over +-tau rows and smoothed (sigma tau / 2) so the sheet falls smoothly from the back of the
+    head over the shoulders."""
+    T = t_body.max(axis=1)
+    k = max(int(np.ceil(tau / step)), 1)
+    T = ndimage.maximum_filter1d(T, 2 * k + 1, mode="nearest")
+    T = ndimage.gaussian_filter1d(T, max(0.5 * k, 0.5), mode="nearest")
+    return -(T + gap + 0.5 * tau)

@@ -177,7 +177,17 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
         # S_hair = S_front^hair ∪ (S_back^hair ∩ S_right^hair) as signed distances (union = min, ∩ = max).
         D_hair = np.minimum(sd_hf, np.maximum(sd_hb, sd_hr))
         gap = cfg.hair_gap_vox * grid.step
-        F_hair = np.maximum(np.maximum(I, D_hair), gap - F_body)
+        F_hair = np.maximum(I, D_hair)
+        y_chin = hlm.chin_row(drawing.joints2d, hair, body_mask)
+        if y_chin is not None and drawing.hair_right is None:
+            # derived right view, below the chin: a sheet behind the back (+ hair drawn over the body)
+            lower = grid.ys > y_chin
+            zc = hlm.hanging_sheet_depth(t_body, tau, gap, grid.step)[lower][:, None, None]
+            sd_hang = _extrude(grid.sample_image(signed_distance(hair | hair_back))[lower])
+            sheet = np.maximum(np.maximum(np.abs(z - zc) - 0.5 * tau, sd_hang), _extrude(sd_all[lower]))
+            over = np.maximum(np.maximum(I[lower], -z), _extrude(grid.sample_image(signed_distance(hair & body_mask))[lower]))
+            F_hair[lower] = np.minimum(sheet, over)
+        F_hair = np.maximum(F_hair, gap - F_body)
         layers.append((0, F_body, grid))
         layers.append((1, F_hair, grid))
         timings["hlm"] = time.perf_counter() - t1
