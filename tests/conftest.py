@@ -8,14 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from shared_paths import AD_EXAMPLES, REPO, SHARED, SHARED_BVH, SHARED_CHARACTERS  # noqa: F401
+
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
-
-REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("RIG2WAVE_SHARED", REPO.parent / "shared"))
-AD_EXAMPLES = SHARED / "data" / "animated_drawings" / "examples"
-SHARED_CHARACTERS = ["char1", "char2", "char3"]
-SHARED_BVH = ["cmu1/jumping_jacks.bvh", "fair1/dab.bvh", "fair1/jumping.bvh"]
 
 
 @pytest.fixture(scope="session")

@@ -249,7 +249,7 @@ def test_cli_bad_inputs_are_clear_errors(example_character_dir, tmp_path, capsys
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["char1", "char2", "char3"])
 def test_every_shared_bvh_on_every_shared_character(shared_data, tmp_path, name):
-    from conftest import SHARED_BVH
+    from shared_paths import SHARED_BVH
 
     from rig2wave.cli import main
 
