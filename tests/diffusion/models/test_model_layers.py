@@ -29,6 +29,18 @@ def test_cross_attention_matches_explicit_heads():
         torch.testing.assert_close(out[n], layer.to_out(torch.cat(heads, dim=-1)), atol=1e-5, rtol=1e-5)
 
 
+def test_attention_batch_chunking_is_exact(monkeypatch):
+    import rig2wave.diffusion.models.unet as unet
+
+    with seeded_init(0):
+        layer = CrossAttention(16, None, heads=2, dim_head=8, dropout=0.0).eval()
+    x = torch.randn(7, 5, 16, generator=G)
+    with torch.no_grad():
+        whole = layer(x)
+        monkeypatch.setattr(unet, "_MAX_ATTN_BATCH", 3)
+        torch.testing.assert_close(layer(x), whole, atol=1e-6, rtol=1e-6)
+
+
 def test_temporal_transformer_matches_per_pixel_loop():
     with seeded_init(0):
         layer = TemporalTransformer(8, heads=2, dim_head=4, groups=2, dropout=0.0, zero_init=False).eval()

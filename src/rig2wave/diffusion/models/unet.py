@@ -127,6 +127,20 @@ class _Ctx:
 
 
 # ----------------------------------------------------------------------------------------------- attention
+#: attention calls are split along the batch axis above this many sequences: the temporal layers attend
+#: over B·h·w sequences (12,288 for CFG at 768x512), and some CUDA kernels cap the batch grid at 65,535
+_MAX_ATTN_BATCH = 32768
+
+
+def _sdpa(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, dropout_p: float = 0.0) -> torch.Tensor:
+    """scaled_dot_product_attention on (N, heads, L, d), in batch chunks of at most _MAX_ATTN_BATCH."""
+    if q.shape[0] <= _MAX_ATTN_BATCH:
+        return F.scaled_dot_product_attention(q, k, v, dropout_p=dropout_p)
+    return torch.cat([F.scaled_dot_product_attention(q[i:i + _MAX_ATTN_BATCH], k[i:i + _MAX_ATTN_BATCH],
+                                                     v[i:i + _MAX_ATTN_BATCH], dropout_p=dropout_p)
+                      for i in range(0, q.shape[0], _MAX_ATTN_BATCH)])
+
+
 class CrossAttention(nn.Module):
     """Multi-head attention; keys ``to_q/to_k/to_v`` (no bias) and ``to_out.0``. x: (N, L, query_dim)."""
 
@@ -144,7 +158,7 @@ class CrossAttention(nn.Module):
         n, lq, _ = x.shape
         q, k, v = self.to_q(x), self.to_k(context), self.to_v(context)
         q, k, v = (u.reshape(n, u.shape[1], self.heads, -1).transpose(1, 2) for u in (q, k, v))
-        out = F.scaled_dot_product_attention(q, k, v)  # softmax(q kᵀ / sqrt(dim_head)) v
+        out = _sdpa(q, k, v)  # softmax(q kᵀ / sqrt(dim_head)) v
         return self.to_out(out.transpose(1, 2).reshape(n, lq, -1))
 
 
@@ -350,7 +364,7 @@ class _QKVAttention(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         n, l, _ = x.shape
         q, k, v = (u.reshape(n, l, self.heads, -1).transpose(1, 2) for u in self.to_qkv(x).chunk(3, dim=-1))
-        out = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0)
+        out = _sdpa(q, k, v, self.dropout if self.training else 0.0)
         return self.to_out(out.transpose(1, 2).reshape(n, l, -1))
 
 
