@@ -160,12 +160,6 @@ def test_config_errors():
 
 
 # ------------------------------------------------------------------ command line, real characters
-def _have_build():
-    import importlib.util
-
-    return importlib.util.find_spec("rig2wave.build") is not None
-
-
 def _gif_duration_ms(path):
     """Total play time (Pillow merges identical consecutive frames, adding their durations)."""
     with Image.open(path) as im:
@@ -176,7 +170,6 @@ def _gif_duration_ms(path):
     return total
 
 
-needs_build = pytest.mark.skipif(not _have_build(), reason="rig2wave.build not available")
 SMALL = ["--size", "64x64", "--end", "4", "--quiet", "--no-glb"]
 
 
@@ -193,7 +186,6 @@ def example_character_dir(tmp_path_factory):
     return out
 
 
-@needs_build
 def test_cli_builds_a_drawing_then_animates(example_character_dir):
     out = example_character_dir
     assert (out / "character" / "character.json").is_file() and (out / "video.mp4").is_file()
@@ -203,7 +195,6 @@ def test_cli_builds_a_drawing_then_animates(example_character_dir):
     assert not (out / "video.gif").exists()
 
 
-@needs_build
 def test_cli_animates_a_character_folder_with_dqs(example_character_dir, tmp_path):
     from rig2wave.cli import main
 
@@ -216,7 +207,6 @@ def test_cli_animates_a_character_folder_with_dqs(example_character_dir, tmp_pat
     assert _gif_duration_ms(out / "video.gif") == pytest.approx(4 * 1000 / meta["fps"], abs=4 * 10)
 
 
-@needs_build
 def test_demo_runs_end_to_end(tmp_path):
     from rig2wave.cli import main
 
@@ -226,7 +216,6 @@ def test_demo_runs_end_to_end(tmp_path):
     assert (out / "guidance" / "ref" / "pose.png").is_file()
 
 
-@needs_build
 def test_cli_bad_inputs_are_clear_errors(example_character_dir, tmp_path, capsys):
     from rig2wave.cli import main
 
@@ -245,7 +234,6 @@ def test_cli_bad_inputs_are_clear_errors(example_character_dir, tmp_path, capsys
     assert not (tmp_path / "o").exists() and not any(p.name.startswith(".") for p in tmp_path.iterdir())
 
 
-@needs_build
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["char1", "char2", "char3"])
 def test_every_shared_bvh_on_every_shared_character(shared_data, tmp_path, name):
