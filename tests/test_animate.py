@@ -45,6 +45,7 @@ def test_animation_folder_layout(tmp_path):
     cm = np.asarray(Image.open(g / "coarse_masked" / "0005.png"))
     assert m.max() == 255 and (cm[m == 255] == 0).all()
     assert len(list((out / "frames").iterdir())) == 6
+    assert np.asarray(Image.open(out / "preview.png")).shape == (4 * 48, 6 * 64, 3)
     assert (out / "video.mp4").stat().st_size > 0 and Image.open(out / "video.gif").n_frames == 6
     run = json.loads((out / "run.json").read_text())
     assert run["command"] == "animate" and run["num_frames"] == 6 and run["config"]["size"] == "64x48"

@@ -25,7 +25,8 @@ from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import atomic_dir, check_writable_dir, write_json
 from rig2wave.motion import MotionConfig, load_source, retarget
 from rig2wave.render.camera import Camera, CameraConfig
-from rig2wave.render.guidance import GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, PngPool, frame_guidance
+from rig2wave.render.guidance import (GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, PngPool, contact_sheet,
+                                     frame_guidance)
 from rig2wave.render.openpose import draw_openpose, keypoints_from_world
 from rig2wave.render.skinning import SKINNING
 from rig2wave.render.video import VideoWriter
@@ -34,6 +35,9 @@ from rig2wave.style import STYLE_BUFFERS, StyleConfig, stylize
 
 #: Longest accepted clip (frames); longer motions are refused with a trimming hint.
 MAX_FRAMES = 10_000
+
+#: Frames sampled (evenly) for the guidance contact sheet OUT/preview.png.
+PREVIEW_FRAMES = 4
 
 #: Output format -> file or folder name in the animation folder.
 VIDEO_FORMATS = {"mp4": "video.mp4", "gif": "video.gif", "png": "frames"}
@@ -248,6 +252,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                 buffers_needed = GUIDANCE_BUFFERS if cfg.write_guidance else ("color", "alpha")
                 if cfg.style.enabled:
                     buffers_needed = tuple(dict.fromkeys(buffers_needed + STYLE_BUFFERS))
+                sampled = set(np.linspace(0, F - 1, min(F, PREVIEW_FRAMES)).round().astype(int).tolist())
+                sheet_g, sheet_f = [], []
                 for f in progress(range(F), "rendering", total=F):
                     if verts is None:
                         b = raster.render_skinned(S[f], camera, f, cfg.skinning, buffers_needed,
@@ -264,6 +270,11 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                     frame = _final_frame(b, character, cfg, px_per_m)
                     for v in videos:
                         v.append(frame)
+                    if cfg.write_guidance and f in sampled:
+                        sheet_g.append(g)
+                        sheet_f.append(frame)
+                if sheet_g:
+                    pool.submit(stage / "preview.png", contact_sheet(sheet_g, sheet_f))
                 pool.close()
                 for v in videos:
                     v.close()

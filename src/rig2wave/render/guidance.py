@@ -82,6 +82,31 @@ def frame_guidance(buffers: dict[str, np.ndarray], pose: np.ndarray, near: float
             "silhouette": buffers["alpha"].astype(np.uint8) * 255}
 
 
+#: Columns of the guidance contact sheet (preview.png).
+PREVIEW_COLUMNS = ("coarse", "mask", "coarse_masked", "pose", "depth")
+
+
+def contact_sheet(frames: list[dict[str, np.ndarray]], final: list[np.ndarray] | None = None) -> np.ndarray:
+    """One RGB uint8 image: a row per sampled frame with C, M, C(1-M), P, depth (and the final frame),
+    depth shown as grey (near = bright)."""
+    rows = []
+    for i, g in enumerate(frames):
+        cells = []
+        for k in PREVIEW_COLUMNS:
+            img = g[k]
+            if k == "depth":
+                img = (img >> 8).astype(np.uint8)
+            if img.ndim == 2:
+                img = np.repeat(img[..., None], 3, axis=2)
+            cells.append(img[..., :3])
+        if final is not None:
+            f = final[i]
+            cells.append(f[..., :3] if f.shape[2] == 3 else
+                         ((f[..., :3].astype(np.uint16) * f[..., 3:] + 255 * (255 - f[..., 3:])) // 255).astype(np.uint8))
+        rows.append(np.concatenate(cells, axis=1))
+    return np.concatenate(rows, axis=0)
+
+
 def _save_png(path: Path, img: np.ndarray) -> None:
     from PIL import Image
 
