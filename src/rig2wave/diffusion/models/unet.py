@@ -594,8 +594,9 @@ class VideoUNet(nn.Module):
         hcur = self._run(self.middle_block, hcur, ctx)
         for block in self.output_blocks:
             hcur = torch.cat([hcur, hs.pop()], dim=1)
-            ctx.skip_size = tuple(hs[-1].shape[-2:]) if hs else None
-            hcur = self._run(block, hcur, ctx)
+            # a fresh context per block: checkpointed layers are re-run in backward with the args they got
+            block_ctx = dataclasses.replace(ctx, skip_size=tuple(hs[-1].shape[-2:]) if hs else None)
+            hcur = self._run(block, hcur, block_ctx)
         out = self.out(hcur)
         out = out.reshape(b, frames, cfg.out_dim, h, w).transpose(1, 2)
         return out[:, :, 1:]
