@@ -252,3 +252,15 @@ def test_every_shared_bvh_on_every_shared_character(shared_data, tmp_path, name)
                      *SMALL, "--out", str(out)]) == 0
         sil = np.asarray(Image.open(out / "guidance" / "silhouette" / "0003.png"))
         assert sil.max() == 255 and sil[0].max() == 0 and sil[-1].max() == 0  # in frame, not cut off
+
+
+@pytest.mark.slow
+def test_drawing_without_joints_animates(shared_data, tmp_path):
+    from rig2wave.cli import main
+
+    c = shared_data / "characters" / "char3"
+    out = tmp_path / "auto"
+    assert main(["animate", str(c / "texture.png"), "--mask", str(c / "mask.png"), "--motion", "walk",
+                 "--format", "gif", *SMALL, "--out", str(out)]) == 0
+    pose = np.asarray(Image.open(out / "guidance" / "pose" / "0002.png"))
+    assert (pose.reshape(-1, 3).max(1) > 0).mean() > 0.005  # a skeleton was drawn from the automatic joints
