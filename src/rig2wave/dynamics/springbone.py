@@ -79,16 +79,19 @@ def constrain(Y: np.ndarray, p: ChainParams, cap_a: np.ndarray | None, cap_b: np
 
 
 def relax(X: np.ndarray, xhat: np.ndarray, R: np.ndarray, p: ChainParams, cap_a, cap_b,
-          iterations: int = 300) -> np.ndarray:
+          iterations: int = 300, tol: float = 1e-9) -> np.ndarray:
     """Quasi-static equilibrium for a held pose: projected gradient descent on the spring + gravity
     potential (one step size per chain, 0.5 / max K, so that its fixed point is the dynamic one:
-    the external force normal to the constraints)."""
+    the external force normal to the constraints); stops once no particle moves by ``tol`` metres."""
     X = X.copy()
     X[:, 0] = xhat[:, 0]
     alpha = 0.5 / np.maximum(p.K.max(axis=1), 1e-9)[:, None, None]
     for _ in range(iterations):
+        before = X[:, 1:].copy()
         X[:, 1:] += alpha * external(X, xhat, R, p)
         X = constrain(X, p, cap_a, cap_b)
+        if np.abs(X[:, 1:] - before).max() < tol:  # converged
+            break
     return X
 
 
