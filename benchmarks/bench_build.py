@@ -104,8 +104,8 @@ def bench_heat_solve(repeat: int) -> None:
     A = (K + sp.diags(mass * H)).tocsc()
     cols = np.nonzero(P.any(axis=0))[0][:-1]
     R = (mass * H)[:, None] * P[:, cols]
-    best = {"factorise": np.inf, "superlu solve (before)": np.inf, "lu_solve_many (now)": np.inf}
-    for _ in range(repeat):
+    runs: dict[str, list[float]] = {"factorise": [], "superlu solve (before)": [], "lu_solve_many (now)": []}
+    for _ in range(max(repeat, 9)):  # interleaved, median: the machine is shared
         t0 = time.process_time()
         lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         t1 = time.process_time()
@@ -113,11 +113,12 @@ def bench_heat_solve(repeat: int) -> None:
         t2 = time.process_time()
         rw.lu_solve_many(lu, R)
         t3 = time.process_time()
-        for k, dt in zip(best, (t1 - t0, t2 - t1, t3 - t2)):
-            best[k] = min(best[k], dt)
-    print(f"bone heat, body component ({len(v)} vertices, {len(cols) + 1} bones), CPU s: " +
-          ", ".join(f"{k} {s:.3f}" for k, s in best.items()) +
-          f"; solve speed-up {best['superlu solve (before)'] / best['lu_solve_many (now)']:.1f}x")
+        for k, dt in zip(runs, (t1 - t0, t2 - t1, t3 - t2)):
+            runs[k].append(dt)
+    med = {k: float(np.median(v)) for k, v in runs.items()}
+    print(f"bone heat, body component ({len(v)} vertices, {len(cols) + 1} bones), median CPU s: " +
+          ", ".join(f"{k} {s:.3f}" for k, s in med.items()) +
+          f"; solve speed-up {med['superlu solve (before)'] / med['lu_solve_many (now)']:.1f}x")
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ H = diag(c / d_v²) (c = ``heat_scale``; Pinocchio uses c = 1) where d_v is the 
 to its nearest *visible* bone (H = 0 where no bone is visible), and p_j(v) = 1 when that bone is j. Visibility is tested with the even-odd rule on z-ray crossings
 of the component itself (``ZCrossings``): the segment from the vertex to the bone must stay inside.
 One sparse LU factorisation serves every bone; its triangular factors are applied to all
-right-hand sides at once (:func:`lu_solve_many`, 3x faster than SuperLU's own per-column solve).
+right-hand sides at once (:func:`lu_solve_many`; 1.2-2x faster than ``SuperLU.solve`` here).
 
 Then, so that weights never leak across the torso, each vertex keeps only joints on its own side:
 a vertex whose nearest visible bone is on the character's right keeps no weight of a left-side
