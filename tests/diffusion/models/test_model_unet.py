@@ -178,9 +178,9 @@ def test_gradient_checkpointing_gives_the_same_gradients():
         n = mark_trainable_for_r2w(model)
         assert n == sum(p.numel() for p in model.parameters() if p.requires_grad) > 0
         g = torch.Generator().manual_seed(0)
-        x = torch.randn(1, 4, 2, 6, 10, generator=g)  # odd latent size: 6x10 -> 3x5 -> upsampled back to 6x10
-        model(x, torch.tensor([10]), dwpose=torch.rand(1, 3, 3, 48, 80, generator=g),
-              coarse_image=torch.rand(1, 4, 2, 48, 80, generator=g), randomref=x).square().mean().backward()
+        x = torch.randn(1, 4, 2, 5, 7, generator=g)  # odd latent size: 5x7 -> 3x4 -> upsampled back to 5x7
+        model(x, torch.tensor([10]), dwpose=torch.rand(1, 3, 3, 40, 56, generator=g),
+              coarse_image=torch.rand(1, 4, 2, 40, 56, generator=g), randomref=x).square().mean().backward()
         grads.append({k: p.grad.clone() for k, p in model.named_parameters() if p.requires_grad})
         assert all(p.grad is None for p in model.parameters() if not p.requires_grad)
     for k in grads[0]:
