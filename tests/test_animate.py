@@ -120,6 +120,9 @@ def test_too_long_motion_is_refused(tmp_path):
     c = boxes_character()
     with pytest.raises(InputError, match="more than 10000"):
         animate(c, rest_motion(c.skeleton, 10_001), AnimateConfig(**CFG), tmp_path / "long")
+    with pytest.raises(ConfigError, match="drop gif"):
+        animate(c, rest_motion(c.skeleton, 2000), AnimateConfig(size="1024x1024", glb=False), tmp_path / "gif")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_unwritable_output_and_failure_midway(tmp_path, monkeypatch):

@@ -36,6 +36,9 @@ from rig2wave.style import STYLE_BUFFERS, StyleConfig, stylize
 #: Longest accepted clip (frames); longer motions are refused with a trimming hint.
 MAX_FRAMES = 10_000
 
+#: A GIF is assembled in memory (one palette byte per pixel and frame); refuse clips beyond this.
+GIF_MAX_BYTES = 1_500_000_000
+
 #: Frames sampled (evenly) for the guidance contact sheet OUT/preview.png.
 PREVIEW_FRAMES = 4
 
@@ -220,6 +223,9 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
     with timings("motion"):
         m = load_motion(motion, character, cfg)
     F = m.num_frames
+    if "gif" in cfg.formats and F * W * H > GIF_MAX_BYTES:
+        raise ConfigError(f"a {W}x{H} GIF of {F} frames needs {F * W * H / 1e9:.1f} GB of memory; drop gif from "
+                          f"--format (mp4 and png stream to disk) or trim the clip with --start/--end")
     dyn_report: dict = {"mode": cfg.dynamics.mode}
     with timings("skinning"):
         if gpu_skinning(character, cfg):
