@@ -13,6 +13,13 @@ from shared_paths import AD_EXAMPLES, REPO, SHARED, SHARED_BVH, SHARED_CHARACTER
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 
+try:  # tiny models are overhead-bound: one thread is 10-50x faster than two on a busy 2-core machine
+    import torch
+
+    torch.set_num_threads(1)
+except ImportError:  # the geometric half is tested without torch too
+    pass
+
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
