@@ -114,3 +114,20 @@ def test_specks_are_dropped():
     assert np.array_equal(out[32, 25], buf["color"][32, 25])
     kept = stylize(buf, None, StyleConfig(line_color=(0, 0, 0), scale_width=False, min_line_px=0))
     assert kept[32, 25, 0] == 0
+
+
+def test_bounding_box_crop_is_exact():
+    small = discs()
+    big = {}
+    for k, v in small.items():
+        fill = {"color": 255, "alpha": False, "depth": np.inf, "normal": 0, "part": -1, "face_id": -1}[k]
+        arr = np.full((128, 160) + v.shape[2:], fill, v.dtype)
+        arr[30:94, 40:136] = v
+        big[k] = arr
+    cfg = StyleConfig(line_color=(10, 20, 30), line_width_px=3.5, scale_width=False)
+    a = stylize(small, None, cfg)
+    b = stylize(big, None, cfg)
+    assert np.array_equal(b[30:94, 40:136], a)
+    outside = np.ones((128, 160), bool)
+    outside[30:94, 40:136] = False
+    assert np.all(b[outside] == 255)

@@ -155,6 +155,23 @@ def stylize(buffers: dict, character: Character | None, cfg: StyleConfig | None 
     color = np.asarray(buffers["color"])
     H, W = color.shape[:2]
     line_rgb, width = line_style(character, cfg, px_per_m, H)
+    out = color.copy()
+    fg = np.asarray(buffers["alpha"], bool)
+    rows, cols = np.nonzero(fg.any(1))[0], np.nonzero(fg.any(0))[0]
+    if len(rows) == 0:
+        return out
+    # work on the character's bounding box, grown by the line width (lines never leave it)
+    pad = int(np.ceil(width)) + 2
+    box = (slice(max(rows[0] - pad, 0), min(rows[-1] + pad + 1, H)),
+           slice(max(cols[0] - pad, 0), min(cols[-1] + pad + 1, W)))
+    crop = {k: np.asarray(buffers[k])[box] for k in STYLE_BUFFERS}
+    out[box] = _draw_lines(crop, cfg, line_rgb, width)
+    return out
+
+
+def _draw_lines(buffers: dict, cfg: StyleConfig, line_rgb: np.ndarray, width: float) -> np.ndarray:
+    """The lines of ``stylize`` drawn over ``buffers['color']`` (any crop of the buffers)."""
+    color = buffers["color"]
     inner, sil_in, sil_out = edge_map(buffers, cfg)
     inner = drop_short(inner, cfg.min_line_px)
     if not (inner.any() or sil_in.any()):
