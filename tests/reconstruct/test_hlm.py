@@ -178,3 +178,21 @@ def test_hair_below_the_chin_hangs_behind_the_back_attached_to_the_head(rec, exa
         assert z[hair].max() < -0.8 * z[body].max(), y0  # behind the back of the body's thickest point
         assert np.ptp(z[hair]) < 2.0 * tau, y0  # a sheet
     assert bands >= 10
+
+
+def test_body_under_strands_beside_the_torso_but_not_under_a_braid_over_the_chest():
+    """Below the chin, strands hanging beside the torso (reaching the background) get no body
+    under them; a braid down the chest keeps the body under it, even where it passes the skirt."""
+    from rig2wave.assets import example_paths
+    from rig2wave.assets import make_example as mk
+    from rig2wave.drawing.joints import read_char_cfg
+    from rig2wave.reconstruct.hlm import complete_body
+
+    ex = mk.render_example()
+    J = read_char_cfg(example_paths()["joints"], ex.mask.shape, mask=ex.mask, hair=ex.hair_front)
+    hair, mask = ex.hair_front.copy(), ex.mask.copy()
+    hair[180:420, 236:250] = mask[180:420, 236:250] = True  # down to between the legs (background)
+    body = complete_body(mask, hair, J, 14, 16)
+    assert body[200:300, 238:248].all()
+    strand = ex.hair_front[240:285, 175:205]
+    assert strand.sum() > 100 and not (body[240:285, 175:205] & strand).any()

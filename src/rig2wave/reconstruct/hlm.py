@@ -122,8 +122,9 @@ def complete_body(mask: np.ndarray, hair_front: np.ndarray, joints2d: dict[str, 
     body = foreground minus hair; plus its morphological closing (radius ``close_px``) where
     the foreground is (thin strands over the shoulders); plus the head ellipse prior; the
     additions are kept ``margin_px`` inside the silhouette so the hair shell can cover them.
-    Below the chin (:func:`chin_row`), hair pieces that reach the background (strands hanging
-    beside the torso) get no body under them: they hang behind it (see the module doc).
+    Below the chin (:func:`chin_row`), hair pieces that reach the background and lie mostly
+    outside the shoulders' span (strands hanging beside the torso) get no body under them:
+    they hang behind it (see the module doc); hair over the chest keeps the body under it.
     """
     body = mask & ~hair_front
     inner = cv2.erode(mask.astype(np.uint8), disk(margin_px)) > 0
@@ -139,8 +140,15 @@ def complete_body(mask: np.ndarray, hair_front: np.ndarray, joints2d: dict[str, 
         below = np.zeros_like(body)
         below[int(np.floor(y_chin)) + 1:] = True
         n, lab = cv2.connectedComponents((hair_front & below).astype(np.uint8), connectivity=8)
-        free = np.unique(lab[cv2.dilate((~mask).astype(np.uint8), disk(1)) > 0])
-        add &= ~np.isin(lab, free[free > 0])
+        free = np.zeros(n, bool)
+        free[np.unique(lab[cv2.dilate((~mask).astype(np.uint8), disk(1)) > 0])] = True
+        if "right_arm" in joints2d and "left_arm" in joints2d:  # hair over the chest (between the
+            x_arms = sorted(float(joints2d[k][0]) for k in ("right_arm", "left_arm"))  # shoulders) is in front
+            ys, xs = np.nonzero(lab > 0)
+            between = np.bincount(lab[ys, xs], (xs >= x_arms[0]) & (xs <= x_arms[1]), n)
+            free &= between < 0.5 * np.maximum(np.bincount(lab[ys, xs], minlength=n), 1)
+        free[0] = False
+        add &= ~free[lab]
     done = body | add
     # Keep only the body pieces connected to the visible body (drop islands under the hair).
     n, lab = cv2.connectedComponents(done.astype(np.uint8), connectivity=8)
