@@ -16,7 +16,8 @@ def add_build_arguments(parser: argparse.ArgumentParser) -> None:
     """The drawing's companion files and the config file (everything but DRAWING and --out)."""
     g = parser.add_argument_group("character building")
     g.add_argument("--mask", metavar="M", help="foreground mask PNG (255 = character); default: alpha or automatic")
-    g.add_argument("--joints", metavar="CHAR_CFG", help="AnimatedDrawings char_cfg.yaml; default: automatic joints")
+    g.add_argument("--joints", metavar="CHAR_CFG", help="AnimatedDrawings char_cfg.yaml (joints beyond its 16, e.g. "
+                   "right_shoulder2/right_elbow2/right_hand2, become extra limbs); default: automatic joints")
     g.add_argument("--hair-front", metavar="S_FRONT", help="front-view hair mask PNG (Hair Layering Modeling)")
     g.add_argument("--hair-right", metavar="S_RIGHT", help="right-view hair mask PNG (same framing)")
     g.add_argument("--sdi-front", metavar="M_FRONT", help="front SDI mask PNG (255 = regenerate / dynamic)")
