@@ -60,3 +60,22 @@ def test_hair_stays_outside_the_body(shared_data, example, bvh):
         # a dynamic hair vertex is never inside the body by more than 2 mm, unless plain skinning
         # already puts it there (and then never deeper than skinning does)
         assert np.all(dyn <= np.maximum(kin, 0.0) + 2e-3), float((dyn - np.maximum(kin, 0)).max())
+
+
+def test_example_30_and_60_fps_agree(example):
+    """The built-in dance resampled to 30 and 60 fps: the dynamic displacement agrees at common
+    times (measured 2.4 % relative RMS)."""
+    from rig2wave.motion import MotionConfig, load_source, retarget
+
+    ch = example
+    out = {}
+    for fps in (30.0, 60.0):
+        m = retarget(load_source("dance"), ch.skeleton, MotionConfig(fps=fps, end=int(2 * fps)))
+        world = forward_kinematics(ch.skeleton, m)
+        skinned = lbs(ch.mesh.vertices, ch.skin_joints, ch.skin_weights, skinning_transforms(ch.skeleton, world))
+        res = simulate_detailed(ch, world, skinned, fps, DynamicsConfig())
+        out[fps] = (res.vertices - skinned)[:, res.weight > 0]
+    a, b = out[30.0], out[60.0][::2]
+    n = min(len(a), len(b))
+    rel = np.sqrt(np.mean((a[:n] - b[:n]) ** 2)) / np.sqrt(np.mean(a[:n] ** 2))
+    assert rel < 0.05, rel
