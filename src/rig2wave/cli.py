@@ -34,7 +34,10 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="rig2wave", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="rig2wave",
+        description="One hand-drawn character + one 3D motion -> a natural animation (From Rigging to Waving).",
+        epilog="Run 'rig2wave COMMAND --help' for a command's options; 'rig2wave demo' tries the bundled example.")
     parser.add_argument("--version", action="version", version=f"rig2wave {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module, help_) in COMMANDS.items():
