@@ -218,6 +218,8 @@ def _antenna(d):
 
 BAD = {  # case -> (function of tmp_path giving extra CLI args, the file the message must name)
     "corrupt image": lambda t: ([(t / "bad.png").write_bytes(b"\x89PNG garbage") and t / "bad.png"], "bad.png"),
+    "truncated image": lambda t: ([(t / "cut.png").write_bytes(example_paths()["drawing"].read_bytes()[:3000])
+                                   and t / "cut.png"], "cut.png"),
     "empty mask": lambda t: ([None, "--mask", _mask(t / "empty.png", np.zeros((512, 512)))], "empty.png"),
     "full mask": lambda t: ([None, "--mask", _mask(t / "full.png", np.full((512, 512), 255))], "full.png"),
     "mask size": lambda t: ([None, "--mask", _mask(t / "small.png", np.full((100, 120), 255))], "small.png"),
