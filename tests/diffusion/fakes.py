@@ -91,11 +91,11 @@ def write_guidance(root, num_frames=5, size=(64, 64), sdi=True, fps=10.0):
     W, H = size
     yy, xx = np.mgrid[0:H, 0:W]
     for f in range(num_frames):
-        cx = W // 2 + f
+        cx = W // 2 + f % 8
         sil = (np.abs(xx - cx) < W // 4) & (yy > H // 8)
         hair = sil & (yy < H // 3) if sdi else np.zeros_like(sil)
         coarse = np.full((H, W, 3), 255, np.uint8)
-        coarse[sil] = (40 + 10 * f, 120, 200)
+        coarse[sil] = (40 + 10 * (f % 16), 120, 200)
         coarse[hair] = (200, 60, 30)
         pose = np.zeros((H, W, 3), np.uint8)
         pose[H // 2 - 1:H // 2 + 1, cx - 8:cx + 8] = (255, 0, 0)
