@@ -305,11 +305,12 @@ def sample_sdi(
     def redenoise(coarse: "torch.Tensor", name: str) -> "torch.Tensor":
         """v_theta alone on I_ref and ``coarse`` for all T steps from z_T (stage 3 / plain sampling)."""
         z = z_T
-        with timed(name):
-            for i, t in enumerate(sched.timesteps):
+        for i, t in enumerate(sched.timesteps):
+            with timed(name):
                 x0 = g.x0(v_theta, z, t, _v_conditions(inp, inp.ref, coarse), cfg.guide_scale, f"{name}_v")
-                notify(name, i, t, x0)
-                z = sched.ddim_step(z, x0, t)
+                z_prev = sched.ddim_step(z, x0, t)
+            notify(name, i, t, x0)
+            z = z_prev
         return z
 
     if variant == "wo_sdi":
