@@ -38,6 +38,8 @@ def test_read_image_errors(tmp_path):
         read_image(bad)
     with pytest.raises(InputError, match="does not exist"):
         read_image(tmp_path / "nope.png")
+    with pytest.raises(InputError, match="is a folder"):
+        read_image(tmp_path)
 
 
 def test_read_mask_roundtrip(tmp_path):

@@ -135,6 +135,8 @@ def read_image(path: str | os.PathLike, mode: str | None = None, what: str = "im
     from PIL import Image, UnidentifiedImageError
 
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{what} '{path}' is a folder, not an image file; give the path of a PNG or JPEG file")
     if not path.is_file():
         raise InputError(f"{what} '{path}' does not exist; check the path")
     Image.MAX_IMAGE_PIXELS = None  # we check the size ourselves, with a better message
