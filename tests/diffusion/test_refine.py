@@ -92,3 +92,16 @@ def test_refine_bundled_example_guidance(tmp_path, tiny_weights):
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
     rec = json.loads((tmp_path / "a" / "run.json").read_text())
     assert rec["forwards_total"] == 2 * (2 * 4 + 3 - 2 * 1)
+
+
+def test_refine_cli_yaml_config_with_flag_override(tmp_path, tiny_weights):
+    anim = write_guidance(tmp_path / "anim", num_frames=2)
+    yml = tmp_path / "refine.yaml"
+    yml.write_text("model_size: [64, 64]\nsdi:\n  alpha: 0.75\n  beta: 0.25\n  steps: 4\n  variant: bld_rs\n")
+    assert main(["refine", str(anim), "--weights", str(tiny_weights), "--config", str(yml), "--beta", "0.5",
+                 "--no-mask-background", "--quiet"]) == 0
+    rec = json.loads((anim / "refined" / "run.json").read_text())
+    sdi = rec["config"]["refine"]["sdi"]
+    assert (sdi["alpha"], sdi["beta"], sdi["steps"], sdi["variant"]) == (0.75, 0.5, 4, "bld_rs")
+    assert rec["mask"] == "M = SDI" and rec["forwards_total"] == 2 * (4 + 3 - 2)  # Bld+RS: T + k_a - k_b
+    assert not (anim / "refined" / "inpainted").exists()
