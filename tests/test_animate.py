@@ -267,3 +267,40 @@ def test_drawing_without_joints_animates(shared_data, tmp_path):
                  "--format", "gif", *SMALL, "--out", str(out)]) == 0
     pose = np.asarray(Image.open(out / "guidance" / "pose" / "0002.png"))
     assert (pose.reshape(-1, 3).max(1) > 0).mean() > 0.005  # a skeleton was drawn from the automatic joints
+
+
+def test_cli_motion_source_options_reach_the_motion_config(tmp_path):
+    """animate/demo take motions' reading options (--mapping/--up-axis/--unit/--heading) and trimming."""
+    import argparse
+
+    from rig2wave.commands import animate as animate_cmd
+    from rig2wave.commands import demo as demo_cmd
+
+    for mod, head in ((animate_cmd, ["drawing.png", "--out", "o", "--motion", "x.bvh"]), (demo_cmd, [])):
+        p = argparse.ArgumentParser()
+        mod.add_arguments(p)
+        args = p.parse_args(head + ["--up-axis", "z", "--unit", "0.01", "--heading", "source", "--mapping",
+                                    "map.yaml", "--no-foot-cleanup", "--start", "2", "--end", "9", "--fps", "24"])
+        m = animate_cmd.config_from_args(args).motion
+        assert (m.up_axis, m.unit, m.heading, m.mapping, m.foot_cleanup, m.start, m.end) == \
+            ("z", 0.01, "source", "map.yaml", False, 2, 9)
+    assert animate_cmd.config_from_args(p.parse_args(["--unit", "cm"])).motion.unit == "cm"
+
+
+def test_motion_config_reaches_the_bvh_reader(tmp_path, monkeypatch):
+    """load_motion passes the motion config (with the output fps) to load_source and retarget."""
+    import rig2wave.animate as A
+
+    seen = {}
+
+    def fake_load(name, cfg=None):
+        seen["load"] = cfg
+        raise InputError("stop here")
+
+    monkeypatch.setattr(A, "load_source", fake_load)
+    c = boxes_character()
+    cfg = AnimateConfig(fps=24.0, **CFG)
+    cfg.motion.up_axis = "z"
+    with pytest.raises(InputError, match="stop here"):
+        animate(c, "x.bvh", cfg, tmp_path / "o")
+    assert seen["load"].up_axis == "z" and seen["load"].fps == 24.0

@@ -98,7 +98,7 @@ def load_motion(motion: str | Path | Motion, character: Character, cfg: AnimateC
         what = f"motion '{m.meta.get('source', 'given as data')}'"
     else:
         mcfg = cfg.motion if cfg.fps is None else dataclasses.replace(cfg.motion, fps=cfg.fps)
-        m = retarget(load_source(motion), character.skeleton, mcfg)
+        m = retarget(load_source(motion, mcfg), character.skeleton, mcfg)
         what = f"motion '{motion}'"
     if m.num_frames == 0:
         raise InputError(f"{what} has no frames (after trimming); check the file or --start/--end")

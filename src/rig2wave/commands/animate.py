@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rig2wave.commands.motions import add_motion_arguments, motion_overrides
 from rig2wave.errors import InputError
 
 
@@ -40,6 +41,7 @@ def add_animate_arguments(parser: argparse.ArgumentParser, motion_default: str |
     g.add_argument("--no-guidance", action="store_true", help="skip the guidance/ sequences")
     g.add_argument("--no-glb", action="store_true", help="skip the animated character.glb")
     g.add_argument("--config", metavar="YAML", help="AnimateConfig YAML; command-line options override it")
+    add_motion_arguments(parser.add_argument_group("motion source (BVH reading and retargeting)"))
 
 
 def config_from_args(args: argparse.Namespace):
@@ -76,10 +78,10 @@ def config_from_args(args: argparse.Namespace):
         cfg.camera.orbit_deg = args.orbit
     if args.pose_channel_order is not None:
         cfg.guidance.pose_channel_order = args.pose_channel_order
-    trim = {k: getattr(args, k) for k in ("start", "end") if getattr(args, k) is not None}
-    if trim:
-        names = {f.name for f in dataclasses.fields(cfg.motion)}
-        cfg.motion = dataclasses.replace(cfg.motion, **{k: v for k, v in trim.items() if k in names})
+    over = motion_overrides(args)
+    over.update({k: getattr(args, k) for k in ("start", "end") if getattr(args, k) is not None})
+    if over:
+        cfg.motion = dataclasses.replace(cfg.motion, **over)
     return validate(cfg)
 
 

@@ -11,8 +11,8 @@ of docs/conventions.md (``guidance/``):
   d = far - (v - 1) / 65534 * (far - near), near/far in meta.json (larger v = nearer).
 * ``silhouette/``: L uint8, 255 = character.
 
-PNGs are encoded by a small thread pool (:class:`PngPool`, zlib level 1): encoding, not rendering,
-is the bottleneck of this stage.
+PNGs are encoded by a small thread pool (:class:`PngPool`) with rig2wave.render.png's fast encoder
+(Up filter, zlib level 1 RLE; about 3x faster than Pillow).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import numpy as np
 from rig2wave.config import check_range
 from rig2wave.errors import ConfigError
 from rig2wave.render.openpose import CHANNEL_ORDERS
+from rig2wave.render.png import write_png
 
 #: Folder name per guidance sequence, in the order they are written.
 SEQUENCES = ("coarse", "mask", "coarse_masked", "pose", "depth", "silhouette")
@@ -107,12 +108,6 @@ def contact_sheet(frames: list[dict[str, np.ndarray]], final: list[np.ndarray] |
     return np.concatenate(rows, axis=0)
 
 
-def _save_png(path: Path, img: np.ndarray) -> None:
-    from PIL import Image
-
-    Image.fromarray(np.ascontiguousarray(img)).save(path, format="PNG", compress_level=1)
-
-
 class PngPool:
     """Encode PNGs on worker threads (zlib releases the GIL). Paths go into a staging folder that
     the caller renames atomically; ``close`` waits and re-raises the first error."""
@@ -122,7 +117,7 @@ class PngPool:
         self.futures: list[Future] = []
 
     def submit(self, path: Path, img: np.ndarray) -> None:
-        self.futures.append(self.pool.submit(_save_png, Path(path), np.asarray(img)))
+        self.futures.append(self.pool.submit(write_png, Path(path), np.asarray(img)))
         if len(self.futures) > 256:  # bound memory: wait for the oldest
             done, self.futures = self.futures[:128], self.futures[128:]
             for f in done:

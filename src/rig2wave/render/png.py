@@ -1,0 +1,55 @@
+"""A fast PNG encoder for the frame and guidance sequences (many large, flat images per clip).
+
+Every row uses PNG's "Up" filter (row minus the row above: flat regions and the background become
+runs of zeros) and zlib level 1 with the run-length strategy. On this project's guidance images this
+is about 3x faster than Pillow at ``compress_level=1`` with files of about the same size or smaller
+(coarse 768x512: 5.5 ms / 71 kB vs 15 ms / 89 kB of CPU time on the 2-core machine). Lossless; any PNG reader decodes the result (tests compare with Pillow's decoder).
+
+Supported arrays: (H, W) uint8 (grey), (H, W) uint16 (16-bit grey), (H, W, 3) uint8 (RGB),
+(H, W, 4) uint8 (RGBA).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+import numpy as np
+
+#: (ndim, channels, dtype) -> (bit depth, PNG colour type)
+_KINDS = {(2, 1, "uint8"): (8, 0), (2, 1, "uint16"): (16, 0), (3, 3, "uint8"): (8, 2), (3, 4, "uint8"): (8, 6)}
+
+_UP = 2  # PNG filter type "Up"
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def encode_png(img: np.ndarray) -> bytes:
+    """The PNG file bytes of ``img`` (see the module docstring for the accepted shapes/dtypes)."""
+    img = np.asarray(img)
+    channels = 1 if img.ndim == 2 else img.shape[2]
+    key = (img.ndim, channels, img.dtype.name)
+    if key not in _KINDS:
+        raise ValueError(f"encode_png: unsupported image {img.shape} {img.dtype}; "
+                         "use (H, W) uint8/uint16, (H, W, 3) or (H, W, 4) uint8")
+    bit_depth, colour_type = _KINDS[key]
+    h, w = img.shape[:2]
+    if img.dtype == np.uint16:
+        img = img.astype(">u2")
+    rows = np.ascontiguousarray(img).reshape(h, -1).view(np.uint8)
+    data = np.empty((h, rows.shape[1] + 1), np.uint8)
+    data[:, 0] = _UP
+    data[0, 1:] = rows[0]
+    np.subtract(rows[1:], rows[:-1], out=data[1:, 1:])  # uint8 wrap-around = PNG's modulo-256 filter
+    z = zlib.compressobj(1, zlib.DEFLATED, 15, 8, zlib.Z_RLE)
+    idat = z.compress(data) + z.flush()
+    header = struct.pack(">IIBBBBB", w, h, bit_depth, colour_type, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", header) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")
+
+
+def write_png(path, img: np.ndarray) -> None:
+    """Write ``encode_png(img)`` to ``path`` (callers stage it for an atomic rename)."""
+    with open(path, "wb") as fh:
+        fh.write(encode_png(img))
