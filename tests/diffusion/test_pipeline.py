@@ -42,6 +42,7 @@ def test_refine_outputs_and_determinism(tmp_path):
     assert len(f1) == 5 and f1[0].shape == (64, 64, 3)
     assert len(list((out / "inpainted").glob("*.png"))) == 5
     assert (out / "video.mp4").stat().st_size > 0
+    assert read_image(out / "preview.png").shape == (3 * 64, 4 * 64, 3)  # C / C_inpainted / refined
     rec = json.loads((out / "run.json").read_text())
     plan = StagePlan.of(SDIConfig(steps=10, alpha=0.9, beta=0.5))
     theory = 2 * sum(plan.forwards_per_branch("bld_rs_rd").values())

@@ -19,6 +19,7 @@ Output folder (default ``ANIMATION_DIR/refined``), written atomically::
     frames/0000.png       refined frames at the guidance size
     video.mp4             the same as a video (guidance fps)
     inpainted/0000.png    C_inpainted (variant bld_rs_rd), at the guidance size
+    preview.png           a few frames: coarse C / C_inpainted / refined, one row each
     preview_x0/wNN/SS_stage_tTTT.png   decoded clean estimate of every step (--preview-x0), frames side by side
     run.json              config, seed, windows, UNet forward counts, tau values, timings
 """
@@ -332,9 +333,20 @@ def refine(animation_dir: str | Path, weights_dir: str | Path | None, cfg: Refin
                             forwards_total=sum(sum(r["forwards"].values()) for r in record_windows),
                             mask="M = SDI ∪ background" if cfg.mask_background else "M = SDI",
                             variant=cfg.sdi.resolved_variant)
+        write_image(stage / "preview.png", _preview(stage, guidance))
         write_run_json(stage, record)
     info(f"refined {N} frames -> {out_dir}")
     return out_dir
+
+
+def _preview(stage: Path, guidance: Guidance, count: int = 4) -> np.ndarray:
+    """Up to ``count`` evenly spaced frames; rows: coarse C, C_inpainted (if any), refined."""
+    picks = sorted({int(round(f)) for f in np.linspace(0, guidance.num_frames - 1, min(count, guidance.num_frames))})
+    rows = [np.concatenate([guidance.frames("coarse", f, f + 1)[0] for f in picks], axis=1)]
+    for folder in ("inpainted", "frames"):
+        if (stage / folder).is_dir():
+            rows.append(np.concatenate([read_image(stage / folder / f"{f:04d}.png", mode="RGB") for f in picks], axis=1))
+    return np.concatenate(rows, axis=0)
 
 
 def _preview_writer(folder: Path, codec: _Codec, size: tuple[int, int]):
