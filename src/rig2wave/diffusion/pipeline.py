@@ -12,7 +12,9 @@ background for regeneration) or ``M = SDI`` alone. M = 1 regenerate; PNG masks a
 
 Long videos: for every window after the first, frames it shares with an earlier window are conditioned on
 that window's C_inpainted: their coarse input becomes C_inpainted and their mask 0 (known frames), so the
-Poisson step keeps them and the windows agree on the shared coarse content.
+Poisson step keeps them and the windows agree on the shared coarse content (the noise prior of those frames
+is encoded from C_inpainted too). The VAE encodes with the posterior mean (deterministic; the released code
+samples).
 
 Output folder (default ``ANIMATION_DIR/refined``), written atomically::
 

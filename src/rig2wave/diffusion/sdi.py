@@ -29,7 +29,8 @@ is alpha * 1000 >= t > beta * 1000 whenever T alpha and T beta are integers):
 
 CFG scales: stages 1-2 use ``guide_scale_sdi`` (the released code hard-codes 1.5), stage 3 and plain
 sampling use ``guide_scale`` (2.5). Initial latent: z_T = q_sample(E(C), noise_prior_t, eps) with
-eps = N(0, 1) + offset_noise * N(0, 1) per frame and channel ("noise prior" of the released code).
+eps = N(0, 1) + offset_noise * N(0, 1) per frame and channel ("noise prior" of the released code, which
+noises to t = 949 although the first DDIM step is t = 951; kept as is).
 
 Variants (the paper's SDI ablation, Sec. "Ablation on Key Components of SDI"):
 
