@@ -224,8 +224,10 @@ class _Codec:
         return self.encode_image(image.to(dev)).float().to(self.device)
 
 
-def load_models(weights_dir: str | Path, device: str, dtype: str):
+def load_models(weights_dir: str | Path | None, device: str, dtype: str):
     """D's loader (``rig2wave.diffusion.weights.load_models``), with a clear error for a missing folder."""
+    if weights_dir is None:
+        raise WeightsError("no weights folder given; pass --weights DIR")
     weights_dir = Path(weights_dir)
     if not weights_dir.is_dir():
         raise WeightsError(f"--weights '{weights_dir}' is not a directory; give the folder holding the model "
