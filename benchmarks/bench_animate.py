@@ -154,45 +154,51 @@ def _cpu() -> float:
 
 
 def bench_guidance(character, motion, out: Path, n: int = 32, size=(768, 512)) -> None:
-    from rig2wave.animate import AnimateConfig, deform
-    from rig2wave.domain import Motion
+    """Guidance C, M, P, depth of ``n`` frames as ``animate`` makes them (GPU skinning when the
+    skeleton allows, PNGs encoded on the pool's threads while the next frame renders)."""
+    from rig2wave.animate import AnimateConfig, clip_points, deform, gpu_skinning
+    from rig2wave.domain import Motion, forward_kinematics, skinning_transforms
     from rig2wave.render.camera import Camera
     from rig2wave.render.guidance import GUIDANCE_BUFFERS, GuidanceConfig, PngPool, frame_guidance
     from rig2wave.render.openpose import draw_openpose, keypoints_from_world
     from rig2wave.render.raster import Rasterizer
 
+    seqs = ("coarse", "mask", "pose", "depth")
     m = Motion(motion.rotations[:n], motion.root_positions[:n], motion.fps)
     W, H = size
     cfg = GuidanceConfig()
-    t0, c0 = time.perf_counter(), _cpu()
     acfg = AnimateConfig()
     acfg.dynamics.mode = "off"
-    world, verts = deform(character, m, acfg)
-    cam = Camera.fit(W, H, character.mesh.vertices, verts, num_frames=n)
+    for s in seqs:
+        (out / s).mkdir(parents=True)
+    t0, c0 = time.perf_counter(), _cpu()
+    gpu = gpu_skinning(character, acfg)
+    if gpu:
+        world = forward_kinematics(character.skeleton, m)
+        S = skinning_transforms(character.skeleton, world)
+        pts = clip_points(character, S, acfg)
+    else:
+        world, pts = deform(character, m, acfg)
+    cam = Camera.fit(W, H, character.mesh.vertices, pts, num_frames=n)
     t1 = time.perf_counter()
-    images = []
+    pool = PngPool()
     with Rasterizer(W, H, cull_back_faces=True) as r:
         r.set_character(character)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), _cpu()
         for f in range(n):
-            b = r.render(verts[f], cam, f, GUIDANCE_BUFFERS)
+            b = (r.render_skinned(S[f], cam, f, "lbs", GUIDANCE_BUFFERS) if gpu
+                 else r.render(pts[f], cam, f, GUIDANCE_BUFFERS))
             kp, d, valid = keypoints_from_world(character.skeleton.names, world[f, :, :3, 3], cam, f)
             g = frame_guidance(b, draw_openpose(kp, d, valid, (W, H)), cam.near, cam.far, cfg)
-            images.append(g)
+            for s in seqs:
+                pool.submit(out / s / f"{f:04d}.png", g[s])
         t3 = time.perf_counter()
-    pool = PngPool()
-    for s in ("coarse", "mask", "pose", "depth"):
-        (out / s).mkdir(parents=True)
-    for f, g in enumerate(images):
-        for s in ("coarse", "mask", "pose", "depth"):
-            pool.submit(out / s / f"{f:04d}.png", g[s])
-    pool.close()
-    t4 = time.perf_counter()
-    total = t4 - t0
-    print(f"[guidance C, M, P, depth: {n} frames at {W}x{H}] total {total:.2f} s wall, {_cpu() - c0:.2f} CPU-s "
-          f"(target < 2 s): "
-          f"skinning+camera {t1 - t0:.2f} s, GL setup {t2 - t1:.2f} s, render+pose {t3 - t2:.2f} s "
-          f"({n / (t3 - t2):.0f} frames/s), PNG writing {t4 - t3:.2f} s")
+        pool.close()
+    t4, c4 = time.perf_counter(), _cpu()
+    print(f"[guidance C, M, P, depth: {n} frames at {W}x{H}, {'GPU' if gpu else 'CPU'} skinning] total "
+          f"{t4 - t0:.2f} s wall, {c4 - c0:.2f} CPU-s (target < 2 s): skinning+camera {t1 - t0:.2f} s, "
+          f"GL setup {t2 - t1:.2f} s, render+pose+PNG {t4 - t2:.2f} s wall / {c4 - c2:.2f} CPU-s "
+          f"({n / (t4 - t2):.0f} frames/s; PNG tail after the last frame {t4 - t3:.2f} s)")
 
 
 if __name__ == "__main__":

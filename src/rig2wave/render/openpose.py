@@ -97,8 +97,9 @@ def draw_openpose(keypoints: np.ndarray, depth: np.ndarray, valid: np.ndarray, s
         poly = cv2.ellipse2Poly((int((xa + xb) / 2), int((ya + yb) / 2)), (int(length / 2), stickwidth),
                                 int(angle), 0, 360, 1)
         cv2.fillConvexPoly(canvas, poly, PALETTE[i])
-    canvas = _LIMB_LUT[canvas]  # == (canvas * 0.6).astype(uint8), as a table look-up
+    canvas = cv2.LUT(canvas, _LIMB_LUT)  # == (canvas * 0.6).astype(uint8), as a table look-up
     joints = np.nonzero(valid)[0]
     for i in joints[np.argsort(-depth[joints], kind="stable")]:
         cv2.circle(canvas, (int(kp[i, 0]), int(kp[i, 1])), radius, PALETTE[i], thickness=-1)
-    return np.ascontiguousarray(canvas[..., list(CHANNEL_ORDERS[channel_order])])
+    # the two orders of CHANNEL_ORDERS: identity, or the R/B swap (cv2 avoids numpy's gather)
+    return cv2.cvtColor(canvas, cv2.COLOR_RGB2BGR) if CHANNEL_ORDERS[channel_order] == (2, 1, 0) else canvas

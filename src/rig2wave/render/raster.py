@@ -178,6 +178,9 @@ class Rasterizer:
         # Framebuffers with the first 1, 2 or 3 targets: a draw writes (and reads back) only what is asked.
         self._fbos = {n: ctx.framebuffer(color_attachments=self._targets[:n], depth_attachment=self._depth)
                       for n in (1, 2, 3)}
+        # Single-target framebuffers to clear the id and normal targets to their background values
+        # (depth +inf, attr 0, part -1, face -1; normal 0), so a read needs no per-pixel masking.
+        self._clear_fbos = [ctx.framebuffer(color_attachments=[t]) for t in self._targets[1:]]
         self._programs: dict[tuple[int, int], object] = {}
         self._vaos: dict[tuple[int, int], object] = {}
         self._buffers: list = []
@@ -317,8 +320,6 @@ class Rasterizer:
         prog["u_proj"].write(camera.projection_matrix().T.astype("f4").tobytes())
         ctx = self.ctx
         fbo = self._fbos[targets]
-        fbo.use()
-        ctx.viewport = (0, 0, self.width, self.height)
         ctx.enable(ctx.DEPTH_TEST)
         if self.cull_back_faces:
             ctx.front_face, ctx.cull_face = "ccw", "back"
@@ -326,7 +327,13 @@ class Rasterizer:
         else:
             ctx.disable(ctx.CULL_FACE)
         bg = [float(c) / 255.0 for c in background]
-        fbo.clear(bg[0], bg[1], bg[2], 0.0, depth=1.0)  # colour target: background, alpha 0
+        self._fbos[1].clear(bg[0], bg[1], bg[2], 0.0, depth=1.0)  # colour target: background, alpha 0
+        if targets >= 2:
+            self._clear_fbos[0].clear(float("inf"), 0.0, -1.0, -1.0)
+        if targets >= 3:
+            self._clear_fbos[1].clear(0.0, 0.0, 0.0, 0.0)
+        fbo.use()
+        ctx.viewport = (0, 0, self.width, self.height)
         vao.render(self._triangles)
         return self._read(fbo, buffers)
 
@@ -336,25 +343,23 @@ class Rasterizer:
         return arr.reshape(self.height, self.width, 4)[::-1]
 
     def _read(self, fbo, buffers) -> dict[str, np.ndarray]:
+        # the targets were cleared to the background values, so every buffer is a plain copy
         out: dict[str, np.ndarray] = {}
         c = self._read_target(fbo, 0, "f1")
-        alpha = c[..., 3] > 0
         if "color" in buffers:
             out["color"] = np.ascontiguousarray(c[..., :3])
         if "alpha" in buffers:
-            out["alpha"] = alpha
+            out["alpha"] = c[..., 3] > 0
         if {"depth", "attr", "part", "face_id"} & set(buffers):
             ids = self._read_target(fbo, 1, "f4")
-            if "depth" in buffers:
-                out["depth"] = np.where(alpha, ids[..., 0], np.float32(np.inf))
-            if "attr" in buffers:
-                out["attr"] = np.where(alpha, ids[..., 1], np.float32(0))
-            if "part" in buffers:
-                out["part"] = np.where(alpha, np.rint(ids[..., 2]), -1).astype(np.int16)
-            if "face_id" in buffers:
-                out["face_id"] = np.where(alpha, np.rint(ids[..., 3]), -1).astype(np.int32)
+            for name, k in (("depth", 0), ("attr", 1)):
+                if name in buffers:
+                    out[name] = np.ascontiguousarray(ids[..., k])
+            for name, k, dtype in (("part", 2, np.int16), ("face_id", 3, np.int32)):
+                if name in buffers:
+                    out[name] = np.rint(ids[..., k]).astype(dtype)
         if "normal" in buffers:
-            out["normal"] = np.where(alpha[..., None], self._read_target(fbo, 2, "f4")[..., :3], np.float32(0))
+            out["normal"] = np.ascontiguousarray(self._read_target(fbo, 2, "f4")[..., :3])
         return out
 
     def release(self) -> None:
