@@ -128,7 +128,12 @@ def deform(character: Character, motion: Motion, cfg: AnimateConfig,
         if report is not None:
             sdi = character.sdi_weight
             w = sdi if sdi is not None and np.any(sdi > 0) else res.weight
-            sm = secondary_motion(res.vertices, skinned, w, px_per_m=1.0)
+            # the figure on the masked vertices only, the leak (largest motion of a weight-0 vertex)
+            # in float32 frame chunks: no float64 copies of the whole clip
+            inside, outside = w >= 0.5, w == 0
+            sm = secondary_motion(res.vertices[:, inside], skinned[:, inside], w[inside], px_per_m=1.0)
+            sm["leak_max_m"] = max((float(np.abs(res.vertices[i:i + 64, outside] - skinned[i:i + 64, outside]).max())
+                                    for i in range(0, len(skinned), 64)), default=0.0) if outside.any() else 0.0
             report.update(res.report, secondary_motion_m={k.replace("_px", "_m"): v for k, v in sm.items()})
         skinned = res.vertices
     return world, skinned

@@ -98,18 +98,19 @@ class Camera:
         (N, 3) point cloud of every frame (None: the rest pose)."""
         cfg = cfg or CameraConfig()
         rest = np.asarray(rest_vertices, np.float64)
-        pts = rest if clip_vertices is None else np.asarray(clip_vertices, np.float64).reshape(-1, 3)
-        lo, hi = pts.min(0), pts.max(0)
+        pts = rest if clip_vertices is None else np.asarray(clip_vertices).reshape(-1, 3)  # no float64 copy
+        lo, hi = pts.min(0).astype(np.float64), pts.max(0).astype(np.float64)
         center = (lo + hi) / 2
+        offset = pts - center.astype(pts.dtype)
         rest_h = float(np.ptp(rest[:, 1]))
         aspect = width / height
         if cfg.orbit_deg:  # the camera turns: horizontal extent is the radius about the vertical axis
-            half_w = float(np.sqrt(((pts[:, [0, 2]] - center[[0, 2]]) ** 2).sum(1)).max())
+            half_w = float(np.sqrt((offset[:, 0] ** 2 + offset[:, 2] ** 2).max()))
         else:
             half_w = float(hi[0] - lo[0]) / 2
         needed = max(float(hi[1] - lo[1]), 2 * half_w / aspect) * cfg.margin
         view_h = max(cfg.scale * rest_h, needed)
-        radius = float(np.linalg.norm(pts - center, axis=1).max()) + 1e-3
+        radius = float(np.sqrt(np.einsum("ij,ij->i", offset, offset).max())) + 1e-3
         if cfg.projection == "perspective":
             distance = view_h / 2 / math.tan(math.radians(cfg.fov_deg) / 2) + radius
         else:

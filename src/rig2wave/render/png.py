@@ -3,7 +3,8 @@
 Every row uses PNG's "Up" filter (row minus the row above: flat regions and the background become
 runs of zeros) and zlib level 1 with the run-length strategy. On this project's guidance images this
 is about 3x faster than Pillow at ``compress_level=1`` with files of about the same size or smaller
-(coarse 768x512: 5.5 ms / 71 kB vs 15 ms / 89 kB of CPU time on the 2-core machine). Lossless; any PNG reader decodes the result (tests compare with Pillow's decoder).
+(coarse 768x512: 5.5 ms / 71 kB vs 15 ms / 89 kB of CPU time on the 2-core machine).
+Lossless; any PNG reader decodes the result (tests compare with Pillow's decoder).
 
 Supported arrays: (H, W) uint8 (grey), (H, W) uint16 (16-bit grey), (H, W, 3) uint8 (RGB),
 (H, W, 4) uint8 (RGBA).
