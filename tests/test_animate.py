@@ -304,3 +304,44 @@ def test_motion_config_reaches_the_bvh_reader(tmp_path, monkeypatch):
     with pytest.raises(InputError, match="stop here"):
         animate(c, "x.bvh", cfg, tmp_path / "o")
     assert seen["load"].up_axis == "z" and seen["load"].fps == 24.0
+
+
+def test_animated_glb_carries_the_clip(tmp_path):
+    """OUT/character.glb is the character animated by the clip (frames, fps, root motion)."""
+    from rig2wave.domain import forward_kinematics
+    from rig2wave.io.gltf import import_glb
+
+    c = boxes_character()
+    m = _motion(c)
+    m.root_positions[:, 0] += np.linspace(0, 0.3, m.num_frames)  # walks sideways
+    out = animate(c, m, AnimateConfig(size="64x48", formats=("png",), write_guidance=False), tmp_path / "a")
+    r = import_glb(out / "character.glb")
+    np.testing.assert_allclose(r.times, np.arange(6) / 12.0, atol=1e-6)
+    G = forward_kinematics(c.skeleton, m)
+    root = r.names.index(c.skeleton.names[0])
+    np.testing.assert_allclose(r.anim_translations[:, root], G[:, 0, :3, 3], atol=1e-5)
+    assert json.loads((out / "run.json").read_text())["glb"] == "character.glb"
+
+
+def test_output_fps_resamples_and_trims_after_resampling():
+    """--fps resamples the motion (a built-in 30 fps clip to 15 fps: half the frames), --start/--end
+    count output frames."""
+    import dataclasses
+
+    from rig2wave.animate import load_motion
+    from rig2wave.motion import MotionConfig, load_source, retarget
+
+    c = boxes_character()
+    # (foot cleanup and the first-frame heading look at the output range itself, so they are off here)
+    base = MotionConfig(foot_cleanup=False, heading="source")
+    full = load_motion("wave", c, AnimateConfig(motion=base, **CFG))
+    cfg = AnimateConfig(fps=15.0, motion=base, **CFG)
+    half = load_motion("wave", c, cfg)
+    assert full.fps == 30.0 and half.fps == 15.0 and half.num_frames == (full.num_frames + 1) // 2
+    np.testing.assert_allclose(half.rotations[3], full.rotations[6], atol=1e-6)  # same instants
+    cfg.motion = dataclasses.replace(cfg.motion, start=2, end=6)
+    trimmed = load_motion("wave", c, cfg)
+    assert trimmed.num_frames == 4
+    np.testing.assert_allclose(trimmed.rotations, half.rotations[2:6], atol=1e-6)
+    ref = retarget(load_source("wave"), c.skeleton, dataclasses.replace(base, fps=15.0, start=2, end=6))
+    np.testing.assert_allclose(trimmed.root_positions, ref.root_positions, atol=1e-7)
