@@ -1,10 +1,52 @@
-"""Poisson blending: the keep region is reproduced exactly; the seam is continuous; D's gradients kept."""
+"""Poisson blending: the keep region is reproduced exactly; the seam is continuous; D's gradients kept.
+
+The multigrid solver is checked against ``_reference_blend``, a slow exact sparse LU solve of the same
+screened Poisson system (the module's equation), on masks with thin parts, holes and image-border contact.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
-from rig2wave.diffusion.poisson import poisson_blend, poisson_blend_frames
+from rig2wave.diffusion.poisson import SCREEN, poisson_blend, poisson_blend_frames
+
+#: agreement of the multigrid solver with the exact solve, in image units ([0, 1]; 1e-3 = 0.26 grey levels)
+ATOL = 1e-3
+
+
+def _reference_blend(C: np.ndarray, D: np.ndarray, O: np.ndarray, screen: float = SCREEN) -> np.ndarray:
+    """Exact solve: (deg_p + screen) f_p - sum_{q in N(p) & O} f_q = sum_q (D_p - D_q) + screen D_p
+    + sum_{q in N(p) & K} C_q for p in O; f = C on K. (H, W, Ch) float64."""
+    H, W = O.shape
+    out = C.astype(np.float64).copy()
+    n = int(O.sum())
+    index = np.full((H, W), -1)
+    index[O] = np.arange(n)
+    ys, xs = np.nonzero(O)
+    rows, cols, vals = [np.arange(n)], [np.arange(n)], []
+    degree = np.zeros(n)
+    rhs = screen * D[ys, xs]
+    for dy, dx in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        qy, qx = ys + dy, xs + dx
+        inside = (qy >= 0) & (qy < H) & (qx >= 0) & (qx < W)
+        p, qy, qx = np.nonzero(inside)[0], qy[inside], qx[inside]
+        degree[p] += 1.0
+        rhs[p] += D[ys[p], xs[p]] - D[qy, qx]
+        q = index[qy, qx]
+        rows.append(p[q >= 0])
+        cols.append(q[q >= 0])
+        rhs[p[q < 0]] += C[qy[q < 0], qx[q < 0]]
+    vals = [degree + screen] + [np.full(len(r), -1.0) for r in rows[1:]]
+    A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    out[ys, xs] = spla.splu(A).solve(rhs)
+    return out
+
+
+def _lap(a):
+    return 4 * a[1:-1, 1:-1] - a[:-2, 1:-1] - a[2:, 1:-1] - a[1:-1, :-2] - a[1:-1, 2:]
 
 
 def _setup(rng, h=24, w=20):
@@ -16,11 +58,40 @@ def _setup(rng, h=24, w=20):
     return C, D, M
 
 
+def _character(rng, h=70, w=53):
+    """Keep region = a 'body' (blob + thin limbs + a hole); everything else (background) regenerates."""
+    yy, xx = np.mgrid[0:h, 0:w]
+    body = ((yy - 0.45 * h) / (0.3 * h)) ** 2 + ((xx - 0.5 * w) / (0.22 * w)) ** 2 < 1
+    body |= (np.abs(xx - 0.25 * w) < 1) & (yy > 0.5 * h)  # one-pixel-wide limb
+    body |= (np.abs(yy - 0.2 * h) < 2) & (xx > 0.1 * w)
+    body &= ~(((yy - 0.45 * h) ** 2 + (xx - 0.5 * w) ** 2) < 16)  # a hole that regenerates
+    C = rng.random((h, w, 3)) * 0.3 + 0.5 * body[..., None]
+    D = np.clip(C + 0.2 * np.sin(yy / 5.0)[..., None] + 0.05 * rng.standard_normal((h, w, 3)), 0, 1)
+    return C, D, ~body
+
+
 def test_keep_region_exact(rng):
     C, D, M = _setup(rng)
     out = poisson_blend(C, D, M)
     assert np.array_equal(out[~M], C[~M])  # bit for bit
     assert not np.allclose(out[M], C[M])
+
+
+def test_matches_exact_solve(rng):
+    for C, D, M in (_setup(rng), _character(rng), _character(rng, 41, 64)):
+        ref = _reference_blend(C, D, M)
+        out = poisson_blend(C, D, M)
+        assert np.array_equal(out[~M], C[~M])
+        assert np.abs(out - ref).max() < ATOL
+        # a looser tolerance is not met for free: the seam correction is far from zero
+        assert np.abs(D - ref)[M].max() > 100 * ATOL
+
+
+def test_tolerance_controls_accuracy(rng):
+    C, D, M = _character(rng)
+    ref = _reference_blend(C, D, M)
+    err = [np.abs(poisson_blend(C, D, M, tol=tol) - ref).max() for tol in (1e-1, 1e-5)]
+    assert err[1] < err[0] and err[1] < 1e-4
 
 
 def test_empty_and_full_masks(rng):
@@ -51,14 +122,28 @@ def test_gradients_of_estimate_inside():
     D = rng.random((20, 20, 1))
     M = np.zeros((20, 20), bool)
     M[3:17, 3:17] = True
-    out = poisson_blend(C, D, M, screen=0.0)
-    lap = lambda a: 4 * a[1:-1, 1:-1] - a[:-2, 1:-1] - a[2:, 1:-1] - a[1:-1, :-2] - a[1:-1, 2:]  # noqa: E731
     inner = M[1:-1, 1:-1]
-    assert np.allclose(lap(out)[inner], lap(D)[inner], atol=1e-9)
+    ref = _reference_blend(C, D, M, screen=0.0)
+    assert np.allclose(_lap(ref)[inner], _lap(D)[inner], atol=1e-9)
+    out = poisson_blend(C, D, M, screen=0.0)
+    assert np.abs(_lap(out) - _lap(D))[inner].max() < 4 * ATOL
 
 
-def test_frames(rng):
+def test_frames_batched_like_single(rng):
+    """Frames with different masks (and odd sizes) solved together equal the one-frame solves."""
+    frames = [_character(rng, 33, 27), _setup(rng, 33, 27), _character(rng, 33, 27)]
+    C, D, M = (np.stack(a) for a in zip(*frames))
+    M[1] = ~M[1]
+    out = poisson_blend_frames(C, D, M, batch=2)
+    assert out.shape == C.shape and out.dtype == np.float64
+    for f in range(3):
+        assert np.array_equal(out[f][~M[f]], C[f][~M[f]])
+        assert np.abs(out[f] - _reference_blend(C[f], D[f], M[f])).max() < ATOL
+
+
+def test_bad_input(rng):
     C, D, M = _setup(rng)
-    out = poisson_blend_frames(np.stack([C, D]), np.stack([D, C]), np.stack([M, ~M]))
-    assert out.shape == (2,) + C.shape
-    assert np.array_equal(out[0][~M], C[~M]) and np.array_equal(out[1][M], D[M])
+    with pytest.raises(ValueError, match="shapes differ"):
+        poisson_blend(C, D[:-1], M)
+    with pytest.raises(ValueError, match="screen"):
+        poisson_blend(C, D, M, screen=-1.0)
