@@ -30,8 +30,8 @@ def test_matches_golden_image():
     from PIL import Image
 
     img = draw_openpose(KP, DEPTH, VALID, (96, 128))
-    if not GOLDEN.exists():  # pragma: no cover - produced once, checked by eye, committed
-        Image.fromarray(img).save(GOLDEN)
+    # produced once by Image.fromarray(img).save(GOLDEN), checked by eye against the conventions, committed
+    assert GOLDEN.is_file(), f"golden image {GOLDEN} is missing"
     np.testing.assert_array_equal(img, np.asarray(Image.open(GOLDEN).convert("RGB")))
 
 
