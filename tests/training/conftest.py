@@ -38,7 +38,11 @@ def _disc_clip(root: Path, name: str, colour, n_frames: int, size: int, phase: f
         write_image(clip / "guidance/silhouette" / n, sil)
         if f == 0:
             write_image(clip / "guidance/ref/image.png", gt)
+            write_image(clip / "guidance/ref/image_nc.png", coarse)
             write_image(clip / "guidance/ref/pose.png", pose)
+    meta = {"format_version": 1, "fps": 8.0, "size": [size, size], "num_frames": n_frames,
+            "background": [255, 255, 255]}
+    (clip / "guidance" / "meta.json").write_text(json.dumps(meta))
     return {"clip": name, "path": f"clips/{name}", "num_frames": n_frames, "fps": 8, "size": [size, size],
             "files": checksums(root, [f"clips/{name}"])}
 

@@ -78,10 +78,14 @@ def check_consistent(root: Path, rec: dict[str, Any]) -> None:
                          f"listed, {len(on_disk)} in {clip / 'frames'}; rebuild the manifest with "
                          f"'rig2wave dataset merge {root}' (or rebuild the clip)")
     if rec.get("size") and on_disk:
-        from PIL import Image
+        from PIL import Image, UnidentifiedImageError
 
-        with Image.open(on_disk[0]) as im:
-            wh = list(im.size)
+        try:
+            with Image.open(on_disk[0]) as im:
+                wh = list(im.size)
+        except (OSError, UnidentifiedImageError) as exc:
+            raise InputError(f"dataset clip '{rec['clip']}' is corrupt: '{on_disk[0]}' cannot be read ({exc}); "
+                             f"delete {clip} and rebuild it with 'rig2wave dataset build'") from None
         if wh != list(rec["size"]):
             raise InputError(f"the manifest says clip '{rec['clip']}' is {rec['size'][0]}x{rec['size'][1]} but "
                              f"'{on_disk[0]}' is {wh[0]}x{wh[1]}; rebuild the manifest with "

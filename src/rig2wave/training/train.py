@@ -41,6 +41,7 @@ class TrainConfig:
     dataset: str = ""
     out: str = "runs/train"
     weights: str | None = None  # None: tiny random models (CPU); else a load_models() folder (official or rig2wave)
+    init_from_unianimate: bool = False  # v_theta from the UniAnimate file in ``weights`` (coarse encoder fresh)
     steps: int = 40000
     batch_size: int = 1
     lr: float = 2e-5
@@ -342,12 +343,32 @@ def plot_losses(csv_path: Path, png_path: Path, size: tuple[int, int] = (640, 36
 
 # ------------------------------------------------------------------------------------------ the loop
 def build_models(cfg: TrainConfig, device):
-    from rig2wave.diffusion.weights import load_models, tiny_models
+    """Frozen VAE/CLIP/u_theta and the v_theta to train: tiny random models without ``weights``; else
+    the diffusion stage's loader, and with ``init_from_unianimate`` v_theta built from the official
+    UniAnimate checkpoint as the paper's training starts (the R2W file is then not needed)."""
+    from rig2wave.diffusion import weights as W
 
     if cfg.weights is None:
-        models = tiny_models(seed=cfg.seed)
+        if cfg.init_from_unianimate:
+            raise ConfigError("train.init_from_unianimate needs --weights DIR holding the UniAnimate checkpoint")
+        models = W.tiny_models(seed=cfg.seed)
+    elif cfg.init_from_unianimate:
+        root = Path(cfg.weights)
+        paths = {slot: next((root / n for n in names if (root / n).is_file()), None)
+                 for slot, names in W.OFFICIAL_FILES.items() if slot != "v_theta"}
+        missing = [W.OFFICIAL_FILES[k][0] for k, v in paths.items() if v is None]
+        if missing:
+            raise InputError(f"--weights '{root}' lacks {missing}; --init-from-unianimate needs the official "
+                             f"UniAnimate, SD 2.1 VAE and OpenCLIP files under these names")
+        clip = W.load_clip(paths["clip"], device=device)
+        zero_text = clip.encode_empty_text().float()
+        v_theta = W.load_unet(paths["u_theta"], "r2w", device=device, init_coarse_from_unianimate=True, seed=cfg.seed)
+        u_theta = W.load_unet(paths["u_theta"], "unianimate", device=device)
+        for unet in (v_theta, u_theta):  # the empty-text context, as load_models attaches it
+            unet.set_text_context(zero_text)
+        models = W.Models(v_theta, u_theta, W.load_vae(paths["vae"], device=device), clip, zero_text)
     else:
-        models = load_models(cfg.weights, device=device)
+        models = W.load_models(cfg.weights, device=device)
     for m in (models.vae, models.clip, models.u_theta):
         m.requires_grad_(False).eval()
     models.vae.to(device)
@@ -551,7 +572,7 @@ def fit(cfg: TrainConfig, resume: bool = True) -> dict[str, Any]:
     summary = {"steps": cfg.steps, "start_step": start, "last_loss": last_loss,
                "val_loss_initial": vals[0] if vals else val0, "val_loss_final": vals[-1] if vals else None,
                "trainable_parameters": n_train, "total_parameters": n_total, "timings_s": timings.seconds,
-               "world_size": dist.world, "ranks_identical": ranks_identical,
+               "world_size": dist.world, "rank": dist.rank, "ranks_identical": ranks_identical,
                "trainable_sha256": weights_digest(unet, trainable)}
     if dist.main:
         write_json(out / "summary.json", summary)
