@@ -52,33 +52,6 @@ _COARSEST = 64  # cells of the coarsest grid, solved densely
 _NU = 2  # Gauss-Seidel sweeps before and after each coarse-grid correction
 
 
-@dataclass
-class _Level:
-    """One grid of the hierarchy: the operator (A x)_p = d_p x_p - sum_q w_pq x_q as a 5-point stencil.
-
-    E / S: (F, 1, h, w) weights of the edge to the east / south neighbour (last column / row zero);
-    dirichlet: number of fine edges from the cell's unknown pixels to keep pixels; lam: summed screening;
-    d = sum of the cell's edge weights + dirichlet * _dirichlet_weight(level) + lam; unit: the finest grid,
-    where all edge weights are 1 between unknowns; dinv: 1 / d on unknown cells, 0 elsewhere; red / black:
-    (1, 1, h, w) checkerboards; x, b, r: (F, channels, h, w) buffers (unknowns, right-hand side, scratch).
-    """
-
-    E: np.ndarray
-    S: np.ndarray
-    dirichlet: np.ndarray
-    lam: np.ndarray
-    d: np.ndarray
-    unit: bool
-    dinv: np.ndarray
-    red: np.ndarray
-    black: np.ndarray
-    unknown: np.ndarray
-    x: np.ndarray
-    b: np.ndarray
-    r: np.ndarray
-    dense_pinv: np.ndarray | None = None  # (F, n, n) on the coarsest grid
-
-
 def _pad_even(a: np.ndarray) -> np.ndarray:
     h, w = a.shape[-2:]
     if h % 2 == 0 and w % 2 == 0:
@@ -87,9 +60,17 @@ def _pad_even(a: np.ndarray) -> np.ndarray:
     return np.pad(a, pad)
 
 
-def _sum2x2(a: np.ndarray) -> np.ndarray:
+def _split(a: np.ndarray) -> np.ndarray:
+    """(..., h, w) -> (4, ..., ceil(h/2), ceil(w/2)) contiguous sub-lattices, k = 2 (row % 2) + (col % 2)."""
     a = _pad_even(a)
-    return a[..., 0::2, 0::2] + a[..., 1::2, 0::2] + a[..., 0::2, 1::2] + a[..., 1::2, 1::2]
+    return np.stack([a[..., 0::2, 0::2], a[..., 0::2, 1::2], a[..., 1::2, 0::2], a[..., 1::2, 1::2]])
+
+
+def _merge(q: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`_split` (without cropping): (4, ..., h2, w2) -> (..., 2 h2, 2 w2)."""
+    out = np.empty(q.shape[1:-2] + (2 * q.shape[-2], 2 * q.shape[-1]), q.dtype)
+    out[..., 0::2, 0::2], out[..., 0::2, 1::2], out[..., 1::2, 0::2], out[..., 1::2, 1::2] = q
+    return out
 
 
 def _dirichlet_weight(level: int) -> float:
@@ -98,56 +79,138 @@ def _dirichlet_weight(level: int) -> float:
     Geometrically the keep pixel's centre lies (H + 1) / 2 pixels from the coarse cell's centre, i.e. a
     weight of 2 H / (H + 1) per face of H fine edges, 2 / (H + 1) per edge; twice that (a stiffer seam
     on the coarse grids, which damps the coarse-grid correction next to it) measured the fastest cycles
-    on character masks (contraction ~0.25 per cycle vs ~0.7), see benchmarks/bench_poisson.py.
+    on character masks (contraction ~0.25 per cycle vs ~0.7 for the geometric value).
     """
     return min(1.0, 4.0 / (2.0**level + 1.0))
 
 
-def _make_level(E, S, dirichlet, lam, level: int, channels: int) -> _Level:
-    F, _, h, w = E.shape
-    d = dirichlet * np.float32(_dirichlet_weight(level)) + lam
-    d += E
-    d[..., :, 1:] += E[..., :, :-1]
-    d += S
-    d[..., 1:, :] += S[..., :-1, :]
-    unknown = d > 0
-    dinv = np.zeros_like(d)
-    np.divide(1.0, d, out=dinv, where=unknown)
-    parity = (np.add.outer(np.arange(h), np.arange(w)) % 2 == 0)[None, None]
-    buf = lambda: np.zeros((F, channels, h, w), np.float32)  # noqa: E731
-    return _Level(E, S, dirichlet, lam, d, level == 0, dinv, parity, ~parity, unknown, buf(), buf(), buf())
+@dataclass
+class _Level:
+    """One grid of the hierarchy: the operator (A x)_p = d_p x_p - sum_q w_pq x_q as a 5-point stencil.
+
+    Full layout (F, 1, h, w), h and w the cells covering the image (``real``): E / S the weights of the
+    edge to the east / south neighbour (last column / row zero); dirichlet: number of fine edges from the
+    cell's unknown pixels to keep pixels; lam: summed screening; d = sum of the cell's edge weights +
+    dirichlet * _dirichlet_weight(level) + lam (0: not an unknown). The smoother works on the four
+    sub-lattices (_split, padded to even sizes with inert cells): Eq, Sq, dq, dinvq, uq (unknown as 0/1)
+    of shape (4, F, 1, h2, w2), and the unknowns x, right-hand side b, residual r of shape
+    (4, F, channels, h2, w2). unit: the finest grid (weights 1 between unknowns, so no multiplications).
+    """
+
+    E: np.ndarray
+    S: np.ndarray
+    dirichlet: np.ndarray
+    lam: np.ndarray
+    level: int
+    channels: int
+
+    def __post_init__(self):
+        E, S = self.E, self.S
+        d = self.dirichlet * np.float32(_dirichlet_weight(self.level)) + self.lam
+        d += E
+        d[..., :, 1:] += E[..., :, :-1]
+        d += S
+        d[..., 1:, :] += S[..., :-1, :]
+        self.d = d
+        self.real = d.shape[-2:]
+        self.unit = self.level == 0
+        dinv = np.zeros_like(d)
+        np.divide(1.0, d, out=dinv, where=d > 0)
+        self.Eq, self.Sq, self.dq, self.dinvq = _split(E), _split(S), _split(d), _split(dinv)
+        self.uq = (self.dq > 0).astype(np.float32)
+        shape = (4, d.shape[0], self.channels) + self.dq.shape[-2:]
+        self.x, self.b, self.r = np.zeros(shape, np.float32), np.zeros(shape, np.float32), np.zeros(shape, np.float32)
+        self.out, self.tmp = np.empty(shape[1:], np.float32), np.empty(shape[1:], np.float32)
+        self.dense_pinv = None  # (F, n, n) on the coarsest grid
+
+    def coarsen(self) -> "_Level":
+        """2x2 cell aggregation; edge weights: half the Galerkin sums (the coarse grid's 5-point Laplacian)."""
+        E, S = _pad_even(self.E), _pad_even(self.S)
+        Ec = 0.5 * (E[..., 0::2, 1::2] + E[..., 1::2, 1::2])
+        Sc = 0.5 * (S[..., 1::2, 0::2] + S[..., 1::2, 1::2])
+        return _Level(Ec, Sc, _split(self.dirichlet).sum(0), _split(self.lam).sum(0), self.level + 1, self.channels)
+
+    def dense(self) -> None:
+        """Pseudo-inverse of this (coarsest) operator, (F, n, n) with n = h * w (non-unknown rows zero)."""
+        F, _, h, w = self.d.shape
+        n = h * w
+        A = np.zeros((F, n, n))
+        idx = np.arange(n).reshape(h, w)
+        A[:, idx.ravel(), idx.ravel()] = self.d.reshape(F, n)
+        for Wt, p, q in ((self.E[:, 0, :, :-1], idx[:, :-1], idx[:, 1:]), (self.S[:, 0, :-1, :], idx[:-1, :], idx[1:, :])):
+            A[:, p.ravel(), q.ravel()] = -Wt.reshape(F, -1)
+            A[:, q.ravel(), p.ravel()] = -Wt.reshape(F, -1)
+        self.dense_pinv = np.linalg.pinv(A).astype(np.float32)
+
+    def neighbours(self, k: int) -> np.ndarray:
+        """sum_q w_pq x_q on sub-lattice k = 2a + c (into self.out; x is zero off the unknowns)."""
+        a, c = divmod(k, 2)
+        h, v = 2 * a + 1 - c, 2 * (1 - a) + c  # the horizontal and vertical partner sub-lattices
+        x, out, tmp = self.x, self.out, self.tmp
+        if self.unit:
+            np.copyto(out, x[h])
+            if c == 0:  # west partner x_h[i, j - 1]
+                out[..., 1:] += x[h][..., :-1]
+            else:  # east partner x_h[i, j + 1]
+                out[..., :-1] += x[h][..., 1:]
+            out += x[v]
+            if a == 0:  # north partner x_v[i - 1, j]
+                out[..., 1:, :] += x[v][..., :-1, :]
+            else:  # south partner x_v[i + 1, j]
+                out[..., :-1, :] += x[v][..., 1:, :]
+            return out
+        E, S = self.Eq, self.Sq
+        if c == 0:  # east partner x_h[i, j] (weight E_k), west partner x_h[i, j - 1] (weight E_h)
+            np.multiply(E[k], x[h], out=out)
+            np.multiply(E[h][..., :-1], x[h][..., :-1], out=tmp[..., 1:])
+            out[..., 1:] += tmp[..., 1:]
+        else:  # west partner x_h[i, j] (weight E_h), east partner x_h[i, j + 1] (weight E_k)
+            np.multiply(E[h], x[h], out=out)
+            np.multiply(E[k][..., :-1], x[h][..., 1:], out=tmp[..., :-1])
+            out[..., :-1] += tmp[..., :-1]
+        if a == 0:  # south partner x_v[i, j] (weight S_k), north partner x_v[i - 1, j] (weight S_v)
+            np.multiply(S[k], x[v], out=tmp)
+            out += tmp
+            np.multiply(S[v][..., :-1, :], x[v][..., :-1, :], out=tmp[..., 1:, :])
+            out[..., 1:, :] += tmp[..., 1:, :]
+        else:  # north partner x_v[i, j] (weight S_v), south partner x_v[i + 1, j] (weight S_k)
+            np.multiply(S[v], x[v], out=tmp)
+            out += tmp
+            np.multiply(S[k][..., :-1, :], x[v][..., 1:, :], out=tmp[..., :-1, :])
+            out[..., :-1, :] += tmp[..., :-1, :]
+        return out
+
+    def smooth(self, sweeps: int, colours) -> None:
+        """Red-black Gauss-Seidel: x_k = (b_k + sum_q w_pq x_q) / d_k, one sub-lattice at a time."""
+        for _ in range(sweeps):
+            for colour in colours:
+                for k in colour:
+                    out = self.neighbours(k)
+                    out += self.b[k]
+                    np.multiply(out, self.dinvq[k], out=self.x[k])
+
+    def residual(self) -> np.ndarray:
+        """r = b - A x on the unknowns (4, F, channels, h2, w2)."""
+        for k in range(4):
+            out = self.neighbours(k)
+            out += self.b[k]
+            np.multiply(self.dq[k], self.x[k], out=self.tmp)
+            out -= self.tmp
+            np.multiply(out, self.uq[k], out=self.r[k])
+        return self.r
 
 
-def _coarsen(L: _Level, level: int, channels: int) -> _Level:
-    """2x2 cell aggregation; edge weights: half the Galerkin sums (the coarse grid's 5-point Laplacian)."""
-    E, S = _pad_even(L.E), _pad_even(L.S)
-    Ec = 0.5 * (E[..., 0::2, 1::2] + E[..., 1::2, 1::2])
-    Sc = 0.5 * (S[..., 1::2, 0::2] + S[..., 1::2, 1::2])
-    return _make_level(Ec, Sc, _sum2x2(L.dirichlet), _sum2x2(L.lam), level, channels)
-
-
-def _dense(L: _Level) -> np.ndarray:
-    """Pseudo-inverse of the coarsest operator, (F, n, n) with n = h * w (rows of non-unknowns are zero)."""
-    F, _, h, w = L.d.shape
-    n = h * w
-    A = np.zeros((F, n, n))
-    idx = np.arange(n).reshape(h, w)
-    A[:, idx.ravel(), idx.ravel()] = L.d.reshape(F, n)
-    for Wt, p, q in ((L.E, idx[:, :-1], idx[:, 1:]), (L.S, idx[:-1, :], idx[1:, :])):
-        wt = (Wt[:, 0, : p.shape[0], : p.shape[1]]).reshape(F, -1)
-        A[:, p.ravel(), q.ravel()] = -wt
-        A[:, q.ravel(), p.ravel()] = -wt
-    return np.linalg.pinv(A).astype(np.float32)
+_RED, _BLACK = (0, 3), (1, 2)
 
 
 def _hierarchy(unknown: np.ndarray, screen: float, channels: int) -> list[_Level]:
     """unknown: (F, H, W) bool -> grids from fine to coarse."""
     F, H, W = unknown.shape
-    deg = np.zeros((F, H, W), np.float32)
-    deg[:, 1:, :] += 1.0
-    deg[:, :-1, :] += 1.0
-    deg[:, :, 1:] += 1.0
-    deg[:, :, :-1] += 1.0
+    deg = np.zeros((F, 1, H, W), np.float32)
+    deg[..., 1:, :] += 1.0
+    deg[..., :-1, :] += 1.0
+    deg[..., :, 1:] += 1.0
+    deg[..., :, :-1] += 1.0
     u = unknown[:, None]
     E = np.zeros(u.shape, np.float32)
     S = np.zeros(u.shape, np.float32)
@@ -157,77 +220,57 @@ def _hierarchy(unknown: np.ndarray, screen: float, channels: int) -> list[_Level
     neighbours[..., :, 1:] += E[..., :, :-1]
     neighbours += S
     neighbours[..., 1:, :] += S[..., :-1, :]
-    dirichlet = np.where(u, deg[:, None] - neighbours, np.float32(0.0))
+    dirichlet = np.where(u, deg - neighbours, np.float32(0.0))
     lam = np.where(u, np.float32(screen), np.float32(0.0))
-    levels = [_make_level(E, S, dirichlet, lam, 0, channels)]
-    while levels[-1].d.shape[-1] * levels[-1].d.shape[-2] > _COARSEST and min(levels[-1].d.shape[-2:]) > 2:
-        levels.append(_coarsen(levels[-1], len(levels), channels))
-    levels[-1].dense_pinv = _dense(levels[-1])
+    levels = [_Level(E, S, dirichlet, lam, 0, channels)]
+    while np.prod(levels[-1].real) > _COARSEST and min(levels[-1].real) > 2:
+        levels.append(levels[-1].coarsen())
+    levels[-1].dense()
     return levels
 
 
-def _neighbours(L: _Level, x: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """out = sum_q w_pq x_q (x is zero off the unknown cells)."""
-    if L.unit:
-        out[..., :, :-1] = x[..., :, 1:]
-        out[..., :, -1] = 0.0
-        out[..., :, 1:] += x[..., :, :-1]
-        out[..., :-1, :] += x[..., 1:, :]
-        out[..., 1:, :] += x[..., :-1, :]
-        return out
-    E, S = L.E[..., :, :-1], L.S[..., :-1, :]
-    np.multiply(E, x[..., :, 1:], out=out[..., :, :-1])
-    out[..., :, -1] = 0.0
-    out[..., :, 1:] += E * x[..., :, :-1]
-    out[..., :-1, :] += S * x[..., 1:, :]
-    out[..., 1:, :] += S * x[..., :-1, :]
+def _prolong(xc: np.ndarray, out: np.ndarray, k: int) -> np.ndarray:
+    """Bilinear cell-centred interpolation of the coarse grid xc (F, Ch, h2, w2) onto fine sub-lattice k:
+    fine pixel (2i + a, 2j + c) takes 3/4, 1/4 per axis from coarse (i, j) and its neighbour towards the
+    pixel (edge-replicated at the border = Neumann). Writes (F, Ch, h2, w2) into ``out``."""
+    a, c = divmod(k, 2)
+    rows = 0.75 * xc
+    if a == 0:
+        rows[..., 1:, :] += 0.25 * xc[..., :-1, :]
+        rows[..., :1, :] += 0.25 * xc[..., :1, :]
+    else:
+        rows[..., :-1, :] += 0.25 * xc[..., 1:, :]
+        rows[..., -1:, :] += 0.25 * xc[..., -1:, :]
+    np.multiply(rows, 0.75, out=out)
+    if c == 0:
+        out[..., 1:] += 0.25 * rows[..., :-1]
+        out[..., :1] += 0.25 * rows[..., :1]
+    else:
+        out[..., :-1] += 0.25 * rows[..., 1:]
+        out[..., -1:] += 0.25 * rows[..., -1:]
     return out
 
 
-def _smooth(L: _Level, sweeps: int, colours) -> None:
-    """Red-black Gauss-Seidel on L.x for L.b (uses L.r as scratch)."""
-    for _ in range(sweeps):
-        for colour in colours:
-            nb = _neighbours(L, L.x, L.r)
-            nb += L.b
-            nb *= L.dinv
-            np.copyto(L.x, nb, where=colour)
-
-
-def _residual(L: _Level) -> np.ndarray:
-    r = _neighbours(L, L.x, L.r)
-    r += L.b
-    r -= L.d * L.x
-    r *= L.unknown
-    return r
-
-
-def _prolong(xc: np.ndarray, h: int, w: int) -> np.ndarray:
-    """Bilinear cell-centred interpolation (weights 3/4, 1/4 per axis; edge-replicated = Neumann)."""
-    p = np.concatenate([xc[..., :1, :], xc, xc[..., -1:, :]], axis=-2)
-    rows = np.empty(xc.shape[:-2] + (2 * xc.shape[-2], xc.shape[-1]), xc.dtype)
-    rows[..., 0::2, :] = 0.75 * xc + 0.25 * p[..., :-2, :]
-    rows[..., 1::2, :] = 0.75 * xc + 0.25 * p[..., 2:, :]
-    p = np.concatenate([rows[..., :1], rows, rows[..., -1:]], axis=-1)
-    out = np.empty(rows.shape[:-1] + (2 * rows.shape[-1],), xc.dtype)
-    out[..., 0::2] = 0.75 * rows + 0.25 * p[..., :-2]
-    out[..., 1::2] = 0.75 * rows + 0.25 * p[..., 2:]
-    return out[..., :h, :w]
-
-
-def _vcycle(levels: list[_Level], k: int = 0) -> None:
-    L = levels[k]
+def _vcycle(levels: list[_Level], n: int = 0) -> None:
+    L = levels[n]
     if L.dense_pinv is not None:
-        F, Ch, h, w = L.b.shape
-        L.x[...] = (L.dense_pinv @ L.b.reshape(F, Ch, h * w).transpose(0, 2, 1)).transpose(0, 2, 1).reshape(L.b.shape)
+        b = _merge(L.b)[..., : L.real[0], : L.real[1]]
+        F, Ch, h, w = b.shape
+        x = (L.dense_pinv @ b.reshape(F, Ch, h * w).transpose(0, 2, 1)).transpose(0, 2, 1).reshape(b.shape)
+        L.x[...] = _split(x)
         return
-    _smooth(L, _NU, (L.red, L.black))
-    Lc = levels[k + 1]
-    Lc.b[...] = _sum2x2(_residual(L))
+    L.smooth(_NU, (_RED, _BLACK))
+    Lc = levels[n + 1]
+    Lc.b[...] = _split(L.residual().sum(0)[..., : Lc.real[0], : Lc.real[1]])  # restriction: sum of 2x2
     Lc.x[...] = 0.0
-    _vcycle(levels, k + 1)
-    L.x += _prolong(Lc.x, *L.x.shape[-2:]) * L.unknown
-    _smooth(L, _NU, (L.black, L.red))
+    _vcycle(levels, n + 1)
+    xc = _merge(Lc.x)[..., : Lc.real[0], : Lc.real[1]]
+    xc = np.pad(xc, [(0, 0), (0, 0), (0, L.x.shape[-2] - xc.shape[-2]), (0, L.x.shape[-1] - xc.shape[-1])], mode="edge")
+    for k in range(4):
+        e = _prolong(xc, L.out, k)
+        e *= L.uq[k]
+        L.x[k] += e
+    L.smooth(_NU, (_BLACK, _RED))
 
 
 def _solve_correction(g: np.ndarray, regenerate: np.ndarray, screen: float, tol: float) -> np.ndarray:
@@ -238,21 +281,32 @@ def _solve_correction(g: np.ndarray, regenerate: np.ndarray, screen: float, tol:
     F, Ch, H, W = g.shape
     O = regenerate[:, None]
     gK = np.where(O, 0.0, g).astype(np.float32)  # Dirichlet values on K
+    # b = sum of the K neighbours' values on the O cells next to the seam
+    b = np.zeros_like(gK)
+    b[..., :, :-1] += gK[..., :, 1:]
+    b[..., :, 1:] += gK[..., :, :-1]
+    b[..., :-1, :] += gK[..., 1:, :]
+    b[..., 1:, :] += gK[..., :-1, :]
+    b *= O
+    seam = np.zeros(O.shape, bool)  # K cells next to O
+    seam[..., :, :-1] |= O[..., :, 1:]
+    seam[..., :, 1:] |= O[..., :, :-1]
+    seam[..., :-1, :] |= O[..., 1:, :]
+    seam[..., 1:, :] |= O[..., :-1, :]
+    scale = float(np.abs(gK * (seam & ~O)).max())  # their largest |C - D|
+    if scale == 0.0:
+        return np.zeros((F, Ch, H, W), np.float32)
     levels = _hierarchy(regenerate, screen, Ch)
     fine = levels[0]
-    b = _neighbours(fine, gK, fine.b)  # sum of the K neighbours' values ...
-    b *= O  # ... on the O cells next to the seam
-    scale = float(np.abs(b).max()) if b.size else 0.0
-    if scale == 0.0:
-        return np.zeros_like(fine.x)
-    previous = np.zeros_like(fine.x)
+    fine.b[...] = _split(b)
+    previous = np.empty_like(fine.x)
     for _ in range(_MAX_CYCLES):
         previous[...] = fine.x
         _vcycle(levels)
         previous -= fine.x
         if np.abs(previous).max() <= tol * scale:
             break
-    return fine.x
+    return _merge(fine.x)[..., :H, :W]
 
 
 def _check(C: np.ndarray, D: np.ndarray, O: np.ndarray, screen: float) -> None:
