@@ -76,11 +76,11 @@ def _moving_scene(body_px: float, extra_px: float, n: int = 4, size: int = 96):
 def test_secondary_motion_from_optical_flow():
     v, sdi, sil = _moving_scene(2.0, 4.0)
     sm = secondary_motion(v, sdi, sil)
-    assert sm["flow_px"] == pytest.approx(6.0, abs=1.2)
-    assert sm["relative_px"] == pytest.approx(4.0, abs=1.2)
-    assert sm["body_flow_px"] == pytest.approx(2.0, abs=0.8)
+    assert sm["flow_px"] == pytest.approx(6.0, abs=0.5)  # measured 5.93
+    assert sm["relative_px"] == pytest.approx(4.0, abs=0.5)  # 3.88
+    assert sm["body_flow_px"] == pytest.approx(2.0, abs=0.3)  # 2.05
     rigid = secondary_motion(*_moving_scene(2.0, 0.0))
-    assert rigid["relative_px"] < 0.8 < sm["relative_px"] - 2
+    assert rigid["relative_px"] < 0.2 and rigid["flow_px"] == pytest.approx(2.0, abs=0.3)
     with pytest.raises(InputError, match="SDI masks are empty"):
         secondary_motion(v, np.zeros_like(sdi))
 

@@ -105,6 +105,7 @@ def test_build_writes_clips_manifest_and_reports_failures(built):
     summary = json.loads((out / "summary.json").read_text())
     assert "texture.png" in summary["failed_characters"]["broken"]  # reported with its reason, not fatal
     assert summary["clips"] == 2
+    assert (out / "preview.png").is_file()
 
 
 def test_build_resumes_and_rebuilds_unfinished_clips(built):

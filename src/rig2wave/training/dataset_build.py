@@ -445,4 +445,32 @@ def merge_dataset(root: str | Path) -> dict[str, Any]:
         "characters": characters,
     }
     write_json(root / "summary.json", summary)
+    if records:
+        write_preview(root, records)
     return summary
+
+
+def write_preview(root: Path, records: list[dict[str, Any]], max_clips: int = 12, columns: int = 6,
+                  height: int = 96) -> Path:
+    """preview.png: one row per clip (at most ``max_clips``), ``columns`` ground-truth frames evenly
+    spread over the clip, each scaled to ``height`` pixels high."""
+    import cv2
+
+    from rig2wave.io.files import read_image, write_image
+
+    rows = []
+    for rec in records[:max_clips]:
+        frames = sorted((root / rec["path"] / "frames").glob("*.png"))
+        picks = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, min(columns, len(frames)))]
+        tiles = []
+        for p in picks:
+            img = read_image(p)[..., :3]
+            w = max(1, round(img.shape[1] * height / img.shape[0]))
+            tiles.append(cv2.resize(img, (w, height), interpolation=cv2.INTER_AREA))
+        row = np.concatenate(tiles, axis=1)
+        cv2.putText(row, rec["clip"], (2, 10), cv2.FONT_HERSHEY_SIMPLEX, 0.3, (0, 0, 0), 1, cv2.LINE_AA)
+        rows.append(row)
+    width = max(r.shape[1] for r in rows)
+    sheet = np.concatenate([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=255)
+                            for r in rows], axis=0)
+    return write_image(root / "preview.png", sheet)

@@ -5,9 +5,13 @@ Layout of a dataset folder (written by ``rig2wave dataset build``)::
     DATASET/
       characters/<character>/       build output (character.glb, character.json, ...)
       clips/<character>__<motion>/  an animation folder (docs/conventions.md) whose frames/ is the
-                                    stylised ground truth; clip.json marks it finished
+                                    stylised ground truth; clip.json (its manifest record) marks it
+                                    finished; character/ links to characters/<character>;
+                                    <character>__turntable is the rest-pose turntable
       manifest.jsonl                one record per finished clip (all shards merged)
       summary.json                  characters/clips built, skipped and failed, with reasons
+      parts/shard-i-of-n.json       each shard's own report (merged into summary.json); run-i-of-n.json
+      preview.png                   ground-truth frames of the first clips, one row per clip
 
 A record: {"format_version", "clip", "character", "motion", "split", "num_frames", "fps",
 "size": [W, H], "path": "clips/<clip>", "files": {relative path: sha256}}.
