@@ -70,6 +70,8 @@ def test_transparent_frames(tmp_path):
     out = animate(c, _motion(c, 2), AnimateConfig(formats=("png", "gif"), transparent=True, **CFG), tmp_path / "t")
     f = np.asarray(Image.open(out / "frames" / "0000.png"))
     assert f.shape == (48, 64, 4) and f[0, 0, 3] == 0 and f[..., 3].max() == 255
+    sheet = np.asarray(Image.open(out / "preview.png"))  # its final-frame column is composited on white
+    assert (sheet[0, 5 * 64] == 255).all() and (sheet[0, 0] == 255).all()
 
 
 def test_bad_motion_is_clear_error_and_writes_nothing(tmp_path):

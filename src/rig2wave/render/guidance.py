@@ -27,6 +27,7 @@ from rig2wave.config import check_range
 from rig2wave.errors import ConfigError
 from rig2wave.render.openpose import CHANNEL_ORDERS
 from rig2wave.render.png import write_png
+from rig2wave.render.video import as_rgb
 
 #: Folder name per guidance sequence, in the order they are written.
 SEQUENCES = ("coarse", "mask", "coarse_masked", "pose", "depth", "silhouette")
@@ -101,9 +102,7 @@ def contact_sheet(frames: list[dict[str, np.ndarray]], final: list[np.ndarray] |
                 img = np.repeat(img[..., None], 3, axis=2)
             cells.append(img[..., :3])
         if final is not None:
-            f = final[i]
-            cells.append(f[..., :3] if f.shape[2] == 3 else
-                         ((f[..., :3].astype(np.uint16) * f[..., 3:] + 255 * (255 - f[..., 3:])) // 255).astype(np.uint8))
+            cells.append(as_rgb(final[i]))  # RGBA (transparent) frames composited on white
         rows.append(np.concatenate(cells, axis=1))
     return np.concatenate(rows, axis=0)
 

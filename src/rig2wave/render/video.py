@@ -25,7 +25,8 @@ import numpy as np
 from rig2wave.errors import InputError
 
 
-def _as_rgb(frame: np.ndarray) -> np.ndarray:
+def as_rgb(frame: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8: an RGBA frame composited on white (alpha in uint16, no overflow), RGB as is."""
     if frame.ndim == 3 and frame.shape[2] == 4:
         a = frame[..., 3:4].astype(np.uint16)
         return ((frame[..., :3] * a + 255 * (255 - a)) // 255).astype(np.uint8)
@@ -39,7 +40,7 @@ class _Mp4:
     def append(self, frame: np.ndarray) -> None:
         import imageio_ffmpeg
 
-        rgb = _as_rgb(frame)
+        rgb = as_rgb(frame)
         h, w = rgb.shape[:2]
         if h % 2 or w % 2:
             rgb = np.pad(rgb, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
