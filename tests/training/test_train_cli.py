@@ -163,3 +163,19 @@ def test_ddp_two_processes_gloo(tiny_dataset, tmp_path):
     single = tr.fit(small_cfg(tiny_dataset, tmp_path / "one", 2))
     assert single["trainable_sha256"] != summary["trainable_sha256"]
     assert np.isfinite(summary["last_loss"])
+
+
+def test_ema_checkpointing_bf16_and_export_uses_ema(tiny_dataset, tmp_path):
+    from safetensors.torch import load_file
+
+    out = tmp_path / "e"
+    cfg = small_cfg(tiny_dataset, out, 2, ema_decay=0.5, grad_checkpointing=True, precision="bf16")
+    s = tr.fit(cfg)
+    assert np.isfinite(s["last_loss"])
+    ck = out / "checkpoints" / "step_00000002"
+    ema, raw = load_file(str(ck / "ema.safetensors")), load_file(str(ck / "trainable.safetensors"))
+    assert set(ema) == set(raw) and any(not torch.equal(ema[n], raw[n]) for n in raw)
+    models = __import__("rig2wave.diffusion.weights", fromlist=["x"]).load_models(
+        tr.export_trained(cfg, ck, tmp_path / "x"))
+    params = dict(models.v_theta.named_parameters())
+    assert all(torch.equal(params[n], ema[n]) for n in ema)
