@@ -127,3 +127,18 @@ def test_merge_from_clip_json_of_independent_shards(built, tmp_path):
     (out / "manifest.jsonl").unlink()
     assert main(["dataset", "merge", str(out), "--quiet"]) == 0
     assert sorted(r["clip"] for r in read_manifest(out)) == ["girl__turntable", "girl__wave"]
+
+
+def test_parallel_workers_give_the_same_files(built, tmp_path):
+    draw, out = built
+    par = tmp_path / "drawings"
+    shutil.copytree(draw / "girl", par / "girl")
+    shutil.copytree(draw / "girl", par / "twin")
+    cfg = db.DatasetConfig(drawings=str(par), motions="wave", out=str(tmp_path / "ds"), size="48x48", max_frames=4,
+                           turntable_frames=5, workers=2)
+    summary = db.build_dataset(cfg)
+    assert summary["clips"] == 4 and not summary["failed_clips"]
+    serial = {r["clip"]: r for r in read_manifest(out)}
+    for r in read_manifest(tmp_path / "ds"):
+        if r["character"] == "girl":  # same inputs, another process: byte-identical clips
+            assert r["files"] == serial[r["clip"]]["files"]
