@@ -61,7 +61,7 @@ def timed(fn, repeats: int):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, nargs=2, default=(768, 512), metavar=("H", "W"))
-    ap.add_argument("--frames", type=int, default=4, help="frames solved together in the batched run")
+    ap.add_argument("--frames", type=int, default=4, help="frames of the multi-frame runs (also solved all together)")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     H, W = args.size
@@ -80,9 +80,10 @@ def main() -> None:
     F = args.frames
     frames = [scene(H, W, f) for f in range(F)]
     Cs, Ds, Ms = (np.stack(a) for a in zip(*frames))
-    outs, cpu_f, wall_f = timed(lambda: poisson_blend_frames(Cs, Ds, Ms, batch=F), args.repeats)
-    print(f"multigrid, {F} frames batched: {cpu_f / F:6.3f} CPU-s {wall_f / F:6.3f} wall-s per frame "
-          f"({ref_cpu * F / cpu_f:.1f}x CPU)")
+    for batch in (1, F):
+        outs, cpu_f, wall_f = timed(lambda: poisson_blend_frames(Cs, Ds, Ms, batch=batch), args.repeats)
+        print(f"multigrid, {F} frames, {batch} at a time: {cpu_f / F:6.3f} CPU-s {wall_f / F:6.3f} wall-s per frame "
+              f"({ref_cpu * F / cpu_f:.1f}x CPU)")
     errs = [np.abs(outs[f] - _reference_blend(*frames[f])).max() * 255 for f in range(min(F, 2))]
     print(f"  max |multigrid - exact| on frames 0..{len(errs) - 1}: {max(errs):.3f} grey levels")
 

@@ -19,14 +19,17 @@ Solver. Writing f = D + delta turns this into the homogeneous problem for the co
 
     sum_{q in N(p)} (delta_p - delta_q) + lam delta_p = 0   for p in O,     delta_q = C_q - D_q for q in K,
 
-whose right-hand side lives only on the seam (O pixels with a K neighbour). It is solved for all colour
-channels (and several frames) at once by geometric multigrid: V(2, 2) cycles with red-black Gauss-Seidel,
-2x2 cell aggregation, coarse operators by Galerkin projection with piecewise-constant aggregation halved
-(which is the coarse-grid rediscretisation of the 5-point Laplacian), bilinear cell-centred prolongation,
-and a dense solve on the coarsest grid. Cycles stop when the largest change of delta in one cycle falls
-below ``tol`` times the largest seam value |C - D|; with a cycle contraction of about 0.1 this leaves an
-error of about a tenth of that (float32 arithmetic; measured against the exact sparse LU solve in
-tests/diffusion/test_poisson.py and benchmarks/bench_poisson.py).
+whose right-hand side lives only on the seam (O pixels with a K neighbour); then C_inpainted = D + delta
+on O and C on K. It is solved for all colour channels (optionally several frames) at once by geometric
+multigrid (pure numpy, float32): V(2, 2) cycles with red-black Gauss-Seidel on contiguous sub-lattices,
+2x2 cell aggregation with half the Galerkin edge sums (the coarse grid's 5-point Laplacian), the summed
+screening, a stiffened seam coupling (:func:`_dirichlet_weight`), bilinear cell-centred prolongation and a
+dense solve on the coarsest grid (<= 64 cells). One cycle contracts the error by about 4 on character
+masks. Cycles stop when the largest change of delta in a cycle falls below ``tol`` (default 1e-3) times
+the largest seam value |C - D|, which bounds the remaining error by about tol / 3 of that; float32
+rounding, amplified by the weak screening, leaves a floor of ~2e-4 (0.05 grey levels). Measured against
+the exact sparse LU solve of the same system (tests/diffusion/test_poisson.py, benchmarks/bench_poisson.py):
+max difference 0.05 grey levels at 768x512, 0.14-0.15 CPU-s per frame instead of 2.5 s.
 
 Differences to the released code, which calls ``cv2.seamlessClone(src=C, dst=D, mask=1-M, NORMAL_CLONE)``:
 that clones C *into* D over the keep region, so the keep region gets C's gradients on D's boundary values
@@ -36,6 +39,7 @@ Algorithm 1 ("inpaint coarse frames") asks for and what makes SDI with M = 0 ide
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,9 +47,10 @@ import numpy as np
 #: screening weight of the Poisson problem (relative to the 4-neighbour Laplacian's unit weights)
 SCREEN = 1e-4
 #: stopping tolerance of the multigrid cycles, relative to the largest seam value |C - D|
-TOL = 1e-4
-#: frames solved together by :func:`poisson_blend_frames` (bounds the working memory)
-BATCH = 4
+TOL = 1e-3
+#: frames solved together by :func:`poisson_blend_frames`; one is fastest on a 2-core machine (a frame's
+#: working set, ~10 MB at 768x512, stays in cache; 4 frames together cost 1.3x per frame)
+BATCH = 1
 
 _MAX_CYCLES = 40
 _COARSEST = 64  # cells of the coarsest grid, solved densely
@@ -304,8 +309,12 @@ def _solve_correction(g: np.ndarray, regenerate: np.ndarray, screen: float, tol:
         previous[...] = fine.x
         _vcycle(levels)
         previous -= fine.x
-        if np.abs(previous).max() <= tol * scale:
+        change = float(np.abs(previous).max())
+        if change <= tol * scale:
             break
+    else:
+        warnings.warn(f"poisson_blend: {_MAX_CYCLES} multigrid cycles left a change of {change:.3g} "
+                      f"(> tol {tol:g} x seam value {scale:.3g}); the blend may be inexact", RuntimeWarning)
     return _merge(fine.x)[..., :H, :W]
 
 
