@@ -266,15 +266,8 @@ def _animate_config(cfg: DatasetConfig):
     from rig2wave.animate import AnimateConfig
 
     base = AnimateConfig()
-    motion = dataclasses.replace(base.motion, fps=cfg.fps)
-    if cfg.max_frames is not None and hasattr(motion, "end"):
-        motion = dataclasses.replace(motion, end=cfg.max_frames)
-    dynamics = base.dynamics
-    if hasattr(dynamics, "mode"):
-        try:
-            dynamics = dataclasses.replace(dynamics, mode=cfg.dynamics)
-        except (TypeError, ValueError):
-            pass
+    motion = dataclasses.replace(base.motion, fps=cfg.fps, end=cfg.max_frames)
+    dynamics = dataclasses.replace(base.dynamics, mode=cfg.dynamics)
     style = dataclasses.replace(base.style, enabled=cfg.contours)
     return validate(dataclasses.replace(base, size=cfg.size, fps=cfg.fps, motion=motion, dynamics=dynamics,
                                         style=style, formats=("png",), glb=False))
@@ -336,7 +329,8 @@ def process_character(name: str, files: dict[str, str], motions: dict[str, str],
     try:
         character, char_dir = _load_or_build(name, files, root, cfg, report)
     except Exception as exc:  # noqa: BLE001 - any failure of a user's drawing is reported, not fatal
-        report.update(status="failed", build="failed", reason=f"{type(exc).__name__}: {exc}")
+        report.update(status="failed", build="failed", reason=f"{type(exc).__name__}: {exc}",
+                      tracebacks={"build": traceback.format_exc(limit=6)})
         return report
     acfg = _animate_config(cfg)
     jobs = dict(motions)
