@@ -142,3 +142,20 @@ def test_parallel_workers_give_the_same_files(built, tmp_path):
     for r in read_manifest(tmp_path / "ds"):
         if r["character"] == "girl":  # same inputs, another process: byte-identical clips
             assert r["files"] == serial[r["clip"]]["files"]
+
+
+def test_independent_shards_merge_into_one_manifest(built, tmp_path):
+    draw, _ = built
+    par = tmp_path / "drawings"
+    for name in ("girl", "alice"):  # shard_of: girl -> 0, alice -> 1 of 2
+        shutil.copytree(draw / "girl", par / name)
+    out = tmp_path / "ds"
+    common = ["dataset", "build", "--drawings", str(par), "--motions", "wave", "--out", str(out), "--size", "48x48",
+              "--max-frames", "3", "--turntable-frames", "0", "--quiet"]
+    assert main(common + ["--shard", "1/2"]) == 0
+    assert [r["character"] for r in read_manifest(out)] == ["alice"]
+    assert main(common + ["--shard", "0/2"]) == 0  # another machine's shard, same folder
+    assert sorted(r["clip"] for r in read_manifest(out)) == ["alice__wave", "girl__wave"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["shards"]) == {"shard-0-of-2.json", "shard-1-of-2.json"}
+    assert set(summary["characters"]) == {"girl", "alice"}
