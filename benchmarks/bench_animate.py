@@ -145,6 +145,8 @@ def main() -> None:
 
         # 2. guidance C, M, P, depth of 32 frames at 768x512
         bench_guidance(character, motion, Path(tmp) / "g")
+    # 3. what one 500x500 frame costs, by step
+    bench_frame_costs(character, motion)
 
 
 def _cpu() -> float:
@@ -199,6 +201,56 @@ def bench_guidance(character, motion, out: Path, n: int = 32, size=(768, 512)) -
           f"{t4 - t0:.2f} s wall, {c4 - c0:.2f} CPU-s (target < 2 s): skinning+camera {t1 - t0:.2f} s, "
           f"GL setup {t2 - t1:.2f} s, render+pose+PNG {t4 - t2:.2f} s wall / {c4 - c2:.2f} CPU-s "
           f"({n / (t4 - t2):.0f} frames/s; PNG tail after the last frame {t4 - t3:.2f} s)")
+
+
+def bench_frame_costs(character, motion, n: int = 32, size: int = 500) -> None:
+    """CPU milliseconds per frame of each per-frame step at size x size (GPU skinning on llvmpipe):
+    the rasterizer by buffer set (1, 2 or 3 render targets), the contours (style.stylize), the pose
+    image, the guidance images and their PNG encoding."""
+    from rig2wave.animate import AnimateConfig, clip_points
+    from rig2wave.domain import forward_kinematics, skinning_transforms
+    from rig2wave.render.camera import Camera
+    from rig2wave.render.guidance import GUIDANCE_BUFFERS, GuidanceConfig, frame_guidance
+    from rig2wave.render.openpose import draw_openpose, keypoints_from_world
+    from rig2wave.render.png import encode_png
+    from rig2wave.render.raster import Rasterizer
+    from rig2wave.style import STYLE_BUFFERS, StyleConfig, stylize
+
+    world = forward_kinematics(character.skeleton, motion)[:n]
+    S = skinning_transforms(character.skeleton, world)
+    cam = Camera.fit(size, size, character.mesh.vertices, clip_points(character, S, AnimateConfig()), num_frames=n)
+    px_per_m = cam.height / cam.view_height
+    sets = {"colour only (1 target)": ("color", "alpha"), "guidance (2 targets)": GUIDANCE_BUFFERS,
+            "guidance + style (3 targets)": tuple(dict.fromkeys(GUIDANCE_BUFFERS + STYLE_BUFFERS))}
+    rows = []
+    with Rasterizer(size, size, cull_back_faces=True) as r:
+        r.set_character(character)
+        for label, bufs in sets.items():
+            r.render_skinned(S[0], cam, 0, "lbs", bufs)
+            c0 = _cpu()
+            frames = [r.render_skinned(S[f], cam, f, "lbs", bufs) for f in range(n)]
+            rows.append((f"rasterize, {label}", _cpu() - c0))
+    c0 = _cpu()
+    for b in frames:
+        stylize(b, character, StyleConfig(), px_per_m=px_per_m)
+    rows.append(("contours (style.stylize)", _cpu() - c0))
+    c0 = _cpu()
+    poses = []
+    for f in range(n):
+        kp, d, valid = keypoints_from_world(character.skeleton.names, world[f, :, :3, 3], cam, f)
+        poses.append(draw_openpose(kp, d, valid, (size, size)))
+    rows.append(("pose image (OpenPose-18)", _cpu() - c0))
+    c0 = _cpu()
+    gs = [frame_guidance(b, p, cam.near, cam.far, GuidanceConfig()) for b, p in zip(frames, poses)]
+    rows.append(("guidance images (M, C(1-M), depth, silhouette)", _cpu() - c0))
+    c0 = _cpu()
+    for g in gs:
+        for img in g.values():
+            encode_png(img)
+    rows.append((f"PNG encoding of the {len(gs[0])} guidance images", _cpu() - c0))
+    print(f"[per-frame CPU cost at {size}x{size}, mean of {n} frames]")
+    for label, sec in rows:
+        print(f"  {label:48s} {1000 * sec / n:6.1f} ms")
 
 
 if __name__ == "__main__":
