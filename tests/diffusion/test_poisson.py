@@ -6,6 +6,8 @@ screened Poisson system (the module's equation), on masks with thin parts, holes
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -70,6 +72,17 @@ def _character(rng, h=70, w=53):
     return C, D, ~body
 
 
+def _block(rng, h=128, w=64):
+    """The refine tests' mask: a keep block standing on the bottom border under a large background (plain
+    V-cycles contract by only ~0.9 per cycle here; the conjugate-gradient wrapper needs ~6 iterations)."""
+    M = np.ones((h, w), bool)
+    M[h // 3:, w // 4: 3 * w // 4] = False
+    yy, xx = np.mgrid[0:h, 0:w] / h
+    C = rng.random((h, w, 3))
+    D = 0.4 + 0.1 * np.stack([np.sin(3 * yy), np.cos(5 * xx), yy * xx], -1)
+    return C, D, M
+
+
 def test_keep_region_exact(rng):
     C, D, M = _setup(rng)
     out = poisson_blend(C, D, M)
@@ -78,9 +91,11 @@ def test_keep_region_exact(rng):
 
 
 def test_matches_exact_solve(rng):
-    for C, D, M in (_setup(rng), _character(rng), _character(rng, 41, 64)):
+    for C, D, M in (_setup(rng), _character(rng), _character(rng, 41, 64), _block(rng)):
         ref = _reference_blend(C, D, M)
-        out = poisson_blend(C, D, M)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # converged within the cycle limit
+            out = poisson_blend(C, D, M)
         assert np.array_equal(out[~M], C[~M])
         assert np.abs(out - ref).max() < ATOL
         # a looser tolerance is not met for free: the seam correction is far from zero

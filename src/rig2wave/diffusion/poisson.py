@@ -20,16 +20,19 @@ Solver. Writing f = D + delta turns this into the homogeneous problem for the co
     sum_{q in N(p)} (delta_p - delta_q) + lam delta_p = 0   for p in O,     delta_q = C_q - D_q for q in K,
 
 whose right-hand side lives only on the seam (O pixels with a K neighbour); then C_inpainted = D + delta
-on O and C on K. It is solved for all colour channels (optionally several frames) at once by geometric
-multigrid (pure numpy, float32): V(2, 2) cycles with red-black Gauss-Seidel on contiguous sub-lattices,
-2x2 cell aggregation with half the Galerkin edge sums (the coarse grid's 5-point Laplacian), the summed
-screening, a stiffened seam coupling (:func:`_dirichlet_weight`), bilinear cell-centred prolongation and a
-dense solve on the coarsest grid (<= 64 cells). One cycle contracts the error by about 4 on character
-masks. Cycles stop when the largest change of delta in a cycle falls below ``tol`` (default 1e-3) times
-the largest seam value |C - D|, which bounds the remaining error by about tol / 3 of that; float32
-rounding, amplified by the weak screening, leaves a floor of ~2e-4 (0.05 grey levels). Measured against
-the exact sparse LU solve of the same system (tests/diffusion/test_poisson.py, benchmarks/bench_poisson.py):
-max difference 0.05 grey levels at 768x512, 0.14-0.15 CPU-s per frame instead of 2.5 s.
+on O and C on K. It is solved for all colour channels (optionally several frames) at once by conjugate
+gradients preconditioned with one geometric multigrid V(2, 2) cycle (pure numpy, float32): red-black
+Gauss-Seidel on contiguous sub-lattices, 2x2 cell aggregation with half the Galerkin edge sums (the coarse
+grid's 5-point Laplacian), the summed screening, a stiffened seam coupling (:func:`_dirichlet_weight`),
+bilinear cell-centred prolongation P, restriction P^T, and a dense solve on the coarsest grid (<= 64 cells).
+The cycle is symmetric positive definite, so the iteration converges on any mask; plain V-cycles with this
+coarse operator contract well on character masks (~4x per cycle) but only ~0.9 per cycle on some (a keep
+block standing on the image border), which the Krylov wrapper absorbs (5-8 iterations on both). Iterations
+stop when the largest change of delta in one falls below ``tol`` (default 1e-3) times the largest seam
+value |C - D|; float32 rounding, amplified by the weak screening, leaves a floor of ~2e-4 (0.05 grey
+levels). Measured against the exact sparse LU solve of the same system (tests/diffusion/test_poisson.py,
+benchmarks/bench_poisson.py): max difference 0.06 grey levels at 768x512, ~0.2 CPU-s per frame instead of
+2.5 s on a loaded 2-core machine.
 
 Differences to the released code, which calls ``cv2.seamlessClone(src=C, dst=D, mask=1-M, NORMAL_CLONE)``:
 that clones C *into* D over the keep region, so the keep region gets C's gradients on D's boundary values
@@ -82,9 +85,10 @@ def _dirichlet_weight(level: int) -> float:
     """Coupling per fine seam edge on grid ``level`` (cell size H = 2**level pixels): min(1, 4 / (H + 1)).
 
     Geometrically the keep pixel's centre lies (H + 1) / 2 pixels from the coarse cell's centre, i.e. a
-    weight of 2 H / (H + 1) per face of H fine edges, 2 / (H + 1) per edge; twice that (a stiffer seam
-    on the coarse grids, which damps the coarse-grid correction next to it) measured the fastest cycles
-    on character masks (contraction ~0.25 per cycle vs ~0.7 for the geometric value).
+    weight of 2 H / (H + 1) per face of H fine edges, 2 / (H + 1) per edge; twice that (a stiffer seam on
+    the coarse grids, which damps the coarse-grid correction next to it) measured the fastest plain cycles
+    on character masks (contraction ~0.25 per cycle vs ~0.7); inside conjugate gradients either value
+    takes 6-8 iterations.
     """
     return min(1.0, 4.0 / (2.0**level + 1.0))
 
@@ -147,11 +151,12 @@ class _Level:
             A[:, q.ravel(), p.ravel()] = -Wt.reshape(F, -1)
         self.dense_pinv = np.linalg.pinv(A).astype(np.float32)
 
-    def neighbours(self, k: int) -> np.ndarray:
-        """sum_q w_pq x_q on sub-lattice k = 2a + c (into self.out; x is zero off the unknowns)."""
+    def neighbours(self, k: int, x: np.ndarray | None = None) -> np.ndarray:
+        """sum_q w_pq x_q on sub-lattice k = 2a + c (into self.out; x, default self.x, is zero off the unknowns)."""
         a, c = divmod(k, 2)
         h, v = 2 * a + 1 - c, 2 * (1 - a) + c  # the horizontal and vertical partner sub-lattices
-        x, out, tmp = self.x, self.out, self.tmp
+        x = self.x if x is None else x
+        out, tmp = self.out, self.tmp
         if self.unit:
             np.copyto(out, x[h])
             if c == 0:  # west partner x_h[i, j - 1]
@@ -204,6 +209,15 @@ class _Level:
             np.multiply(out, self.uq[k], out=self.r[k])
         return self.r
 
+    def apply(self, p: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """out = A p for p (4, F, channels, h2, w2) zero off the unknowns."""
+        for k in range(4):
+            nb = self.neighbours(k, p)
+            np.multiply(self.dq[k], p[k], out=out[k])
+            out[k] -= nb
+            out[k] *= self.uq[k]
+        return out
+
 
 _RED, _BLACK = (0, 3), (1, 2)
 
@@ -234,29 +248,45 @@ def _hierarchy(unknown: np.ndarray, screen: float, channels: int) -> list[_Level
     return levels
 
 
-def _prolong(xc: np.ndarray, out: np.ndarray, k: int) -> np.ndarray:
-    """Bilinear cell-centred interpolation of the coarse grid xc (F, Ch, h2, w2) onto fine sub-lattice k:
-    fine pixel (2i + a, 2j + c) takes 3/4, 1/4 per axis from coarse (i, j) and its neighbour towards the
-    pixel (edge-replicated at the border = Neumann). Writes (F, Ch, h2, w2) into ``out``."""
-    a, c = divmod(k, 2)
-    rows = 0.75 * xc
-    if a == 0:
-        rows[..., 1:, :] += 0.25 * xc[..., :-1, :]
-        rows[..., :1, :] += 0.25 * xc[..., :1, :]
-    else:
-        rows[..., :-1, :] += 0.25 * xc[..., 1:, :]
-        rows[..., -1:, :] += 0.25 * xc[..., -1:, :]
-    np.multiply(rows, 0.75, out=out)
-    if c == 0:
-        out[..., 1:] += 0.25 * rows[..., :-1]
-        out[..., :1] += 0.25 * rows[..., :1]
-    else:
-        out[..., :-1] += 0.25 * rows[..., 1:]
-        out[..., -1:] += 0.25 * rows[..., -1:]
+def _axis_weights(y: np.ndarray, axis: int, towards: int, transpose: bool) -> np.ndarray:
+    """The 1-D cell-centred interpolation y_i = 3/4 x_i + 1/4 x_(i + towards) (index clamped at the ends,
+    i.e. Neumann) along ``axis`` (-2 or -1), or its transpose; towards = -1 or +1."""
+    out = 0.75 * y
+    n = y.shape[axis]
+    src = [slice(None)] * y.ndim
+    dst = [slice(None)] * y.ndim
+    end = [slice(None)] * y.ndim
+    if (towards == -1) != transpose:  # out_i += 1/4 y_(i-1); out_0 += 1/4 y_0
+        dst[axis], src[axis], end[axis] = slice(1, n), slice(0, n - 1), slice(0, 1)
+    else:  # out_i += 1/4 y_(i+1); out_(n-1) += 1/4 y_(n-1)
+        dst[axis], src[axis], end[axis] = slice(0, n - 1), slice(1, n), slice(n - 1, n)
+    out[tuple(dst)] += 0.25 * y[tuple(src)]
+    out[tuple(end)] += 0.25 * y[tuple(end)]
     return out
 
 
+def _prolong(L: _Level, xc: np.ndarray) -> None:
+    """L.x += P xc: bilinear cell-centred interpolation of the coarse grid xc (F, Ch, h2, w2), fine pixel
+    (2i + a, 2j + c) taking 3/4, 1/4 per axis from coarse (i, j) and its neighbour towards the pixel,
+    masked to the fine unknowns."""
+    for k in range(4):
+        a, c = divmod(k, 2)
+        e = _axis_weights(_axis_weights(xc, -2, 2 * a - 1, False), -1, 2 * c - 1, False)
+        e *= L.uq[k]
+        L.x[k] += e
+
+
+def _restrict(L: _Level) -> np.ndarray:
+    """P^T r for the fine residual r = L.r (masked): (F, Ch, h2, w2) on the coarse grid."""
+    rc = 0.0
+    for k in range(4):
+        a, c = divmod(k, 2)
+        rc = rc + _axis_weights(_axis_weights(L.r[k], -1, 2 * c - 1, True), -2, 2 * a - 1, True)
+    return rc
+
+
 def _vcycle(levels: list[_Level], n: int = 0) -> None:
+    """x += V-cycle on L.b (symmetric: R = P^T, the post-smoother the pre-smoother's adjoint)."""
     L = levels[n]
     if L.dense_pinv is not None:
         b = _merge(L.b)[..., : L.real[0], : L.real[1]]
@@ -265,16 +295,12 @@ def _vcycle(levels: list[_Level], n: int = 0) -> None:
         L.x[...] = _split(x)
         return
     L.smooth(_NU, (_RED, _BLACK))
+    L.residual()
     Lc = levels[n + 1]
-    Lc.b[...] = _split(L.residual().sum(0)[..., : Lc.real[0], : Lc.real[1]])  # restriction: sum of 2x2
+    Lc.b[...] = _split(_restrict(L))
     Lc.x[...] = 0.0
     _vcycle(levels, n + 1)
-    xc = _merge(Lc.x)[..., : Lc.real[0], : Lc.real[1]]
-    xc = np.pad(xc, [(0, 0), (0, 0), (0, L.x.shape[-2] - xc.shape[-2]), (0, L.x.shape[-1] - xc.shape[-1])], mode="edge")
-    for k in range(4):
-        e = _prolong(xc, L.out, k)
-        e *= L.uq[k]
-        L.x[k] += e
+    _prolong(L, _merge(Lc.x)[..., : Lc.real[0], : Lc.real[1]])
     L.smooth(_NU, (_BLACK, _RED))
 
 
@@ -303,19 +329,38 @@ def _solve_correction(g: np.ndarray, regenerate: np.ndarray, screen: float, tol:
         return np.zeros((F, Ch, H, W), np.float32)
     levels = _hierarchy(regenerate, screen, Ch)
     fine = levels[0]
-    fine.b[...] = _split(b)
-    previous = np.empty_like(fine.x)
+    # preconditioned conjugate gradients (one V-cycle per iteration), per frame and channel
+    x = np.zeros_like(fine.x)
+    r = fine.b = _split(b)  # the V-cycle reads its right-hand side from fine.b
+    p, q = np.zeros_like(r), np.empty_like(r)
+    rz_old = None
+    n = r[0, 0, 0].size
+
+    def dot(u, v):  # per frame and channel: (1, F, Ch, 1, 1)
+        return np.vecdot(u.reshape(4, F, Ch, n), v.reshape(4, F, Ch, n)).sum(0)[None, :, :, None, None]
+
+    ratio = lambda u, v: np.divide(u, v, out=np.zeros_like(u), where=v > 0)  # noqa: E731
     for _ in range(_MAX_CYCLES):
-        previous[...] = fine.x
-        _vcycle(levels)
-        previous -= fine.x
-        change = float(np.abs(previous).max())
+        fine.x[...] = 0.0
+        _vcycle(levels)  # z = V r (in fine.x)
+        rz = dot(r, fine.x)
+        if rz_old is not None:
+            p *= ratio(rz, rz_old)
+        p += fine.x
+        rz_old = rz
+        fine.apply(p, q)
+        alpha = ratio(rz, dot(p, q))
+        np.multiply(p, alpha, out=fine.r)  # the step
+        x += fine.r
+        q *= alpha
+        r -= q
+        change = float(np.abs(fine.r, out=fine.r).max())
         if change <= tol * scale:
             break
     else:
         warnings.warn(f"poisson_blend: {_MAX_CYCLES} multigrid cycles left a change of {change:.3g} "
                       f"(> tol {tol:g} x seam value {scale:.3g}); the blend may be inexact", RuntimeWarning)
-    return _merge(fine.x)[..., :H, :W]
+    return _merge(x)[..., :H, :W]
 
 
 def _check(C: np.ndarray, D: np.ndarray, O: np.ndarray, screen: float) -> None:
