@@ -6,8 +6,9 @@ The format follows the suffix of ``path`` (dispatch table :data:`FORMATS`):
 
 * ``.mp4``: H.264 (libx264, yuv420p, CRF 18) through imageio-ffmpeg, streamed; odd sizes are padded
   to even by repeating the last row/column (yuv420p needs even sizes); RGBA is composited on white.
-* ``.gif``: Pillow; each frame quantised with FASTOCTREE (fast, per-frame palette); RGBA frames keep
-  their transparency (alpha < 128 -> the transparent palette index 255).
+* ``.gif``: Pillow; each frame quantised with FASTOCTREE (fast, per-frame palette, on a worker thread
+  while the caller renders on); RGBA frames keep their transparency (alpha < 128 -> the transparent
+  palette index 255).
   Pillow stores identical consecutive frames once with their durations added (same playback).
 * no suffix: a folder of ``0000.png`` ... (RGB or RGBA), low compression.
 """
@@ -17,6 +18,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Iterable
 
@@ -59,34 +61,48 @@ class _Mp4:
     abort = finish
 
 
+def _quantize(frame: np.ndarray):
+    """One GIF frame: a Pillow "P" image with its own FASTOCTREE palette (RGBA: index 255 transparent)."""
+    from PIL import Image
+
+    if frame.ndim == 3 and frame.shape[2] == 4:
+        p = Image.fromarray(np.ascontiguousarray(frame[..., :3])).quantize(255, method=Image.Quantize.FASTOCTREE)
+        idx = np.asarray(p).copy()
+        idx[frame[..., 3] < 128] = 255
+        q = Image.fromarray(idx, mode="P")
+        pal = p.getpalette()[: 255 * 3]
+        q.putpalette(pal + [0] * (768 - len(pal)))
+        q.info["transparency"] = 255
+        return q
+    return Image.fromarray(np.ascontiguousarray(frame)).quantize(256, method=Image.Quantize.FASTOCTREE)
+
+
 class _Gif:
+    """Frames are quantised on a worker thread (Pillow releases the GIL), in order, while the
+    caller renders the next ones; the file is assembled on ``finish``."""
+
     def __init__(self, tmp: Path, fps: float) -> None:
         self.tmp, self.fps, self.images = tmp, fps, []
+        self.pool = ThreadPoolExecutor(max_workers=1)
 
     def append(self, frame: np.ndarray) -> None:
-        from PIL import Image
-
-        if frame.ndim == 3 and frame.shape[2] == 4:
-            p = Image.fromarray(np.ascontiguousarray(frame[..., :3])).quantize(255, method=Image.Quantize.FASTOCTREE)
-            idx = np.asarray(p).copy()
-            idx[frame[..., 3] < 128] = 255
-            q = Image.fromarray(idx, mode="P")
-            pal = p.getpalette()[: 255 * 3]
-            q.putpalette(pal + [0] * (768 - len(pal)))
-            q.info["transparency"] = 255
-            self.images.append(q)
-        else:
-            self.images.append(Image.fromarray(np.ascontiguousarray(frame)).quantize(
-                256, method=Image.Quantize.FASTOCTREE))
+        self.images.append(self.pool.submit(_quantize, frame))
 
     def finish(self) -> None:
-        if not self.images:
+        try:
+            images = [f.result() for f in self.images]
+        finally:
+            self.abort()
+        if not images:
             return
-        extra = {"transparency": 255, "disposal": 2} if "transparency" in self.images[0].info else {}
-        self.images[0].save(self.tmp, format="GIF", save_all=True, append_images=self.images[1:], loop=0,
-                            duration=max(20, int(round(1000 / self.fps))), optimize=False, **extra)
+        extra = {"transparency": 255, "disposal": 2} if "transparency" in images[0].info else {}
+        images[0].save(self.tmp, format="GIF", save_all=True, append_images=images[1:], loop=0,
+                       duration=max(20, int(round(1000 / self.fps))), optimize=False, **extra)
 
     def abort(self) -> None:
+        for f in self.images:
+            f.cancel()
+        self.pool.shutdown(wait=True)
         self.images = []
 
 
@@ -129,6 +145,7 @@ class VideoWriter:
         self.num_frames = 0
 
     def append(self, frame: np.ndarray) -> None:
+        """Add one (H, W, 3|4) uint8 frame; it is encoded asynchronously, so do not modify it afterwards."""
         self._sink.append(np.asarray(frame, np.uint8))
         self.num_frames += 1
 
