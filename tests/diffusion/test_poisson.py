@@ -76,7 +76,7 @@ def _block(rng, h=128, w=64):
     """The refine tests' mask: a keep block standing on the bottom border under a large background (plain
     V-cycles contract by only ~0.9 per cycle here; the conjugate-gradient wrapper needs ~6 iterations)."""
     M = np.ones((h, w), bool)
-    M[h // 3:, w // 4: 3 * w // 4] = False
+    M[h // 3:, w // 4 + 1: 3 * w // 4] = False  # odd-aligned: coarse cells straddle the seam
     yy, xx = np.mgrid[0:h, 0:w] / h
     C = rng.random((h, w, 3))
     D = 0.4 + 0.1 * np.stack([np.sin(3 * yy), np.cos(5 * xx), yy * xx], -1)
