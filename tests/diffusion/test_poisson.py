@@ -162,3 +162,27 @@ def test_bad_input(rng):
         poisson_blend(C, D[:-1], M)
     with pytest.raises(ValueError, match="screen"):
         poisson_blend(C, D, M, screen=-1.0)
+
+
+def test_restriction_is_the_prolongations_transpose(rng):
+    """R = P^T and a symmetric V-cycle: what makes the conjugate-gradient wrapper valid."""
+    from rig2wave.diffusion.poisson import _hierarchy, _merge, _prolong, _restrict, _split, _vcycle
+
+    M = _character(rng, 37, 30)[2]
+    levels = _hierarchy(M[None], SCREEN, 2)
+    L, Lc = levels[0], levels[1]
+    xc = rng.standard_normal((1, 2) + L.x.shape[-2:]).astype(np.float32)
+    y = rng.standard_normal(L.x.shape).astype(np.float32) * L.uq
+    L.x[...] = 0.0
+    _prolong(L, xc)
+    L.r[...] = y
+    assert np.isclose(np.vdot(L.x, y), np.vdot(xc, _restrict(L)), rtol=1e-5)
+
+    def V(b):
+        L.b[...] = _split(b)
+        _vcycle(levels)
+        return _merge(L.x)[..., :37, :30].copy()
+
+    u, v = (rng.standard_normal((1, 2, 37, 30)) * M for _ in range(2))
+    assert np.isclose(np.vdot(V(u), v), np.vdot(u, V(v)), rtol=1e-4)
+    assert np.vdot(V(u), u) > 0

@@ -190,18 +190,22 @@ class _Level:
             out[..., :-1, :] += tmp[..., :-1, :]
         return out
 
-    def smooth(self, sweeps: int, colours) -> None:
-        """Red-black Gauss-Seidel: x_k = (b_k + sum_q w_pq x_q) / d_k, one sub-lattice at a time."""
-        for _ in range(sweeps):
-            for colour in colours:
+    def smooth(self, sweeps: int, colours, zero: bool = False) -> None:
+        """Red-black Gauss-Seidel: x_k = (b_k + sum_q w_pq x_q) / d_k, one sub-lattice at a time.
+        zero: start from x = 0 (the first colour reads no neighbours; x's old values are never read)."""
+        for sweep in range(sweeps):
+            for i, colour in enumerate(colours):
                 for k in colour:
+                    if zero and sweep == 0 and i == 0:
+                        np.multiply(self.b[k], self.dinvq[k], out=self.x[k])
+                        continue
                     out = self.neighbours(k)
                     out += self.b[k]
                     np.multiply(out, self.dinvq[k], out=self.x[k])
 
-    def residual(self) -> np.ndarray:
-        """r = b - A x on the unknowns (4, F, channels, h2, w2)."""
-        for k in range(4):
+    def residual(self, ks=range(4)) -> np.ndarray:
+        """r = b - A x on the unknowns of sub-lattices ks (into self.r, (4, F, channels, h2, w2))."""
+        for k in ks:
             out = self.neighbours(k)
             out += self.b[k]
             np.multiply(self.dq[k], self.x[k], out=self.tmp)
@@ -256,10 +260,11 @@ def _axis_weights(y: np.ndarray, axis: int, towards: int, transpose: bool) -> np
     src = [slice(None)] * y.ndim
     dst = [slice(None)] * y.ndim
     end = [slice(None)] * y.ndim
-    if (towards == -1) != transpose:  # out_i += 1/4 y_(i-1); out_0 += 1/4 y_0
-        dst[axis], src[axis], end[axis] = slice(1, n), slice(0, n - 1), slice(0, 1)
-    else:  # out_i += 1/4 y_(i+1); out_(n-1) += 1/4 y_(n-1)
-        dst[axis], src[axis], end[axis] = slice(0, n - 1), slice(1, n), slice(n - 1, n)
+    if (towards == -1) != transpose:  # out_i += 1/4 y_(i-1)
+        dst[axis], src[axis] = slice(1, n), slice(0, n - 1)
+    else:  # out_i += 1/4 y_(i+1)
+        dst[axis], src[axis] = slice(0, n - 1), slice(1, n)
+    end[axis] = slice(0, 1) if towards == -1 else slice(n - 1, n)  # the clamped index, itself its transpose
     out[tuple(dst)] += 0.25 * y[tuple(src)]
     out[tuple(end)] += 0.25 * y[tuple(end)]
     return out
@@ -269,24 +274,25 @@ def _prolong(L: _Level, xc: np.ndarray) -> None:
     """L.x += P xc: bilinear cell-centred interpolation of the coarse grid xc (F, Ch, h2, w2), fine pixel
     (2i + a, 2j + c) taking 3/4, 1/4 per axis from coarse (i, j) and its neighbour towards the pixel,
     masked to the fine unknowns."""
-    for k in range(4):
-        a, c = divmod(k, 2)
-        e = _axis_weights(_axis_weights(xc, -2, 2 * a - 1, False), -1, 2 * c - 1, False)
-        e *= L.uq[k]
-        L.x[k] += e
+    for a in (0, 1):
+        rows = _axis_weights(xc, -2, 2 * a - 1, False)
+        for c in (0, 1):
+            e = _axis_weights(rows, -1, 2 * c - 1, False)
+            e *= L.uq[2 * a + c]
+            L.x[2 * a + c] += e
 
 
-def _restrict(L: _Level) -> np.ndarray:
-    """P^T r for the fine residual r = L.r (masked): (F, Ch, h2, w2) on the coarse grid."""
+def _restrict(L: _Level, ks=range(4)) -> np.ndarray:
+    """P^T r for the fine residual r = L.r (masked) on sub-lattices ks: (F, Ch, h2, w2) on the coarse grid."""
     rc = 0.0
-    for k in range(4):
+    for k in ks:
         a, c = divmod(k, 2)
         rc = rc + _axis_weights(_axis_weights(L.r[k], -1, 2 * c - 1, True), -2, 2 * a - 1, True)
     return rc
 
 
 def _vcycle(levels: list[_Level], n: int = 0) -> None:
-    """x += V-cycle on L.b (symmetric: R = P^T, the post-smoother the pre-smoother's adjoint)."""
+    """L.x = V-cycle applied to L.b from x = 0 (symmetric: R = P^T, post-smoother = the pre-smoother's adjoint)."""
     L = levels[n]
     if L.dense_pinv is not None:
         b = _merge(L.b)[..., : L.real[0], : L.real[1]]
@@ -294,11 +300,10 @@ def _vcycle(levels: list[_Level], n: int = 0) -> None:
         x = (L.dense_pinv @ b.reshape(F, Ch, h * w).transpose(0, 2, 1)).transpose(0, 2, 1).reshape(b.shape)
         L.x[...] = _split(x)
         return
-    L.smooth(_NU, (_RED, _BLACK))
-    L.residual()
+    L.smooth(_NU, (_RED, _BLACK), zero=True)
+    L.residual(_RED)  # the black residual is zero: the last half-sweep just solved those equations
     Lc = levels[n + 1]
-    Lc.b[...] = _split(_restrict(L))
-    Lc.x[...] = 0.0
+    Lc.b[...] = _split(_restrict(L, _RED))
     _vcycle(levels, n + 1)
     _prolong(L, _merge(Lc.x)[..., : Lc.real[0], : Lc.real[1]])
     L.smooth(_NU, (_BLACK, _RED))
@@ -341,7 +346,6 @@ def _solve_correction(g: np.ndarray, regenerate: np.ndarray, screen: float, tol:
 
     ratio = lambda u, v: np.divide(u, v, out=np.zeros_like(u), where=v > 0)  # noqa: E731
     for _ in range(_MAX_CYCLES):
-        fine.x[...] = 0.0
         _vcycle(levels)  # z = V r (in fine.x)
         rz = dot(r, fine.x)
         if rz_old is not None:
