@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -265,12 +267,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                     buffers_needed = tuple(dict.fromkeys(buffers_needed + STYLE_BUFFERS))
                 sampled = set(np.linspace(0, F - 1, min(F, PREVIEW_FRAMES)).round().astype(int).tolist())
                 sheet_g, sheet_f = [], []
-                for f in progress(range(F), "rendering", total=F):
-                    if verts is None:
-                        b = raster.render_skinned(S[f], camera, f, cfg.skinning, buffers_needed,
-                                                  cfg.guidance.background)
-                    else:
-                        b = raster.render(verts[f], camera, f, buffers_needed, cfg.guidance.background)
+
+                def finish(f: int, b: dict) -> None:  # guidance, styled frame, videos of frame f
                     if cfg.write_guidance:
                         kp, dep, valid = keypoints_from_world(character.skeleton.names, world[f, :, :3, 3],
                                                               camera, f)
@@ -284,6 +282,26 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                     if cfg.write_guidance and f in sampled:
                         sheet_g.append(g)
                         sheet_f.append(frame)
+
+                # frame f is finished on one worker thread (in order; numpy, cv2 and zlib release the
+                # GIL) while the rasterizer draws frame f + 1
+                with ThreadPoolExecutor(max_workers=1) as post:
+                    pending: deque = deque()
+                    try:
+                        for f in progress(range(F), "rendering", total=F):
+                            if verts is None:
+                                b = raster.render_skinned(S[f], camera, f, cfg.skinning, buffers_needed,
+                                                          cfg.guidance.background)
+                            else:
+                                b = raster.render(verts[f], camera, f, buffers_needed, cfg.guidance.background)
+                            pending.append(post.submit(finish, f, b))
+                            if len(pending) > 2:
+                                pending.popleft().result()
+                        while pending:
+                            pending.popleft().result()
+                    finally:
+                        for fut in pending:
+                            fut.cancel()
                 if sheet_g:
                     pool.submit(stage / "preview.png", contact_sheet(sheet_g, sheet_f))
                 pool.close()
