@@ -31,7 +31,7 @@ block standing on the image border), which the Krylov wrapper absorbs (5-8 itera
 stop when the largest change of delta in one falls below ``tol`` (default 1e-3) times the largest seam
 value |C - D|; float32 rounding, amplified by the weak screening, leaves a floor of ~2e-4 (0.05 grey
 levels). Measured against the exact sparse LU solve of the same system (tests/diffusion/test_poisson.py,
-benchmarks/bench_poisson.py): max difference 0.06 grey levels at 768x512, ~0.2 CPU-s per frame instead of
+benchmarks/bench_poisson.py): max difference 0.06 grey levels at 768x512, ~0.14 CPU-s per frame instead of
 2.5 s on a loaded 2-core machine.
 
 Differences to the released code, which calls ``cv2.seamlessClone(src=C, dst=D, mask=1-M, NORMAL_CLONE)``:
@@ -316,7 +316,7 @@ def _solve_correction(g: np.ndarray, regenerate: np.ndarray, screen: float, tol:
     """
     F, Ch, H, W = g.shape
     O = regenerate[:, None]
-    gK = np.where(O, 0.0, g).astype(np.float32)  # Dirichlet values on K
+    gK = np.where(O, np.float32(0.0), g.astype(np.float32, copy=False))  # Dirichlet values on K
     # b = sum of the K neighbours' values on the O cells next to the seam
     b = np.zeros_like(gK)
     b[..., :, :-1] += gK[..., :, 1:]
@@ -397,7 +397,7 @@ def poisson_blend_frames(coarse: np.ndarray, estimate: np.ndarray, regenerate: n
         sl = slice(i, i + batch)
         if not O[sl].any():
             continue
-        g = (C[sl] - D[sl]).transpose(0, 3, 1, 2)  # (F, Ch, H, W)
+        g = np.ascontiguousarray((C[sl] - D[sl]).transpose(0, 3, 1, 2), dtype=np.float32)  # (F, Ch, H, W)
         delta = _solve_correction(g, O[sl], screen, tol).transpose(0, 2, 3, 1)
         np.copyto(out[sl], D[sl] + delta, where=O[sl][..., None])
     return out
