@@ -26,7 +26,7 @@ from rig2wave.dynamics import DynamicsConfig
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import atomic_dir, check_writable_dir, write_json
 from rig2wave.motion import MotionConfig, load_source, retarget
-from rig2wave.render.camera import Camera, CameraConfig
+from rig2wave.render.camera import Camera, CameraConfig, extreme_points
 from rig2wave.render.guidance import (GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, PngPool, contact_sheet,
                                      frame_guidance)
 from rig2wave.render.openpose import draw_openpose, keypoints_from_world
@@ -238,10 +238,11 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
         if gpu_skinning(character, cfg):
             world = forward_kinematics(character.skeleton, m)
             S = skinning_transforms(character.skeleton, world)
-            verts, pts = None, clip_points(character, S, cfg)
+            verts = None
+            pts = extreme_points(lambda sl: clip_points(character, S[sl], cfg), F)  # frame chunks, no (F, n, 3)
         else:
             world, verts = deform(character, m, cfg, dyn_report)
-            pts = verts
+            pts = extreme_points(lambda sl: verts[sl], F)
     camera = Camera.fit(W, H, character.mesh.vertices, pts, cfg.camera, F)
     px_per_m = camera.height / camera.view_height
     if "secondary_motion_m" in dyn_report:  # the figure in this animation's pixels

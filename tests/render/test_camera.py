@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from rig2wave.errors import ConfigError
-from rig2wave.render.camera import Camera, CameraConfig
+from rig2wave.render.camera import Camera, CameraConfig, extreme_points
 
 
 def _box(h=1.7):
@@ -48,3 +48,14 @@ def test_perspective_projects_centre_to_image_centre():
 def test_bad_projection_is_config_error():
     with pytest.raises(ConfigError, match="projection"):
         CameraConfig(projection="fisheye").validate()
+
+
+@pytest.mark.parametrize("cfg", [CameraConfig(), CameraConfig(orbit_deg=90.0), CameraConfig(projection="perspective")])
+def test_fit_on_extreme_points_equals_fit_on_the_whole_clip(cfg):
+    rng = np.random.default_rng(3)
+    rest = _box()
+    clip = (rest[None] + rng.normal(0, 0.3, (150, len(rest), 3))).astype(np.float32)
+    full = Camera.fit(64, 48, rest, clip, cfg, num_frames=150)
+    pts = extreme_points(lambda sl: clip[sl], 150, chunk=16)
+    assert len(pts) <= 10 * 10
+    assert Camera.fit(64, 48, rest, pts, cfg, num_frames=150).to_dict() == full.to_dict()

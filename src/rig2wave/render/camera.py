@@ -51,6 +51,28 @@ class CameraConfig:
         check_range("camera", "margin", self.margin, 1.0, 3.0)
 
 
+def extreme_points(points, num_frames: int, chunk: int = 64) -> np.ndarray:
+    """The few clip points (at most 10 per chunk of frames) that decide :meth:`Camera.fit`: the
+    extremes along each axis (the clip's bounding box), then the farthest point from the box centre
+    and the farthest one about the vertical axis (the orbit radius). ``Camera.fit`` on them equals
+    ``Camera.fit`` on the whole clip, but the clip is visited ``chunk`` frames at a time (twice), so
+    a long clip's (F, V, 3) vertices are never held or copied at once.
+    ``points(frames: slice) -> (f, n, 3)`` gives the positions of those frames (metres)."""
+    chunks = [slice(i, min(i + chunk, num_frames)) for i in range(0, num_frames, chunk)]
+    ext = []
+    for sl in chunks:
+        p = np.asarray(points(sl)).reshape(-1, 3)
+        ext += [p[p.argmin(0)], p[p.argmax(0)]]
+    ext = np.concatenate(ext)
+    center = (ext.min(0).astype(np.float64) + ext.max(0).astype(np.float64)) / 2  # as in Camera.fit
+    far = []
+    for sl in chunks:
+        p = np.asarray(points(sl)).reshape(-1, 3)
+        o = p - center.astype(p.dtype)
+        far += [p[np.einsum("ij,ij->i", o, o).argmax()], p[(o[:, 0] ** 2 + o[:, 2] ** 2).argmax()]]
+    return np.concatenate([ext, np.stack(far)])
+
+
 def _ortho(half_w: float, half_h: float, near: float, far: float) -> np.ndarray:
     P = np.eye(4)
     P[0, 0], P[1, 1] = 1 / half_w, 1 / half_h
