@@ -34,7 +34,8 @@ def scene(H: int, W: int, frame: int = 0) -> tuple[np.ndarray, np.ndarray, np.nd
     from PIL import Image
 
     side = min(H, W)
-    rgba = np.asarray(Image.fromarray(read_image(EXAMPLE / "drawing.png", "RGBA")).resize((side, side)), np.float64) / 255
+    drawing = Image.fromarray(read_image(EXAMPLE / "drawing.png", "RGBA")).resize((side, side))
+    rgba = np.asarray(drawing, np.float64) / 255
     sdi = np.asarray(Image.fromarray(read_mask(EXAMPLE / "sdi_front.png")).resize((side, side))) > 0
     top, left = (H - side) // 2, (W - side) // 2
     a = rgba[..., 3:]

@@ -162,6 +162,8 @@ def test_bad_input(rng):
         poisson_blend(C, D[:-1], M)
     with pytest.raises(ValueError, match="screen"):
         poisson_blend(C, D, M, screen=-1.0)
+    with pytest.raises(ValueError, match="tol"):
+        poisson_blend(C, D, M, tol=0.0)
 
 
 def test_restriction_is_the_prolongations_transpose(rng):
@@ -170,7 +172,7 @@ def test_restriction_is_the_prolongations_transpose(rng):
 
     M = _character(rng, 37, 30)[2]
     levels = _hierarchy(M[None], SCREEN, 2)
-    L, Lc = levels[0], levels[1]
+    L = levels[0]
     xc = rng.standard_normal((1, 2) + L.x.shape[-2:]).astype(np.float32)
     y = rng.standard_normal(L.x.shape).astype(np.float32) * L.uq
     L.x[...] = 0.0

@@ -49,13 +49,13 @@ import numpy as np
 
 #: screening weight of the Poisson problem (relative to the 4-neighbour Laplacian's unit weights)
 SCREEN = 1e-4
-#: stopping tolerance of the multigrid cycles, relative to the largest seam value |C - D|
+#: stopping tolerance of the iterations: largest change of delta in one, relative to the largest seam |C - D|
 TOL = 1e-3
 #: frames solved together by :func:`poisson_blend_frames`; one is fastest on a 2-core machine (a frame's
-#: working set, ~10 MB at 768x512, stays in cache; 4 frames together cost 1.3x per frame)
+#: working set, ~30 MB at 768x512, stays in the cache; 4 frames together cost ~1.1x per frame)
 BATCH = 1
 
-_MAX_CYCLES = 40
+_MAX_ITERATIONS = 40
 _COARSEST = 64  # cells of the coarsest grid, solved densely
 _NU = 2  # Gauss-Seidel sweeps before and after each coarse-grid correction
 
@@ -146,7 +146,8 @@ class _Level:
         A = np.zeros((F, n, n))
         idx = np.arange(n).reshape(h, w)
         A[:, idx.ravel(), idx.ravel()] = self.d.reshape(F, n)
-        for Wt, p, q in ((self.E[:, 0, :, :-1], idx[:, :-1], idx[:, 1:]), (self.S[:, 0, :-1, :], idx[:-1, :], idx[1:, :])):
+        edges = ((self.E[:, 0, :, :-1], idx[:, :-1], idx[:, 1:]), (self.S[:, 0, :-1, :], idx[:-1, :], idx[1:, :]))
+        for Wt, p, q in edges:
             A[:, p.ravel(), q.ravel()] = -Wt.reshape(F, -1)
             A[:, q.ravel(), p.ravel()] = -Wt.reshape(F, -1)
         self.dense_pinv = np.linalg.pinv(A).astype(np.float32)
@@ -345,7 +346,7 @@ def _solve_correction(g: np.ndarray, regenerate: np.ndarray, screen: float, tol:
         return np.vecdot(u.reshape(4, F, Ch, n), v.reshape(4, F, Ch, n)).sum(0)[None, :, :, None, None]
 
     ratio = lambda u, v: np.divide(u, v, out=np.zeros_like(u), where=v > 0)  # noqa: E731
-    for _ in range(_MAX_CYCLES):
+    for _ in range(_MAX_ITERATIONS):
         _vcycle(levels)  # z = V r (in fine.x)
         rz = dot(r, fine.x)
         if rz_old is not None:
@@ -362,16 +363,20 @@ def _solve_correction(g: np.ndarray, regenerate: np.ndarray, screen: float, tol:
         if change <= tol * scale:
             break
     else:
-        warnings.warn(f"poisson_blend: {_MAX_CYCLES} multigrid cycles left a change of {change:.3g} "
+        warnings.warn(f"poisson_blend: {_MAX_ITERATIONS} iterations left a change of {change:.3g} "
                       f"(> tol {tol:g} x seam value {scale:.3g}); the blend may be inexact", RuntimeWarning)
     return _merge(x)[..., :H, :W]
 
 
-def _check(C: np.ndarray, D: np.ndarray, O: np.ndarray, screen: float) -> None:
+def _check(C: np.ndarray, D: np.ndarray, O: np.ndarray, screen: float, tol: float, batch: int) -> None:
     if C.shape != D.shape or C.shape[:-1] != O.shape:
         raise ValueError(f"shapes differ: coarse {C.shape}, estimate {D.shape}, mask {O.shape}")
     if not screen >= 0.0:
         raise ValueError(f"screen must be >= 0, got {screen}")
+    if not tol > 0.0:
+        raise ValueError(f"tol must be > 0, got {tol}")
+    if batch < 1:
+        raise ValueError(f"batch must be >= 1 frame, got {batch}")
 
 
 def poisson_blend(coarse: np.ndarray, estimate: np.ndarray, regenerate: np.ndarray, screen: float = SCREEN,
@@ -391,7 +396,7 @@ def poisson_blend_frames(coarse: np.ndarray, estimate: np.ndarray, regenerate: n
     C = np.asarray(coarse, dtype=np.float64)
     D = np.asarray(estimate, dtype=np.float64)
     O = np.asarray(regenerate, dtype=bool)
-    _check(C, D, O, screen)
+    _check(C, D, O, screen, tol, batch)
     out = C.copy()
     for i in range(0, len(C), batch):
         sl = slice(i, i + batch)
