@@ -46,14 +46,17 @@ def lbs(rest_vertices: np.ndarray, skin_joints: np.ndarray, skin_weights: np.nda
     v, j, w, S = _check(rest_vertices, skin_joints, skin_weights, S)
     F, J = S.shape[:2]
     V = v.shape[0]
-    W = weight_matrix(j, w, J)
+    W_T = np.ascontiguousarray(weight_matrix(j, w, J).T)  # (J, V)
+    x, y, z = (np.ascontiguousarray(v[:, k]) for k in range(3))
     out = np.empty((F, V, 3), np.float32)
     for f0 in range(0, F, FRAME_CHUNK):
         f1 = min(F, f0 + FRAME_CHUNK)
         n = f1 - f0
-        # Blended 3x4 matrices per vertex and frame: (V, J) @ (J, n*12) -> (V, n, 3, 4).
-        A = (W @ S[f0:f1, :, :3, :].transpose(1, 0, 2, 3).reshape(J, n * 12)).reshape(V, n, 3, 4)
-        out[f0:f1] = (np.einsum("vfab,vb->fva", A[..., :3], v) + A[..., 3].transpose(1, 0, 2))
+        # Blended 3x4 matrices per frame and vertex, vertex-last for contiguous arithmetic:
+        # (n*12, J) @ (J, V) -> (n, 3, 4, V); then v' = A[:, :, 0] x + A[:, :, 1] y + A[:, :, 2] z + A[:, :, 3].
+        A = (np.ascontiguousarray(S[f0:f1, :, :3, :].transpose(0, 2, 3, 1)).reshape(n * 12, J) @ W_T)
+        A = A.reshape(n, 3, 4, V)
+        out[f0:f1] = (A[:, :, 0] * x + A[:, :, 1] * y + A[:, :, 2] * z + A[:, :, 3]).transpose(0, 2, 1)
     return out
 
 
