@@ -5,8 +5,10 @@
    (build + retarget) and render times, frames per second, end-to-end wall time, and the ratio to
    AnimatedDrawings (~6-9 frames/s after a 25-60 s setup on a 2-core machine).
    The full ``animate`` output (guidance sequences + frames + mp4 + gif) is timed too.
-2. Guidance rendering (C, M, P, depth) of 32 frames at 768x512: rendering alone and with the PNGs
-   written (target < 2 s).
+2. Guidance rendering (C, M, P, depth) of 32 frames at 768x512 as ``animate`` does it (GPU skinning,
+   PNGs encoded while rendering; target < 2 s).
+3. The CPU cost of one 500x500 frame by step (rasterizer by render-target count, contours, pose,
+   guidance images, PNG encoding). The machine may be shared: compare CPU-seconds and ratios.
 
 When the build or motion stage is not installed, a proxy is used instead (boxes subdivided to about
 20k vertices, a 339-frame synthetic motion) and the printout says so.
