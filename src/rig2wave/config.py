@@ -75,17 +75,22 @@ def validate(cfg: Any) -> Any:
     return cfg
 
 
-def load_yaml(cls: type[T], path: str | Path) -> T:
+def read_yaml_mapping(path: str | Path, what: str = "config file") -> dict[str, Any]:
+    """The mapping in a YAML file (an empty file gives {}), or a ConfigError naming the file."""
     import yaml
 
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text()) or {}
     except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"config file '{path}' cannot be read: {exc}") from None
+        raise ConfigError(f"{what} '{path}' cannot be read ({exc}); give a YAML file") from None
     if not isinstance(data, dict):
-        raise ConfigError(f"config file '{path}' must hold a mapping of keys to values")
-    return from_dict(cls, data, where=str(path))
+        raise ConfigError(f"{what} '{path}' must hold a mapping of keys to values")
+    return data
+
+
+def load_yaml(cls: type[T], path: str | Path) -> T:
+    return from_dict(cls, read_yaml_mapping(path), where=str(path))
 
 
 def check_range(where: str, name: str, value: float, lo: float | None = None, hi: float | None = None) -> None:

@@ -29,19 +29,11 @@ def add_build_arguments(parser: argparse.ArgumentParser) -> None:
 def build_config_from_args(args: argparse.Namespace, drawing: str | Path | None = None):
     """A validated BuildConfig from the parsed arguments (``drawing`` defaults to args.drawing)."""
     from rig2wave.build import BuildConfig
-    from rig2wave.config import from_dict
+    from rig2wave.config import from_dict, read_yaml_mapping
 
     data: dict = {}
     if getattr(args, "build_config", None):
-        import yaml
-
-        p = Path(args.build_config)
-        try:
-            data = yaml.safe_load(p.read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise InputError(f"build config '{p}' cannot be read ({exc}); give a YAML file") from None
-        if not isinstance(data, dict):
-            raise InputError(f"build config '{p}' must be a mapping with keys drawing, reconstruct, rig")
+        data = read_yaml_mapping(args.build_config, "build config")
     files = {"image": str(drawing if drawing is not None else args.drawing), "mask": args.mask,
              "joints": args.joints, "hair_front": args.hair_front, "hair_right": args.hair_right,
              "sdi_front": args.sdi_front, "sdi_back": args.sdi_back}

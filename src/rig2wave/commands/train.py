@@ -67,16 +67,10 @@ def config_from_args(args: argparse.Namespace):
     data: dict = {}
     where = "train options"
     if args.config:
-        import yaml
+        from rig2wave.config import read_yaml_mapping
 
-        p = Path(args.config)
-        try:
-            data = yaml.safe_load(p.read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f"train config '{p}' cannot be read ({exc})") from None
-        if not isinstance(data, dict):
-            raise ConfigError(f"train config '{p}' must be a mapping of TrainConfig keys")
-        where = str(p)
+        data = read_yaml_mapping(args.config, "train config")
+        where = str(args.config)
     for dest, path in _OPTIONS.items():
         value = getattr(args, dest, None)
         if value is None:

@@ -251,12 +251,9 @@ def _build_config(files: dict[str, str], cfg: DatasetConfig):
 
     data: dict[str, Any] = {}
     if cfg.build_config:
-        import yaml
+        from rig2wave.config import read_yaml_mapping
 
-        try:
-            data = yaml.safe_load(Path(cfg.build_config).read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise InputError(f"build config '{cfg.build_config}' cannot be read ({exc})") from None
+        data = read_yaml_mapping(cfg.build_config, "build config")
     data = json.loads(json.dumps(data))
     data.setdefault("drawing", {}).update(files)
     return from_dict(BuildConfig, data, where=cfg.build_config or "build")
