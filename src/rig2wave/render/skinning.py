@@ -108,23 +108,34 @@ def dqs(rest_vertices: np.ndarray, skin_joints: np.ndarray, skin_weights: np.nda
     lead = j[np.arange(V), np.argmax(w, axis=1)]  # strongest influence per vertex: hemisphere reference
     out = np.empty((F, V, 3), np.float32)
     chunk = max(1, FRAME_CHUNK // 4)
+    w64 = w.astype(np.float64)
     for f0 in range(0, F, chunk):
         f1 = min(F, f0 + chunk)
-        D = DQ[f0:f1][:, j]  # (n, V, K, 8)
-        ref = DQ[f0:f1][:, lead, :4]  # (n, V, 4)
-        sign = np.where(np.einsum("nvkc,nvc->nvk", D[..., :4], ref) < 0, -1.0, 1.0)
-        b = np.einsum("nvkc,vk->nvc", D * sign[..., None], w.astype(np.float64))
-        norm = np.linalg.norm(b[..., :4], axis=-1, keepdims=True)
+        DQc = DQ[f0:f1]
+        ref = DQc[:, lead, :4]  # (n, V, 4)
+        b = np.zeros((f1 - f0, V, 8))
+        for k in range(j.shape[1]):  # one influence at a time: (n, V, 8) temporaries, not (n, V, K, 8)
+            D = DQc[:, j[:, k]]
+            s = np.where(np.einsum("nvc,nvc->nv", D[..., :4], ref) < 0, -w64[:, k], w64[:, k])
+            b += s[..., None] * D
+        norm = np.sqrt(np.einsum("nvc,nvc->nv", b[..., :4], b[..., :4]))[..., None]
         qr, qd = b[..., :4] / norm, b[..., 4:] / norm
         # Rotate with qr and translate by t = 2 * qd * conj(qr).
         conj = qr * np.array([1, -1, -1, -1])
         t = 2.0 * _qmul(qd, conj)[..., 1:]
         wq, u = qr[..., :1], qr[..., 1:]
         p = np.broadcast_to(v, u.shape)
-        uv = np.cross(u, p)
-        rotated = p + 2.0 * (wq * uv + np.cross(u, uv))
+        uv = _cross(u, p)
+        rotated = p + 2.0 * (wq * uv + _cross(u, uv))
         out[f0:f1] = rotated + t
     return out
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (3,) (np.cross is slow on many short vectors)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
 
 
 #: Name -> skinning function (dispatch table for configs).
