@@ -20,6 +20,7 @@ def test_atomic_dir_replaces_only_on_success(tmp_path):
     d = tmp_path / "out"
     d.mkdir()
     (d / "keep.txt").write_text("1")
+    (d / "run.json").write_text('{"format_version": 1, "rig2wave": "0", "command": "x"}')  # an earlier output
     with pytest.raises(ValueError):
         with atomic_dir(d) as tmp:
             (tmp / "new.txt").write_text("2")

@@ -12,7 +12,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterable, Iterator
 
 import numpy as np
 
@@ -33,8 +33,13 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     On an exception the temporary file is removed and ``path`` is left untouched.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    if path.is_dir():
+        raise InputError(f"output '{path}' is a folder; give a file path (e.g. '{path / 'out.json'}')")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    except OSError as exc:
+        raise InputError(f"cannot write '{path}' ({exc.strerror or exc}); choose another output path") from None
     os.close(fd)
     tmp_path = Path(tmp)
     os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600 files; give outputs the usual permissions
@@ -86,24 +91,89 @@ def write_image(path: str | os.PathLike, img: np.ndarray) -> Path:
     return Path(path)
 
 
+#: marker file -> test of its parsed JSON: a folder holding one that passes is a rig2wave output
+#: (run.json of every command, character.json of build, config.json of save_pretrained, state.json
+#: of a training checkpoint)
+OUTPUT_MARKERS = {
+    "run.json": lambda m: "format_version" in m and "rig2wave" in m and "command" in m,
+    "character.json": lambda m: "format_version" in m and "rig2wave" in m,
+    "config.json": lambda m: "format_version" in m and str(m.get("kind", "")).startswith("rig2wave"),
+    "state.json": lambda m: "format_version" in m and "step" in m and "trainable" in m,
+}
+
+
+def is_rig2wave_output(folder: str | os.PathLike) -> bool:
+    """True if ``folder`` holds a marker file of OUTPUT_MARKERS written by rig2wave."""
+    folder = Path(folder)
+    for name, test in OUTPUT_MARKERS.items():
+        try:
+            meta = json.loads((folder / name).read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(meta, dict) and test(meta):
+            return True
+    return False
+
+
+def check_out_dir(path: str | os.PathLike, protect: Iterable[str | os.PathLike] = ()) -> Path:
+    """Check that folder ``path`` may be (re)written; returns it resolved.
+
+    Refused with an InputError: a path that is a file; the current folder or one above it; a
+    folder equal to or above a ``protect``ed path (the command's inputs); an existing non-empty
+    folder that is not an earlier rig2wave output (see OUTPUT_MARKERS).
+    """
+    given = path
+    path = Path(path).resolve()
+    if path.exists() and not path.is_dir():
+        raise InputError(f"output '{given}' exists and is not a folder; choose another --out")
+    cwd = Path.cwd().resolve()
+    if path == cwd or path in cwd.parents:
+        raise InputError(f"refusing to replace '{given}': it is the current folder or holds it; "
+                         "choose a new or empty --out")
+    for p in protect:
+        if p is None:
+            continue
+        rp = Path(p).resolve()
+        if rp == path or path in rp.parents:
+            raise InputError(f"refusing to replace '{given}': it holds the input '{p}'; "
+                             "choose an --out outside the inputs")
+    if path.is_dir() and any(path.iterdir()) and not is_rig2wave_output(path):
+        raise InputError(f"refusing to replace '{given}': it holds files rig2wave did not write; "
+                         "choose a new or empty --out, or delete it yourself")
+    return path
+
+
 @contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_dir(path: str | os.PathLike, protect: Iterable[str | os.PathLike] = ()) -> Iterator[Path]:
     """Yield a fresh temporary directory beside ``path``; on success it replaces ``path``.
 
-    An existing ``path`` is kept until the new content is complete, so a failed run
-    leaves the earlier output intact.
+    ``path`` is checked first (check_out_dir: only an empty folder or an earlier rig2wave output is
+    replaced, never one holding a ``protect``ed input). An existing ``path`` is kept until the new
+    content is complete, so a failed run leaves the earlier output intact. Earlier rig2wave outputs
+    nested in the old folder (e.g. ANIM/refined/) that the new content lacks are moved into it.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp.", dir=path.parent))
+    from rig2wave.runtime import info
+
+    path = check_out_dir(path, protect)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp.", dir=path.parent))
+    except OSError as exc:
+        raise InputError(f"cannot create output folder '{path}' ({exc.strerror or exc}); choose another --out") from None
     os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700 folders
     try:
         yield tmp
         if path.exists():
+            check_out_dir(path, protect)  # still replaceable after the work?
+            nested = [e.name for e in sorted(path.iterdir()) if e.is_dir() and not e.is_symlink()
+                      and not (tmp / e.name).exists() and is_rig2wave_output(e)]
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old.", dir=path.parent))
             old.rmdir()
             os.replace(path, old)
             os.replace(tmp, path)
+            for name in nested:  # after the swap: a failure above loses nothing
+                os.replace(old / name, path / name)
+                info(f"kept the earlier result '{path / name}' (moved into the new '{path}')")
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, path)
