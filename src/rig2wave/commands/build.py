@@ -60,14 +60,16 @@ def run(args: argparse.Namespace) -> int:
     from rig2wave import runtime
     from rig2wave.build import build_character, save_character
     from rig2wave.config import to_dict
-    from rig2wave.io.files import check_writable_dir
+    from rig2wave.io.files import check_out_dir, check_writable_dir
 
     runtime.QUIET = args.quiet
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out '{out}' exists and is not a folder; choose another --out")
-    check_writable_dir(out.resolve().parent)
     cfg = build_config_from_args(args)
+    d = cfg.drawing
+    check_out_dir(out, protect=[d.image, d.mask, d.joints, d.hair_front, d.hair_right, d.sdi_front, d.sdi_back])
+    check_writable_dir(out.resolve().parent)
     timings = runtime.Timings()
     character = build_character(cfg, timings)
     with timings("save"):

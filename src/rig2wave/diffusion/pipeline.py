@@ -40,7 +40,7 @@ from rig2wave.config import check_range, to_dict, validate
 from rig2wave.diffusion.sdi import VARIANTS, Reference, SDIConfig, SDIInputs, sample_sdi
 from rig2wave.diffusion.windows import OverlapAverager, plan_windows
 from rig2wave.errors import ConfigError, InputError, WeightsError, require
-from rig2wave.io.files import atomic_dir, check_writable_dir, read_image, read_mask, write_image
+from rig2wave.io.files import atomic_dir, check_out_dir, check_writable_dir, read_image, read_mask, write_image
 from rig2wave.runtime import Timings, info, progress, run_record, write_run_json
 
 torch = require("torch", "diffusion")
@@ -250,6 +250,8 @@ def refine(animation_dir: str | Path, weights_dir: str | Path | None, cfg: Refin
     timings = timings or Timings()
     guidance = Guidance(animation_dir)
     out_dir = Path(out_dir) if out_dir is not None else guidance.root / "refined"
+    protect = [guidance.root] + ([] if weights_dir is None else [weights_dir])
+    check_out_dir(out_dir, protect)  # before the models load: never replace the inputs or foreign files
     check_writable_dir(out_dir.parent)
     if cfg.device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"refine.device = {cfg.device!r} but torch sees no CUDA device; use --device cpu")
@@ -275,7 +277,7 @@ def refine(animation_dir: str | Path, weights_dir: str | Path | None, cfg: Refin
     windows = plan_windows(N, cfg.context, cfg.overlap)
     generator = torch.Generator().manual_seed(int(seed))
     record_windows = []
-    with atomic_dir(out_dir) as stage:
+    with atomic_dir(out_dir, protect) as stage:
         from rig2wave.render.video import VideoWriter
 
         (stage / "frames").mkdir()
