@@ -8,6 +8,7 @@ JSON/YAML data, and saved artifacts embed it together with ``FORMAT_VERSION``.
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from pathlib import Path
@@ -94,7 +95,13 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
 
 
 def check_range(where: str, name: str, value: float, lo: float | None = None, hi: float | None = None) -> None:
-    """Raise ConfigError unless lo <= value <= hi."""
+    """Raise ConfigError unless ``value`` is a finite number with lo <= value <= hi."""
+    try:
+        finite = math.isfinite(value)
+    except TypeError:
+        raise ConfigError(f"{where}.{name} = {value!r} is not a number") from None
+    if not finite:
+        raise ConfigError(f"{where}.{name} = {value!r} is not a finite number")
     if (lo is not None and value < lo) or (hi is not None and value > hi):
         rng = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
         raise ConfigError(f"{where}.{name} = {value!r} is outside {rng}")

@@ -100,11 +100,13 @@ def config_from_args(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     from rig2wave import runtime
     from rig2wave.errors import InputError
+    from rig2wave.io.files import removed_if_left_empty
     from rig2wave.training.train import _ckpt_dirs, export_trained, fit
 
     runtime.QUIET = args.quiet
     cfg = config_from_args(args)
-    summary = fit(cfg)
+    with removed_if_left_empty(cfg.out):
+        summary = fit(cfg)
     if summary.get("rank", 0) != 0:
         return 0
     print(f"trainable parameters: {summary['trainable_parameters']:,} of {summary['total_parameters']:,}")

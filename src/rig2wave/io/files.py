@@ -182,6 +182,22 @@ def atomic_dir(path: str | os.PathLike, protect: Iterable[str | os.PathLike] = (
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def removed_if_left_empty(path: str | os.PathLike) -> Iterator[Path]:
+    """For a run writing into folder ``path``: if the body fails and ``path`` did not exist before
+    and is still empty, it is removed again (a failed run leaves no empty --out behind)."""
+    path = Path(path).absolute()
+    created = [p for p in (path, *path.parents) if not p.exists()]  # the folders the run may create
+    try:
+        yield path
+    except BaseException:
+        for p in created:  # innermost first; stops at the first one holding something
+            if not p.is_dir() or any(p.iterdir()):
+                break
+            p.rmdir()
+        raise
+
+
 def check_writable_dir(path: str | os.PathLike) -> Path:
     """Make sure ``path`` can be created/written, or raise an InputError naming it."""
     path = Path(path)

@@ -35,6 +35,10 @@ class AugmentConfig:
         check_range("augment", "p_rotate", self.p_rotate, 0, 1)
         if min(self.size) < 8:
             raise ConfigError(f"augment.size = {self.size!r} is too small")
+        if any(int(v) % 8 for v in self.size):
+            fix = "x".join(str(-(-int(v) // 8) * 8) for v in self.size)
+            raise ConfigError(f"augment.size (--size) = {'x'.join(str(v) for v in self.size)}: width and height "
+                              f"must be multiples of 8 (the VAE's downsampling factor); use e.g. --size {fix}")
 
 
 def sample_transform(src_hw: tuple[int, int], rng: np.random.Generator, cfg: AugmentConfig) -> dict:
