@@ -33,3 +33,10 @@ def test_geometry_half_imports_without_torch():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
+
+
+def test_no_command_is_a_usage_error():
+    out = subprocess.run([sys.executable, "-m", "rig2wave"], capture_output=True, text=True)
+    assert out.returncode == 2 and out.stdout == ""
+    assert "COMMAND" in out.stderr and "build" in out.stderr
+    assert main([]) == 2

@@ -56,9 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         parser = build_parser(only=chosen)
         args = parser.parse_args(argv)
-        if getattr(args, "_run", None) is None:
-            parser.print_help()
-            return 0 if not argv else 2
+        if getattr(args, "_run", None) is None:  # no command given: a usage error
+            parser.print_help(sys.stderr)
+            return 2
         return int(args._run(args) or 0)
     except Rig2WaveError as exc:
         print(f"rig2wave: error: {exc}", file=sys.stderr)
