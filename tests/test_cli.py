@@ -40,3 +40,19 @@ def test_no_command_is_a_usage_error():
     assert out.returncode == 2 and out.stdout == ""
     assert "COMMAND" in out.stderr and "build" in out.stderr
     assert main([]) == 2
+
+
+def test_evaluate_out_errors(tmp_path, capsys):
+    import numpy as np
+
+    from rig2wave.io.files import write_image
+
+    vid = tmp_path / "vid"
+    for i in range(2):
+        write_image(vid / f"{i:04d}.png", np.full((32, 32, 3), 40 * i, np.uint8))
+    args = ["evaluate", str(vid), "--reference", str(vid), "--no-secondary-motion", "--quiet"]
+    for out in (tmp_path, "/proc/x.json"):
+        assert main(args + ["--out", str(out)]) == 2
+        assert f"'{out}" in capsys.readouterr().err
+    assert main(args + ["--out", str(tmp_path / "r" / "report.json")]) == 0
+    assert (tmp_path / "r" / "report.json").is_file()

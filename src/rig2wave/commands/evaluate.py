@@ -7,6 +7,9 @@ mask, the optical-flow secondary-motion figure (rig2wave.evaluation); prints a t
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from rig2wave.errors import InputError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,6 +29,8 @@ def run(args: argparse.Namespace) -> int:
     from rig2wave.io.files import write_json
 
     runtime.QUIET = args.quiet
+    if args.out and Path(args.out).is_dir():  # before the metrics run (atomic_path refuses it too)
+        raise InputError(f"--out '{args.out}' is a folder; give a file path, e.g. '{Path(args.out) / 'report.json'}'")
     report = evaluate(EvaluateConfig(pred=args.pred, reference=args.reference, mask=args.mask,
                                      sdi_mask=args.sdi_mask, secondary_motion=not args.no_secondary_motion))
     if args.out:
