@@ -56,3 +56,11 @@ def test_removed_if_left_empty_keeps_existing_and_non_empty(tmp_path):
         (new / "loss.csv").write_text("1")
         raise RuntimeError
     assert (new / "loss.csv").exists()  # something was written: kept
+
+
+def test_augment_ranges():
+    AugmentConfig().validate()
+    for kw, match in (({"scale": (0.9, 0.5)}, r"scale\[1\]"), ({"ratio": (float("nan"), 1.0)}, "not a finite"),
+                      ({"max_rotation_deg": float("inf")}, "max_rotation_deg")):
+        with pytest.raises(ConfigError, match=match):
+            AugmentConfig(**kw).validate()

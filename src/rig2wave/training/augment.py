@@ -33,6 +33,11 @@ class AugmentConfig:
             raise ConfigError(f"augment.flip = {self.flip!r}; use 'vertical', 'horizontal' or 'none'")
         check_range("augment", "p_flip", self.p_flip, 0, 1)
         check_range("augment", "p_rotate", self.p_rotate, 0, 1)
+        check_range("augment", "max_rotation_deg", self.max_rotation_deg, 0, 180)
+        for name, lo, hi in (("scale", 1e-3, 1.0), ("ratio", 1e-2, 1e2)):
+            a, b = getattr(self, name)
+            check_range("augment", f"{name}[0]", a, lo, hi)
+            check_range("augment", f"{name}[1]", b, a, hi)
         if min(self.size) < 8:
             raise ConfigError(f"augment.size = {self.size!r} is too small")
         if any(int(v) % 8 for v in self.size):
