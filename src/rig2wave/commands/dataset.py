@@ -41,6 +41,9 @@ def _print_summary(summary: dict) -> None:
     cs = summary["clips_by_split"]
     print(f"{summary['clips']} clips (train {cs['train']}, eval {cs['eval']}); characters: train "
           f"{len(summary['characters_by_split']['train'])}, eval {len(summary['characters_by_split']['eval'])}")
+    note = summary.get("split", {}).get("note")
+    if note:
+        print(f"  split: {note}")
     for name, reason in summary["failed_characters"].items():
         print(f"  failed character {name}: {reason}")
     for clip, status in summary["failed_clips"].items():

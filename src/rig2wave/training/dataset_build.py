@@ -23,8 +23,16 @@ without the suffix), or a comma list of built-in names and/or BVH paths.
 
 Robustness and scale:
 
-- resumable: a clip is finished when its ``clip.json`` (the manifest record, written last) exists;
-  finished clips are skipped, a character whose folder loads is not rebuilt;
+- resumable: a clip is finished when its ``clip.json`` (the manifest record, written last) exists
+  and records the same content options; finished clips are skipped, a character whose folder loads is
+  not rebuilt. The options that determine clip content (``content_options``: size, fps, max_frames,
+  turntable_frames, dynamics, contours, build config, format version) are stored in ``dataset.json``
+  by the first build; a later build into the same folder with other options is refused (InputError
+  naming the options), so one dataset never mixes clip sizes or lengths. Adding drawings or motions
+  with the same options resumes;
+- split: decided from the full character list (``manifest.assign_splits``, so every shard computes
+  the same one) and stored in ``dataset.json``; a later build with another --eval-fraction /
+  --eval-characters re-splits: ``merge`` relabels every record's split from ``dataset.json``;
 - failures are reported, not fatal: a character whose build fails (or a clip whose animation fails)
   is listed with its reason in ``summary.json`` and in the shard's ``parts/`` report;
 - parallel: ``workers`` processes (spawned, one character per task);
@@ -52,7 +60,7 @@ from rig2wave.config import check_range, to_dict, validate
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import check_writable_dir, write_json
 from rig2wave.runtime import Timings, info, progress, run_record
-from rig2wave.training.manifest import MANIFEST, checksums, split_for
+from rig2wave.training.manifest import MANIFEST, assign_splits, checksums
 
 IMAGE_NAMES = ("texture", "drawing", "image")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -62,6 +70,7 @@ COMPANIONS = {"mask": "mask", "hair_front": "hair_front", "hair_right": "hair_ri
 JOINTS_NAME = "char_cfg.yaml"
 TURNTABLE = "turntable"
 CLIP_JSON = "clip.json"
+DATASET_JSON = "dataset.json"
 PARTS = "parts"
 
 
@@ -244,6 +253,44 @@ def turntable_motion(skeleton, num_frames: int, fps: float):
     return m
 
 
+# ------------------------------------------------------------------------------------------ options + split
+def content_options(cfg: DatasetConfig) -> dict[str, Any]:
+    """The settings that determine the content of a clip (plain JSON): a dataset holds clips of one
+    such set only. The build config counts by its content (not its path)."""
+    from rig2wave.animate import AnimateConfig
+
+    W, H = AnimateConfig(size=cfg.size).resolution()
+    build = None
+    if cfg.build_config:
+        from rig2wave.config import read_yaml_mapping
+
+        build = json.loads(json.dumps(read_yaml_mapping(cfg.build_config, "build config")))
+    return {"format_version": FORMAT_VERSION, "size": f"{W}x{H}", "fps": float(cfg.fps),
+            "max_frames": cfg.max_frames, "turntable_frames": cfg.turntable_frames, "dynamics": cfg.dynamics,
+            "contours": cfg.contours, "build_config": build}
+
+
+def _differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    return [f"{k} {old.get(k)!r} -> {new.get(k)!r}" for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
+
+
+def check_dataset_options(root: Path, options: dict[str, Any]) -> None:
+    """Refuse a build into ``root`` whose dataset.json records other content options (InputError
+    naming each differing option and the fix)."""
+    path = root / DATASET_JSON
+    if not path.is_file():
+        return
+    try:
+        stored = json.loads(path.read_text())["options"]
+    except (json.JSONDecodeError, KeyError, TypeError):
+        raise InputError(f"'{path}' is corrupt; restore it or build into a new --out folder") from None
+    diff = _differences(stored, options)
+    if diff:
+        raise InputError(f"dataset '{root}' was built with other options ({path}): {'; '.join(diff)} "
+                         f"(stored -> this run). A dataset holds clips of one set of options: rerun with the "
+                         f"stored options (adding drawings or motions resumes), or give a new --out folder")
+
+
 # ------------------------------------------------------------------------------------------ per character
 def _build_config(files: dict[str, str], cfg: DatasetConfig):
     from rig2wave.build import BuildConfig
@@ -270,14 +317,17 @@ def _animate_config(cfg: DatasetConfig):
                                         style=style, formats=("png",), glb=False))
 
 
-def clip_record(root: Path, clip: str, character: str, motion: str, split: str) -> dict[str, Any]:
-    """The manifest record of a finished clip folder (checksums of frames/ and guidance/)."""
+def clip_record(root: Path, clip: str, character: str, motion: str, split: str,
+                options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The manifest record of a finished clip folder (checksums of frames/ and guidance/; the
+    content options it was made with under "options")."""
     clip_dir = root / "clips" / clip
     meta = json.loads((clip_dir / "guidance" / "meta.json").read_text())
     n = len(list((clip_dir / "frames").glob("*.png")))
     return {"format_version": FORMAT_VERSION, "clip": clip, "character": character, "motion": motion,
             "split": split, "num_frames": n, "fps": meta["fps"], "size": meta["size"],
-            "path": f"clips/{clip}", "files": checksums(root, [f"clips/{clip}/frames", f"clips/{clip}/guidance"])}
+            "path": f"clips/{clip}", "options": options,
+            "files": checksums(root, [f"clips/{clip}/frames", f"clips/{clip}/guidance"])}
 
 
 def _link_character(clip_dir: Path, name: str) -> None:
@@ -314,14 +364,29 @@ def _load_or_build(name: str, files: dict[str, str], root: Path, cfg: DatasetCon
     return character, char_dir
 
 
-def process_character(name: str, files: dict[str, str], motions: dict[str, str], cfg: DatasetConfig) -> dict:
-    """Build one character and all its clips; never raises for a bad drawing or motion: the report
-    holds "status" ("ok" | "partial" | "failed") and a reason per failure."""
+def _finished(clip_json: Path, options: dict[str, Any]) -> str | None:
+    """None when the clip is finished with these options, else why it is (re)built."""
+    if not clip_json.is_file():
+        return "built"
+    try:
+        stored = json.loads(clip_json.read_text()).get("options")
+    except json.JSONDecodeError:
+        return "rebuilt (corrupt clip.json)"
+    if stored != options:
+        diff = _differences(stored, options) if isinstance(stored, dict) else ["none recorded"]
+        return f"rebuilt (clip.json records other options: {'; '.join(diff)})"
+    return None
+
+
+def process_character(name: str, files: dict[str, str], motions: dict[str, str], cfg: DatasetConfig,
+                      split: str) -> dict:
+    """Build one character (in ``split``, "train" | "eval") and all its clips; never raises for a bad
+    drawing or motion: the report holds "status" ("ok" | "partial" | "failed") and a reason per
+    failure. A clip whose clip.json records other content options is rebuilt, never reused."""
     from rig2wave.animate import animate
 
     root = Path(cfg.out)
-    split = "eval" if name in cfg.eval_characters else \
-        ("train" if cfg.eval_characters else split_for(name, cfg.eval_fraction))
+    options = content_options(cfg)
     report: dict[str, Any] = {"character": name, "split": split, "files": files, "clips": {}}
     try:
         character, char_dir = _load_or_build(name, files, root, cfg, report)
@@ -337,16 +402,17 @@ def process_character(name: str, files: dict[str, str], motions: dict[str, str],
     for motion, source in jobs.items():
         clip = f"{name}__{motion}"
         clip_dir = root / "clips" / clip
-        if (clip_dir / CLIP_JSON).is_file():
+        why = _finished(clip_dir / CLIP_JSON, options)
+        if why is None:
             report["clips"][clip] = "skipped (finished)"
             continue
         try:
             src = turntable_motion(character.skeleton, cfg.turntable_frames, cfg.fps) if source is None else source
             animate(character, src, acfg, clip_dir, character_dir=char_dir)
             _link_character(clip_dir, name)
-            rec = clip_record(root, clip, name, motion, split)
+            rec = clip_record(root, clip, name, motion, split, options)
             write_json(clip_dir / CLIP_JSON, rec)  # written last: marks the clip finished
-            report["clips"][clip] = "built"
+            report["clips"][clip] = why
         except Exception as exc:  # noqa: BLE001 - a bad motion is reported, the others go on
             failures += 1
             report["clips"][clip] = f"failed: {type(exc).__name__}: {exc}"
@@ -356,12 +422,12 @@ def process_character(name: str, files: dict[str, str], motions: dict[str, str],
 
 
 def _worker(args) -> dict:
-    name, files, motions, cfg_dict = args
+    name, files, motions, cfg_dict, split = args
     from rig2wave import runtime
     from rig2wave.config import from_dict
 
     runtime.QUIET = True
-    return process_character(name, files, motions, from_dict(DatasetConfig, cfg_dict, "dataset"))
+    return process_character(name, files, motions, from_dict(DatasetConfig, cfg_dict, "dataset"), split)
 
 
 # ------------------------------------------------------------------------------------------ build + merge
@@ -374,13 +440,22 @@ def build_dataset(cfg: DatasetConfig) -> dict[str, Any]:
     unknown = [c for c in cfg.eval_characters if c not in chars]
     if unknown:
         raise ConfigError(f"--eval-characters {unknown} are not among the drawings ({', '.join(chars)})")
+    options = content_options(cfg)
+    check_dataset_options(root, options)
+    split, split_note = assign_splits(chars, cfg.eval_fraction, cfg.eval_characters)
+    write_json(root / DATASET_JSON, {
+        "format_version": FORMAT_VERSION, "options": options,
+        "split": {"eval_fraction": cfg.eval_fraction, "eval_characters": list(cfg.eval_characters),
+                  "note": split_note, "characters": split}})
+    if split_note:
+        info(f"dataset: {split_note}")
     i, n = cfg.shard or (0, 1)
     mine = {k: v for k, v in chars.items() if shard_of(k, n) == i}
     info(f"dataset: {len(mine)} of {len(chars)} character(s) in shard {i}/{n}, {len(motions)} motion(s)"
          f"{' + turntable' if cfg.turntable_frames else ''}, {cfg.workers} worker(s)")
     timings = Timings()
     cfg_dict = to_dict(cfg)
-    tasks = [(k, v, motions, cfg_dict) for k, v in mine.items()]
+    tasks = [(k, v, motions, cfg_dict, split[k]) for k, v in mine.items()]
     with timings("build"):
         if cfg.workers > 1 and len(tasks) > 1:
             import multiprocessing as mp
@@ -388,8 +463,8 @@ def build_dataset(cfg: DatasetConfig) -> dict[str, Any]:
             with mp.get_context("spawn").Pool(min(cfg.workers, len(tasks))) as pool:
                 reports = list(progress(pool.imap(_worker, tasks), "characters", total=len(tasks)))
         else:
-            reports = [process_character(k, v, motions, cfg)
-                       for k, v, _, _ in progress(tasks, "characters", total=len(tasks))]
+            reports = [process_character(k, v, motions, cfg, s)
+                       for k, v, _, _, s in progress(tasks, "characters", total=len(tasks))]
     part = {"format_version": FORMAT_VERSION, "shard": [i, n], "config": cfg_dict,
             "timings_s": timings.seconds, "characters": {r["character"]: r for r in reports}}
     write_json(root / PARTS / f"shard-{i}-of-{n}.json", part)
@@ -400,7 +475,8 @@ def build_dataset(cfg: DatasetConfig) -> dict[str, Any]:
 
 def merge_dataset(root: str | Path) -> dict[str, Any]:
     """Rebuild manifest.jsonl from every finished clip's clip.json and summary.json from every
-    shard's part (the newest report per character wins); returns the summary."""
+    shard's part (the newest report per character wins); returns the summary. Each record's split
+    is the one dataset.json holds for its character (so a re-split relabels finished clips)."""
     root = Path(root)
     if not root.is_dir():
         raise InputError(f"dataset folder '{root}' does not exist")
@@ -410,6 +486,11 @@ def merge_dataset(root: str | Path) -> dict[str, Any]:
             records.append(json.loads(cj.read_text()))
         except json.JSONDecodeError:
             raise InputError(f"'{cj}' is corrupt; delete its clip folder and build again") from None
+    split_info: dict[str, Any] = {}
+    if (root / DATASET_JSON).is_file():
+        split_info = json.loads((root / DATASET_JSON).read_text()).get("split", {})
+    for r in records:
+        r["split"] = split_info.get("characters", {}).get(r["character"], r["split"])
     from rig2wave.io.files import write_text
 
     write_text(root / MANIFEST, "".join(json.dumps(r, sort_keys=True) + "\n" for r in records))
@@ -418,10 +499,12 @@ def merge_dataset(root: str | Path) -> dict[str, Any]:
     for p in parts:
         for name, rep in json.loads(p.read_text())["characters"].items():
             characters[name] = {k: v for k, v in rep.items() if k != "tracebacks"}
+    for name, rep in characters.items():
+        rep["split"] = split_info.get("characters", {}).get(name, rep.get("split"))
     finished = {r["clip"] for r in records}
     for rep in characters.values():  # a clip finished by a later run of another shard counts as finished
         for clip, status in list(rep["clips"].items()):
-            if clip in finished and not status.startswith(("built", "skipped")):
+            if clip in finished and not status.startswith(("built", "rebuilt", "skipped")):
                 rep["clips"][clip] = "built (later run)"
     splits = {s: sorted({r["character"] for r in records if r["split"] == s}) for s in ("train", "eval")}
     summary = {
@@ -429,6 +512,7 @@ def merge_dataset(root: str | Path) -> dict[str, Any]:
         "clips": len(records),
         "clips_by_split": {s: sum(r["split"] == s for r in records) for s in ("train", "eval")},
         "characters_by_split": splits,
+        "split": {k: split_info[k] for k in ("eval_fraction", "eval_characters", "note") if k in split_info},
         "failed_characters": {n: r.get("reason", "") for n, r in characters.items() if r.get("status") == "failed"
                               and r.get("build") == "failed"},
         "failed_clips": {c: s for r in characters.values() for c, s in r["clips"].items() if s.startswith("failed")},

@@ -48,10 +48,39 @@ def checksums(root: Path, rel_dirs: Iterable[str]) -> dict[str, str]:
     return out
 
 
+def split_hash(character: str, salt: str = "rig2wave") -> float:
+    """Stable number in [0, 1] of a character name: the split draws eval characters below eval_fraction."""
+    return int(hashlib.sha256(f"{salt}:{character}".encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
+
+
 def split_for(character: str, eval_fraction: float, salt: str = "rig2wave") -> str:
-    """Deterministic train/eval split by character (every clip of a character in one split)."""
-    h = int(hashlib.sha256(f"{salt}:{character}".encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
-    return "eval" if h < eval_fraction else "train"
+    """Deterministic train/eval split of one character by its hash alone (every clip of a character in
+    one split); ``assign_splits`` decides a whole dataset's split."""
+    return "eval" if split_hash(character, salt) < eval_fraction else "train"
+
+
+def assign_splits(characters: Iterable[str], eval_fraction: float,
+                  eval_characters: Iterable[str] = ()) -> tuple[dict[str, str], str | None]:
+    """Character -> "train" | "eval" for the full character list, and the note of a forced move (or None).
+
+    eval_characters (if any) go to eval and the rest to train, exactly. Otherwise each character is
+    split by its hash (``split_for``); with two or more characters, a split left empty although
+    0 < eval_fraction < 1 gets one character deterministically: the smallest hash moves to an empty eval,
+    the largest hash to an empty train. A pure function of the names, so independent shards agree."""
+    names = sorted(set(characters))
+    forced = set(eval_characters)
+    if forced:
+        return {n: "eval" if n in forced else "train" for n in names}, None
+    split = {n: split_for(n, eval_fraction) for n in names}
+    note = None
+    if len(names) >= 2 and 0.0 < eval_fraction < 1.0:
+        for empty, pick, other in (("eval", min, "train"), ("train", max, "eval")):
+            if empty not in split.values():
+                moved = pick(names, key=split_hash)
+                split[moved] = empty
+                note = (f"the hash split (eval_fraction {eval_fraction}) left '{empty}' empty; moved "
+                        f"'{moved}' ({'smallest' if pick is min else 'largest'} split hash) from {other} to {empty}")
+    return split, note
 
 
 def read_manifest(dataset: Path) -> list[dict[str, Any]]:
