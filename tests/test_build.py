@@ -248,11 +248,14 @@ def test_bad_input_is_a_clear_error_and_leaves_dir_untouched(tmp_path, case, cap
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.txt").write_text("earlier output")
+    run = json.dumps({"format_version": FORMAT_VERSION, "rig2wave": "0", "command": "build"})
+    (out / "run.json").write_text(run)  # an earlier rig2wave output: replaceable, but not by a failed run
     rc = main(["build", *map(str, args), "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2, err
     assert named in err and "Traceback" not in err, err
-    assert [p.name for p in out.iterdir()] == ["keep.txt"] and (out / "keep.txt").read_text() == "earlier output"
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt", "run.json"]
+    assert (out / "keep.txt").read_text() == "earlier output" and (out / "run.json").read_text() == run
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]
 
 
