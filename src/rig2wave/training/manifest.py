@@ -8,13 +8,15 @@ Layout of a dataset folder (written by ``rig2wave dataset build``)::
                                     stylised ground truth; clip.json (its manifest record) marks it
                                     finished; character/ links to characters/<character>;
                                     <character>__turntable is the rest-pose turntable
+      dataset.json                  the content options every clip shares (a build with others is
+                                    refused) and the train/eval split of every character
       manifest.jsonl                one record per finished clip (all shards merged)
       summary.json                  characters/clips built, skipped and failed, with reasons
       parts/shard-i-of-n.json       each shard's own report (merged into summary.json); run-i-of-n.json
       preview.png                   ground-truth frames of the first clips, one row per clip
 
 A record: {"format_version", "clip", "character", "motion", "split", "num_frames", "fps",
-"size": [W, H], "path": "clips/<clip>", "files": {relative path: sha256}}.
+"size": [W, H], "path": "clips/<clip>", "options": {content options}, "files": {relative path: sha256}}.
 """
 
 from __future__ import annotations
