@@ -56,3 +56,12 @@ def test_evaluate_out_errors(tmp_path, capsys):
         assert f"'{out}" in capsys.readouterr().err
     assert main(args + ["--out", str(tmp_path / "r" / "report.json")]) == 0
     assert (tmp_path / "r" / "report.json").is_file()
+
+
+def test_non_finite_options_are_config_errors(tmp_path, capsys):
+    """Every float field of every config is checked by config.validate, with or without a range check."""
+    for argv, named in ((["animate", "nope.png", "--motion", "wave", "--orbit", "inf"], "animate.camera.orbit_deg = inf"),
+                        (["animate", "nope.png", "--motion", "wave", "--fps", "nan"], "animate.fps = nan")):
+        assert main([*argv, "--out", str(tmp_path / "o"), "--quiet"]) == 2
+        assert f"{named} is not a finite number" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -64,12 +64,18 @@ def _is_tuple_type(tp: Any) -> bool:
     return False
 
 
-def validate(cfg: Any) -> Any:
-    """Run ``validate()`` on a config and on its nested dataclass configs."""
+def validate(cfg: Any, where: str | None = None) -> Any:
+    """Run ``validate()`` on a config and on its nested dataclass configs, after refusing any
+    float field (or float in a tuple/list field) that is NaN or infinite."""
+    where = where or type(cfg).__name__.removesuffix("Config").lower()
     for f in dataclasses.fields(cfg):
         v = getattr(cfg, f.name)
         if dataclasses.is_dataclass(v):
-            validate(v)
+            validate(v, f"{where}.{f.name}")
+            continue
+        for x in v if isinstance(v, (tuple, list)) else (v,):
+            if isinstance(x, float) and not math.isfinite(x):
+                raise ConfigError(f"{where}.{f.name} = {v!r} is not a finite number")
     check = getattr(cfg, "validate", None)
     if callable(check):
         check()

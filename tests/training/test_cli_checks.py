@@ -64,3 +64,15 @@ def test_augment_ranges():
                       ({"max_rotation_deg": float("inf")}, "max_rotation_deg")):
         with pytest.raises(ConfigError, match=match):
             AugmentConfig(**kw).validate()
+
+
+def test_unranged_train_floats_are_finite(tmp_path):
+    from rig2wave.config import validate
+    from rig2wave.training.data import DataConfig
+    from rig2wave.training.train import TrainConfig
+
+    for name in ("grad_clip", "weight_decay", "min_lr_ratio"):
+        with pytest.raises(ConfigError, match=f"train.{name} = nan is not a finite number"):
+            validate(TrainConfig(dataset="d", out="o", **{name: float("nan")}))
+    with pytest.raises(ConfigError, match=r"train.data.augment.scale = \(nan, 1.0\)"):
+        validate(TrainConfig(dataset="d", out="o", data=DataConfig(augment=AugmentConfig(scale=(float("nan"), 1.0)))))
