@@ -269,7 +269,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                 sampled = set(np.linspace(0, F - 1, min(F, PREVIEW_FRAMES)).round().astype(int).tolist())
                 sheet_g, sheet_f = [], []
 
-                def finish(f: int, b: dict) -> None:  # guidance, styled frame, videos of frame f
+                def finish(f: int, b: dict):  # guidance PNGs and the styled frame of frame f
+                    g = None
                     if cfg.write_guidance:
                         kp, dep, valid = keypoints_from_world(character.skeleton.names, world[f, :, :3, 3],
                                                               camera, f)
@@ -277,15 +278,17 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                         g = frame_guidance(b, pose, camera.near, camera.far, cfg.guidance)
                         for s in SEQUENCES:
                             pool.submit(stage / "guidance" / s / f"{f:04d}.png", g[s])
-                    frame = _final_frame(b, character, cfg, px_per_m)
+                    return g, _final_frame(b, character, cfg, px_per_m)
+
+                def deliver(f: int, g, frame) -> None:  # on this thread, in frame order (ffmpeg starts here)
                     for v in videos:
                         v.append(frame)
-                    if cfg.write_guidance and f in sampled:
+                    if g is not None and f in sampled:
                         sheet_g.append(g)
                         sheet_f.append(frame)
 
-                # frame f is finished on one worker thread (in order; numpy, cv2 and zlib release the
-                # GIL) while the rasterizer draws frame f + 1
+                # frame f is finished on one worker thread (numpy, cv2 and zlib release the GIL) while
+                # the rasterizer draws frame f + 1
                 with ThreadPoolExecutor(max_workers=1) as post:
                     pending: deque = deque()
                     try:
@@ -295,13 +298,15 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                                                           cfg.guidance.background)
                             else:
                                 b = raster.render(verts[f], camera, f, buffers_needed, cfg.guidance.background)
-                            pending.append(post.submit(finish, f, b))
+                            pending.append((f, post.submit(finish, f, b)))
                             if len(pending) > 2:
-                                pending.popleft().result()
+                                done, fut = pending.popleft()
+                                deliver(done, *fut.result())
                         while pending:
-                            pending.popleft().result()
+                            done, fut = pending.popleft()
+                            deliver(done, *fut.result())
                     finally:
-                        for fut in pending:
+                        for _, fut in pending:
                             fut.cancel()
                 if sheet_g:
                     pool.submit(stage / "preview.png", contact_sheet(sheet_g, sheet_f))
