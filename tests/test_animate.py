@@ -347,3 +347,15 @@ def test_output_fps_resamples_and_trims_after_resampling():
     np.testing.assert_allclose(trimmed.rotations, half.rotations[2:6], atol=1e-6)
     ref = retarget(load_source("wave"), c.skeleton, dataclasses.replace(base, fps=15.0, start=2, end=6))
     np.testing.assert_allclose(trimmed.root_positions, ref.root_positions, atol=1e-7)
+
+
+def test_quiet_cli_run_prints_nothing_on_stderr(example_character_dir, tmp_path):
+    """A real process (ffmpeg is forked): --quiet leaves stderr empty (no warnings from threads/forks)."""
+    import subprocess
+
+    out = tmp_path / "q"
+    r = subprocess.run([sys.executable, "-m", "rig2wave", "animate", str(example_character_dir / "character"),
+                        "--motion", "wave", "--format", "mp4,gif", *SMALL, "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert (out / "video.mp4").stat().st_size > 0
