@@ -65,6 +65,9 @@ def run(args: argparse.Namespace) -> int:
             eval_characters=tuple(s.strip() for s in (args.eval_characters or "").split(",") if s.strip()),
             dynamics=args.dynamics, contours=not args.no_contours, workers=args.workers,
             shard=parse_shard(args.shard) if args.shard else None, build_config=args.build_config))
-        summary = build_dataset(cfg)
+        from rig2wave.io.files import removed_if_left_empty
+
+        with removed_if_left_empty(cfg.out):  # a failed first build leaves no empty --out behind
+            summary = build_dataset(cfg)
     _print_summary(summary)
     return 0
