@@ -96,7 +96,9 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
                     f"weights file '{path}' was refused: it holds Python objects other than tensors, and "
                     "untrusted pickles are only read with weights_only=True. Use the official checkpoint, or "
                     "re-save its state_dict with torch.save(model.state_dict(), path) or as safetensors") from None
-            first = (str(exc).strip().splitlines() or [""])[0][:200]  # torch's messages run over many lines
+            # torch's messages run over many lines and its unpickling one advises weights_only=False: drop it
+            first = "not a tensor pickle" if "Weights only load failed" in str(exc) else \
+                (str(exc).strip().splitlines() or [""])[0][:200]
             raise WeightsError(f"weights file '{path}' cannot be read ({type(exc).__name__}: {first}); it may be "
                                "truncated or not a PyTorch checkpoint: re-download it") from None
     return unwrap_state_dict(obj, path)
