@@ -73,8 +73,12 @@ def _inner_edges(a: dict, b: dict, both: np.ndarray, cfg: StyleConfig, cos_creas
     inner = np.zeros(both.shape, bool)
     if cfg.occlusion:
         inner |= np.abs(a["depth"] - b["depth"]) > cfg.depth_jump_m
-    if cfg.creases:
-        inner |= np.sum(a["normal"] * b["normal"], -1) < cos_crease
+    if cfg.creases:  # n_a . n_b, summed in np.sum's order (bit-identical) without the (.., 3) temporary
+        na, nb = a["normal"], b["normal"]
+        dot = na[..., 0] * nb[..., 0]
+        dot += na[..., 1] * nb[..., 1]
+        dot += na[..., 2] * nb[..., 2]
+        inner |= dot < cos_crease
     if cfg.parts:
         inner |= a["part"] != b["part"]
     return inner & both
@@ -184,6 +188,10 @@ def _draw_lines(buffers: dict, cfg: StyleConfig, line_rgb: np.ndarray, width: fl
         fg = np.asarray(buffers["alpha"], bool)
         boundary = np.where(fg, np.abs(boundary - 0.5 * width), boundary + 0.5 * width)
     dist = np.minimum(_distance(inner), boundary)
-    coverage = np.clip(0.5 * width + 0.5 - dist, 0.0, 1.0)[..., None]
-    out = color.astype(np.float32) * (1.0 - coverage) + line_rgb * coverage
-    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    coverage = np.clip(0.5 * width + 0.5 - dist, 0.0, 1.0)
+    # blend only the pixels a line covers (elsewhere colour * 1 + line * 0 is the colour itself)
+    on = coverage > 0
+    cov = coverage[on][:, None]
+    out = color.copy()
+    out[on] = np.clip(np.rint(color[on].astype(np.float32) * (1.0 - cov) + line_rgb * cov), 0, 255).astype(np.uint8)
+    return out
