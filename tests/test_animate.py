@@ -359,3 +359,35 @@ def test_quiet_cli_run_prints_nothing_on_stderr(example_character_dir, tmp_path)
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stderr == "", r.stderr
     assert (out / "video.mp4").stat().st_size > 0
+
+
+def test_camera_and_rigid_pixels_do_not_depend_on_dynamics(example_character_dir, tmp_path):
+    """The camera is fitted on the plain-skinned clip, so a dynamic run frames the character exactly like a
+    plain one: pixels outside the SDI regions agree (QA found a 0.5 px shift of the whole character)."""
+    from rig2wave.cli import main
+
+    runs = {}
+    for mode in ("off", "on"):
+        out = tmp_path / mode
+        assert main(["animate", str(example_character_dir / "character"), "--motion", "dance", "--dynamics", mode,
+                     "--dynamics-preset", "bouncy", "--format", "png", "--size", "96x96", "--end", "12",
+                     "--quiet", "--no-glb", "--out", str(out)]) == 0
+        runs[mode] = out
+    cam = [json.loads((runs[m] / "run.json").read_text())["camera"] for m in ("off", "on")]
+    assert cam[0] == cam[1]
+    f = "0011.png"
+    a, b = (np.asarray(Image.open(runs[m] / "guidance" / "coarse" / f).convert("RGB")) for m in ("off", "on"))
+    sdi = np.asarray(Image.open(runs["on"] / "guidance" / "mask" / f)) > 0
+    assert (a != b).any()  # the dynamics moved something ...
+    sdi_off = np.asarray(Image.open(runs["off"] / "guidance" / "mask" / f)) > 0
+    rigid = ~(sdi | sdi_off)
+    assert (a[rigid] == b[rigid]).all(axis=-1).mean() > 0.995  # ... but not the framing of the rest
+
+
+def test_gif_durations_follow_the_frame_rate():
+    from rig2wave.render.video import gif_durations
+
+    d = gif_durations(30, 30.0)
+    assert all(x % 10 == 0 and x >= 20 for x in d)
+    assert sum(d) == 1000 and set(d) == {30, 40}
+    assert gif_durations(4, 25.0) == [40, 40, 40, 40]

@@ -239,10 +239,12 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
             world = forward_kinematics(character.skeleton, m)
             S = skinning_transforms(character.skeleton, world)
             verts = None
-            pts = extreme_points(lambda sl: clip_points(character, S[sl], cfg), F)  # frame chunks, no (F, n, 3)
         else:
             world, verts = deform(character, m, cfg, dyn_report)
-            pts = extreme_points(lambda sl: verts[sl], F)
+            S = skinning_transforms(character.skeleton, world)
+        # the camera is fitted on the plain-skinned clip either way, so runs with and without dynamics frame
+        # the character identically (pixel-comparable); frame chunks, no (F, n, 3) array
+        pts = extreme_points(lambda sl: clip_points(character, S[sl], cfg), F)
     camera = Camera.fit(W, H, character.mesh.vertices, pts, cfg.camera, F)
     px_per_m = camera.height / camera.view_height
     if "secondary_motion_m" in dyn_report:  # the figure in this animation's pixels

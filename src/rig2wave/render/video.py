@@ -61,6 +61,14 @@ class _Mp4:
     abort = finish
 
 
+def gif_durations(n: int, fps: float) -> list[int]:
+    """Per-frame GIF delays in ms. GIF stores delays in 10 ms units, so a constant delay cannot play
+    30 fps (30 ms is 11% fast); the delays alternate so that frame i starts at round(i / fps, 10 ms).
+    Viewers clamp delays under 20 ms, so faster clips play at 50 fps at most."""
+    starts = np.round(np.arange(n + 1) * 100.0 / fps) * 10  # centisecond grid, in ms
+    return [max(20, int(d)) for d in np.diff(starts)]
+
+
 def _quantize(frame: np.ndarray):
     """One GIF frame: a Pillow "P" image with its own FASTOCTREE palette (RGBA: index 255 transparent)."""
     from PIL import Image
@@ -97,7 +105,7 @@ class _Gif:
             return
         extra = {"transparency": 255, "disposal": 2} if "transparency" in images[0].info else {}
         images[0].save(self.tmp, format="GIF", save_all=True, append_images=images[1:], loop=0,
-                       duration=max(20, int(round(1000 / self.fps))), optimize=False, **extra)
+                       duration=gif_durations(len(images), self.fps), optimize=False, **extra)
 
     def abort(self) -> None:
         for f in self.images:
