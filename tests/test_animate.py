@@ -391,3 +391,23 @@ def test_gif_durations_follow_the_frame_rate():
     assert all(x % 10 == 0 and x >= 20 for x in d)
     assert sum(d) == 1000 and set(d) == {30, 40}
     assert gif_durations(4, 25.0) == [40, 40, 40, 40]
+
+
+def test_cli_refuses_build_options_for_a_character_folder_and_unknown_motions_early(example_character_dir,
+                                                                                     tmp_path, capsys):
+    from rig2wave.cli import main
+
+    char = str(example_character_dir / "character")
+    assert main(["animate", char, "--joints", "/nonexistent.yaml", "--motion", "wave", *SMALL,
+                 "--out", str(tmp_path / "a")]) == 2
+    assert "--joints only apply when building from a drawing" in capsys.readouterr().err
+    assert main(["animate", char, "--format", "", "--no-guidance", "--motion", "wave", *SMALL,
+                 "--out", str(tmp_path / "b")]) == 2
+    assert "nothing to write" in capsys.readouterr().err
+    from rig2wave.assets import example_paths
+
+    assert main(["animate", str(example_paths()["drawing"]), "--motion", "dancee", *SMALL,
+                 "--out", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown motion 'dancee'" in err and "build" not in err
+    assert not any((tmp_path / n).exists() for n in "abc")

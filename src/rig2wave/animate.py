@@ -79,6 +79,9 @@ class AnimateConfig:
         bad = [f for f in self.formats if f not in VIDEO_FORMATS]
         if bad:
             raise ConfigError(f"animate.formats: unknown {bad}; choose from {sorted(VIDEO_FORMATS)}")
+        if not self.formats and not self.write_guidance:
+            raise ConfigError("nothing to write: --format is empty and the guidance is off; give --format "
+                              "mp4, gif and/or png, or drop --no-guidance")
 
     def resolution(self) -> tuple[int, int]:
         """(W, H) from ``size``."""

@@ -95,8 +95,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_build_arguments(parser)
 
 
+#: build options (argparse dests) that only make sense with a drawing as input
+BUILD_OPTIONS = ("mask", "joints", "hair_front", "hair_right", "sdi_front", "sdi_back", "build_config")
+
+
 def run(args: argparse.Namespace) -> int:
     from rig2wave import runtime
+    from rig2wave.motion import list_motions, load_source
     from rig2wave.animate import animate
     from rig2wave.build import build_character, load_character
     from rig2wave.commands.build import build_config_from_args
@@ -109,7 +114,13 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--out '{out}' exists and is not a folder; choose another --out")
     check_writable_dir(out.resolve().parent)
     src = Path(args.input)
+    if not (Path(args.motion).is_file() or args.motion in dict(list_motions())):
+        load_source(args.motion, cfg.motion)  # the clear unknown-motion error, before any build work
     timings = runtime.Timings()
+    given = [f"--{k.replace('_', '-')}" for k in BUILD_OPTIONS if getattr(args, k, None)]
+    if src.is_dir() and given:
+        raise InputError(f"{', '.join(given)} only apply when building from a drawing, but '{src}' is a built "
+                         f"character folder; rebuild it with 'rig2wave build' or pass the drawing instead")
     if src.is_dir():
         with timings("load_character"):
             character = load_character(src)
