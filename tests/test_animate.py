@@ -210,6 +210,9 @@ def test_cli_animates_a_character_folder_with_dqs(example_character_dir, tmp_pat
     assert rc == 0
     meta = json.loads((out / "guidance" / "meta.json").read_text())
     assert meta["pose_channel_order"] == "rgb" and meta["skinning"] == "dqs" and meta["num_frames"] == 4
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["seed"] == 0 and rec["inputs"]["motion_arg"] == "jump"
+    assert rec["inputs"]["input"] == str(example_character_dir / "character")
     assert _gif_duration_ms(out / "video.gif") == pytest.approx(4 * 1000 / meta["fps"], abs=4 * 10)
 
 

@@ -216,10 +216,12 @@ def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path)
 
 
 def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfig | None, out_dir: str | Path,
-            character_dir: str | Path | None = None, timings: Timings | None = None) -> Path:
+            character_dir: str | Path | None = None, timings: Timings | None = None,
+            record: dict | None = None) -> Path:
     """Write the animation folder (docs/conventions.md) for ``character`` moved by ``motion`` (a
     built-in name, a BVH path, or a domain.Motion on the character's skeleton) into ``out_dir``.
-    ``character_dir``: the saved build folder to copy into OUT/character (else it is saved anew)."""
+    ``character_dir``: the saved build folder to copy into OUT/character (else it is saved anew).
+    ``record``: extra plain-data fields for run.json (the CLI records its seed and inputs there)."""
     from rig2wave.render.raster import Rasterizer
 
     cfg = validate(cfg or AnimateConfig())
@@ -331,7 +333,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                 glb = _export_glb(character, world, m.fps, stage / "character.glb")
         record = run_record("animate", to_dict(cfg), timings, num_frames=F, fps=m.fps,
                             motion=m.meta, character=char_status, glb=glb, camera=camera.to_dict(),
-                            dynamics=dyn_report)
+                            dynamics=dyn_report, **(record or {}))
         write_json(stage / "run.json", record)
     info(f"animation written to {out_dir} ({F} frames, {timings.total():.1f} s)")
     return out_dir

@@ -131,7 +131,10 @@ def run(args: argparse.Namespace) -> int:
         character_dir = None
     else:
         raise InputError(f"'{src}' does not exist; give a drawing (PNG/JPEG) or a character folder")
-    animate(character, args.motion, cfg, out, character_dir=character_dir, timings=timings)
+    inputs = {"input": str(src), "motion_arg": str(args.motion),
+              **{k: getattr(args, k) for k in BUILD_OPTIONS if getattr(args, k, None)}}
+    animate(character, args.motion, cfg, out, character_dir=character_dir, timings=timings,
+            record={"seed": args.seed, "inputs": inputs})
     print(f"animation written to {out} ({timings.total():.1f} s: "
           + ", ".join(f"{k} {v:.2f}" for k, v in timings.seconds.items()) + ")")
     return 0
