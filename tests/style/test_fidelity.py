@@ -1,9 +1,11 @@
 """Texture fidelity of the stylised rest pose against the input drawing, inside its mask.
 
-Measured (rest pose, the drawing's own framing): bundled example SSIM 0.833 / PSNR 18.7 dB with
-the contours vs 0.735 / 14.4 dB without; AnimatedDrawings char1 0.723 / 17.7 (plain 0.704 / 15.0),
-char2 0.459 / 12.6 (plain 0.508 / 14.3), char3 0.788 / 18.6 (plain 0.867 / 23.0): their hand-made
-masks run a few pixels outside the drawn outline, and our line follows the mask's silhouette."""
+Measured (rest pose, the drawing's own framing), with the drawing's interior lines carried by the
+surface (StyleConfig.interior) and without them / plain: bundled example SSIM 0.928 / PSNR 22.3 dB
+(0.837 / 18.7 without the interior lines; plain 0.735 / 14.4); AnimatedDrawings char1 0.772 / 20.0
+(0.723 / 17.7; plain 0.704 / 15.0), char2 0.623 / 13.5 (0.459 / 12.6; plain 0.508 / 14.3), char3
+0.855 / 19.2 (0.788 / 18.6; plain 0.867 / 23.0): their hand-made masks run a few pixels outside the
+drawn outline, and our outline follows the mask's silhouette."""
 
 import numpy as np
 import pytest
@@ -42,16 +44,20 @@ def example_character():
 def test_rest_pose_reproduces_the_drawing(example_character):
     styled = rest_pose_fidelity(example_character)
     plain = rest_pose_fidelity(example_character, StyleConfig(silhouette=False, occlusion=False,
-                                                              creases=False, parts=False))
-    assert styled["ssim"] >= 0.80
-    assert styled["psnr_db"] >= 18.0
+                                                              creases=False, parts=False, interior=False))
+    outline_only = rest_pose_fidelity(example_character, StyleConfig(interior=False))
+    assert styled["ssim"] >= 0.91
+    assert styled["psnr_db"] >= 21.5
+    # the drawing's interior lines (face, waistband) bring it closer still
+    assert styled["ssim"] > outline_only["ssim"] + 0.05
+    assert styled["psnr_db"] > outline_only["psnr_db"] + 2.0
     # the re-drawn contours bring it closer to the drawing
     assert styled["ssim"] > plain["ssim"] + 0.05
     assert styled["psnr_db"] > plain["psnr_db"] + 3.0
 
 
 #: measured (SSIM, PSNR dB) minus a small margin
-SHARED_FLOORS = {"char1": (0.70, 17.0), "char2": (0.43, 12.0), "char3": (0.76, 18.0)}
+SHARED_FLOORS = {"char1": (0.76, 19.5), "char2": (0.60, 13.2), "char3": (0.84, 18.8)}
 
 
 @pytest.mark.parametrize("name", sorted(SHARED_FLOORS))

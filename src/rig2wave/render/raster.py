@@ -13,7 +13,10 @@ A draw takes the deformed vertices of one frame and returns per-pixel buffers:
   from the counter-clockwise winding; flat per triangle, computed on the GPU from the deformed
   positions, so no per-frame normal computation is needed on the CPU);
   ``part`` (H, W) int16 ``mesh.part``, -1 background; ``face_id`` (H, W) int32, -1 background;
-  ``attr`` (H, W) float32 a per-vertex scalar (e.g. ``character.sdi_weight``), 0 background.
+  ``attr`` (H, W) float32 a per-vertex scalar (e.g. ``character.sdi_weight``), 0 background;
+  ``line`` (H, W) float32 the line texture (``set_lines``: the drawing's interior lines) sampled like
+  the front texture (mipmapped) on the front-facing rest surface, faded out towards grazing rest
+  normals (n_z 0.35 -> 0.1, where the projected drawing smears), 0 elsewhere and on the background.
 
 :func:`reference_render` is a slow numpy rasteriser with the same conventions (pixel centres, depth
 test, attribute interpolation) used by the tests to check the fast path on tiny scenes.
@@ -26,7 +29,7 @@ import numpy as np
 from rig2wave.errors import MissingDependencyError, Rig2WaveError
 from rig2wave.render.camera import Camera
 
-BUFFERS = ("color", "alpha", "depth", "normal", "part", "face_id", "attr")
+BUFFERS = ("color", "alpha", "depth", "normal", "part", "face_id", "attr", "line")
 
 #: Most joints the GPU skinning path takes (uniform arrays); larger skeletons skin on the CPU.
 MAX_GPU_JOINTS = 64
@@ -100,6 +103,9 @@ void main() {
 _FRAG = """
 uniform sampler2D u_atlas;    // front | back texture side by side, (2W, H)
 uniform vec2 u_tex_size;      // (W, H) of one texture
+#if TARGETS >= 3
+uniform sampler2D u_lines;    // line coverage (R), front side, (W, H)
+#endif
 in vec2 v_px;
 in float v_side;
 #if TARGETS >= 2
@@ -112,11 +118,14 @@ layout(location = 0) out vec4 out_color;
 layout(location = 1) out vec4 out_ids;     // depth, attr, part, face id
 #endif
 #if TARGETS >= 3
-layout(location = 2) out vec4 out_normal;  // camera normal xyz, 1
+layout(location = 2) out vec4 out_normal;  // camera normal xyz, line coverage
 #endif
 void main() {
     // clamp to the texel centres of one half (= CLAMP_TO_EDGE per texture, no bleeding across halves)
     vec2 px = clamp(v_px, vec2(0.0), u_tex_size - 1.0);
+#if TARGETS >= 3
+    float line = texture(u_lines, (px + 0.5) / u_tex_size).r;  // outside the branch: implicit LOD
+#endif
     px.x += v_side >= 0.0 ? 0.0 : u_tex_size.x;
     out_color = vec4(texture(u_atlas, (px + 0.5) / vec2(2.0 * u_tex_size.x, u_tex_size.y)).rgb, 1.0);
 #if TARGETS >= 2
@@ -125,7 +134,7 @@ void main() {
 #if TARGETS >= 3
     // exact face normal of the drawn triangle (v_cam is planar over it); outward by the CCW winding
     vec3 n = normalize(cross(dFdx(v_cam), dFdy(v_cam)));
-    out_normal = vec4(gl_FrontFacing ? n : -n, 1.0);
+    out_normal = vec4(gl_FrontFacing ? n : -n, line * smoothstep(0.1, 0.35, v_side));
 #endif
 }
 """
@@ -142,7 +151,7 @@ def _moderngl():
 def _targets_for(buffers) -> int:
     """How many render targets a set of buffers needs (1 colour+alpha, 2 +ids/depth, 3 +normal)."""
     b = set(buffers)
-    return 3 if "normal" in b else 2 if {"depth", "attr", "part", "face_id"} & b else 1
+    return 3 if {"normal", "line"} & b else 2 if {"depth", "attr", "part", "face_id"} & b else 1
 
 
 class Rasterizer:
@@ -185,6 +194,7 @@ class Rasterizer:
         self._vaos: dict[tuple[int, int], object] = {}
         self._buffers: list = []
         self._atlas = None
+        self._lines = None
         self._framing = None
         self.num_vertices = 0
         self.num_joints = 0
@@ -262,13 +272,30 @@ class Rasterizer:
         self._framing = (tuple(float(x) for x in framing.origin_px), float(framing.metres_per_px),
                          (float(front.shape[1]), float(front.shape[0])))
 
+    def set_lines(self, lines: np.ndarray | None) -> None:
+        """(H, W) float coverage 0..1 in the front texture's framing and size (the ``line`` buffer),
+        or None: no lines (the buffer is 0)."""
+        if self._lines is not None:
+            self._lines.release()
+        a = np.zeros((1, 1), np.float32) if lines is None else np.asarray(lines, np.float32)
+        tex = np.ascontiguousarray(np.rint(np.clip(a, 0.0, 1.0) * 255.0), np.uint8)
+        self._lines = self.ctx.texture((tex.shape[1], tex.shape[0]), 1, tex.tobytes())
+        self._lines.build_mipmaps()
+        self._lines.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
+        self._lines.repeat_x = self._lines.repeat_y = False
+
     def set_character(self, character, attr: np.ndarray | None = None) -> None:
-        """Mesh, rest normals, parts, textures of a domain.Character; attr defaults to sdi_weight."""
+        """Mesh, rest normals, parts, textures of a domain.Character; attr defaults to sdi_weight;
+        the line texture is the drawing's interior lines (rig2wave.style.interior_lines)."""
+        from rig2wave.style.stylize import interior_lines
         mesh = character.mesh
         if attr is None:
             attr = character.sdi_weight
         self.set_mesh(mesh.faces, mesh.vertices, mesh.vertex_normals(), mesh.part, attr)
         self.set_textures(character.texture_front, character.texture_back, character.framing)
+        d = character.drawing
+        ok = d is not None and d.contour_mask is not None and d.mask.shape == character.texture_front.shape[:2]
+        self.set_lines(interior_lines(d) if ok else None)
         if character.skeleton.num_joints <= MAX_GPU_JOINTS:
             self.set_skin(character.skin_joints, character.skin_weights, character.skeleton.num_joints)
 
@@ -316,6 +343,11 @@ class Rasterizer:
         prog["u_tex_size"].value = tex_size
         prog["u_atlas"].value = 0
         self._atlas.use(0)
+        if targets >= 3:
+            if self._lines is None:
+                self.set_lines(None)
+            prog["u_lines"].value = 1
+            self._lines.use(1)
         prog["u_view"].write(camera.view_matrix(frame).T.astype("f4").tobytes())
         prog["u_proj"].write(camera.projection_matrix().T.astype("f4").tobytes())
         ctx = self.ctx
@@ -358,8 +390,12 @@ class Rasterizer:
             for name, k, dtype in (("part", 2, np.int16), ("face_id", 3, np.int32)):
                 if name in buffers:
                     out[name] = np.rint(ids[..., k]).astype(dtype)
-        if "normal" in buffers:
-            out["normal"] = np.ascontiguousarray(self._read_target(fbo, 2, "f4")[..., :3])
+        if {"normal", "line"} & set(buffers):
+            nl = self._read_target(fbo, 2, "f4")
+            if "normal" in buffers:
+                out["normal"] = np.ascontiguousarray(nl[..., :3])
+            if "line" in buffers:
+                out["line"] = np.ascontiguousarray(nl[..., 3])
         return out
 
     def release(self) -> None:

@@ -1,5 +1,5 @@
 """Drawing-style rendering: contour lines from the geometry in the drawing's line colour and width."""
 
-from rig2wave.style.stylize import STYLE_BUFFERS, StyleConfig, edge_map, stylize
+from rig2wave.style.stylize import STYLE_BUFFERS, StyleConfig, edge_map, interior_lines, stylize
 
-__all__ = ["STYLE_BUFFERS", "StyleConfig", "stylize", "edge_map"]
+__all__ = ["STYLE_BUFFERS", "StyleConfig", "stylize", "edge_map", "interior_lines"]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from rig2wave.domain import Character
-from rig2wave.style.stylize import StyleConfig, stylize
+from rig2wave.style.stylize import STYLE_BUFFERS, StyleConfig, stylize
 
 
 def drawing_camera(character: Character):
@@ -37,7 +37,7 @@ def render_rest(character: Character, style: StyleConfig | None = None) -> np.nd
     cam = drawing_camera(character)
     with Rasterizer(cam.width, cam.height) as raster:
         raster.set_character(character)
-        b = raster.render(character.mesh.vertices, cam, 0, ("color", "alpha", "depth", "normal", "part"))
+        b = raster.render(character.mesh.vertices, cam, 0, STYLE_BUFFERS)
     return stylize(b, character, style or StyleConfig(), px_per_m=cam.height / cam.view_height)
 
 

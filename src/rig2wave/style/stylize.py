@@ -6,7 +6,10 @@ Edges are found on the rasterizer's per-pixel buffers, between 4-neighbours, and
 * silhouette: character / background (``alpha``), the line centred on the boundary;
 * occlusion contours: a depth jump larger than ``depth_jump_m`` (an arm in front of the torso);
 * creases: normals turning by more than ``crease_deg``;
-* layer boundaries: ``part`` changes (hair over body).
+* layer boundaries: ``part`` changes (hair over body);
+* the drawing's interior lines (faces, pleats, waistbands): :func:`interior_lines` of the drawing,
+  carried by the surface — the rasterizer samples it at each visible point's rest position on the
+  front-facing surface (its ``line`` buffer, see ``Rasterizer.set_lines``).
 
 Lines take the drawing's measured colour and width (``Drawing.line_color``, ``line_width_px``),
 scaled by the render's pixels per metre relative to the drawing's; coverage is an antialiased
@@ -24,8 +27,12 @@ from rig2wave.config import check_range
 from rig2wave.domain import CHARACTER_HEIGHT_M, Character
 from rig2wave.errors import ConfigError, InputError
 
-#: Buffers stylize reads from the rasterizer.
-STYLE_BUFFERS = ("color", "alpha", "depth", "normal", "part")
+#: Buffers stylize reads from the rasterizer (``line`` is optional).
+STYLE_BUFFERS = ("color", "alpha", "depth", "normal", "part", "line")
+
+#: Contour pixels nearer than this many line widths to the drawing's silhouette are its outline,
+#: which the geometric silhouette line replaces; the rest are interior lines.
+OUTLINE_BAND_WIDTHS = 1.5
 
 #: Orthographic view height over the character height when the render's scale is unknown.
 DEFAULT_VIEW_SCALE = 1.35
@@ -40,7 +47,8 @@ class StyleConfig:
     lies inside the silhouette, as a drawn outline lies inside the drawing's mask (False: centred
     on the boundary); depth_jump_m: occlusion contour
     threshold; crease_deg: normal crease angle; min_line_px: inner lines shorter than this
-    (8-connected pixels; specks of folded skinning or mesh noise) are dropped; silhouette / occlusion / creases / parts: which lines."""
+    (8-connected pixels; specks of folded skinning or mesh noise) are dropped; silhouette / occlusion / creases / parts: which lines;
+    interior: the drawing's interior lines carried by the surface (the ``line`` buffer)."""
 
     enabled: bool = True
     line_color: tuple[int, int, int] | None = None
@@ -55,6 +63,7 @@ class StyleConfig:
     occlusion: bool = True
     creases: bool = True
     parts: bool = True
+    interior: bool = True
 
     def validate(self) -> None:
         if self.line_color is not None and (len(self.line_color) != 3
@@ -130,6 +139,16 @@ def _distance(mask: np.ndarray) -> np.ndarray:
     return cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
 
 
+def interior_lines(drawing) -> np.ndarray:
+    """(H, W) float32 in {0, 1}: the drawing's contour pixels (``contour_mask``) farther than
+    OUTLINE_BAND_WIDTHS line widths inside the silhouette of ``drawing.mask`` (the outline is left
+    to the geometric silhouette line), in the drawing's framing."""
+    mask = np.asarray(drawing.mask, bool)
+    inside = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    band = OUTLINE_BAND_WIDTHS * max(float(drawing.line_width_px), 1.0)
+    return (np.asarray(drawing.contour_mask, bool) & (inside > band)).astype(np.float32)
+
+
 def line_style(character: Character | None, cfg: StyleConfig, px_per_m: float | None, height: int):
     """(colour (3,) float, width in output pixels) from the config, else the drawing."""
     d = character.drawing if character is not None else None
@@ -147,13 +166,14 @@ def stylize(buffers: dict, character: Character | None, cfg: StyleConfig | None 
     """(H, W, 3) uint8 frame: ``buffers['color']`` with contour lines drawn over it.
 
     buffers: the rasterizer's dict (color (H,W,3) uint8, alpha (H,W) bool, depth (H,W) float32
-    metres, normal (H,W,3) float32 camera space, part (H,W) int16, -1 background);
+    metres, normal (H,W,3) float32 camera space, part (H,W) int16, -1 background; optional line
+    (H,W) float32 0..1 coverage of the drawing's interior lines, drawn with cfg.interior);
     px_per_m: the render's pixels per metre (orthographic), for the line width (None: the paper's
     framing, output height / (1.35 * 1.7 m))."""
     cfg = cfg or StyleConfig()
     if not cfg.enabled:
         return np.asarray(buffers["color"]).copy()
-    missing = [k for k in ("color", "alpha", "depth", "normal", "part") if k not in buffers]
+    missing = [k for k in STYLE_BUFFERS[:5] if k not in buffers]
     if missing:
         raise InputError(f"stylize: the render buffers lack {missing}; render them with the rasterizer")
     color = np.asarray(buffers["color"])
@@ -168,7 +188,7 @@ def stylize(buffers: dict, character: Character | None, cfg: StyleConfig | None 
     pad = int(np.ceil(width)) + 2
     box = (slice(max(rows[0] - pad, 0), min(rows[-1] + pad + 1, H)),
            slice(max(cols[0] - pad, 0), min(cols[-1] + pad + 1, W)))
-    crop = {k: np.asarray(buffers[k])[box] for k in STYLE_BUFFERS}
+    crop = {k: np.asarray(buffers[k])[box] for k in STYLE_BUFFERS if k in buffers}
     out[box] = _draw_lines(crop, cfg, line_rgb, width)
     return out
 
@@ -178,7 +198,8 @@ def _draw_lines(buffers: dict, cfg: StyleConfig, line_rgb: np.ndarray, width: fl
     color = buffers["color"]
     inner, sil_in, sil_out = edge_map(buffers, cfg)
     inner = drop_short(inner, cfg.min_line_px)
-    if not (inner.any() or sil_in.any()):
+    drawn = buffers.get("line") if cfg.interior else None  # sampled interior-line coverage, 0..1
+    if not (inner.any() or sil_in.any() or (drawn is not None and drawn.any())):
         return color.copy()
     # distance (px) to the line centre: inner lines are centred on their front pixels; the
     # silhouette line runs along the boundary (half-way between its inside and outside pixels),
@@ -189,6 +210,8 @@ def _draw_lines(buffers: dict, cfg: StyleConfig, line_rgb: np.ndarray, width: fl
         boundary = np.where(fg, np.abs(boundary - 0.5 * width), boundary + 0.5 * width)
     dist = np.minimum(_distance(inner), boundary)
     coverage = np.clip(0.5 * width + 0.5 - dist, 0.0, 1.0)
+    if drawn is not None:
+        coverage = np.maximum(coverage, np.clip(drawn, 0.0, 1.0))
     # blend only the pixels a line covers (elsewhere colour * 1 + line * 0 is the colour itself)
     on = coverage > 0
     cov = coverage[on][:, None]
