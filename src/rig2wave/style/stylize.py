@@ -45,10 +45,10 @@ class StyleConfig:
     the drawing's; scale_width: scale the width by the render's resolution relative to the drawing;
     min_width_px: lower bound of the drawn width (output pixels); silhouette_inside: the outline
     lies inside the silhouette, as a drawn outline lies inside the drawing's mask (False: centred
-    on the boundary); depth_jump_m: occlusion contour
-    threshold; crease_deg: normal crease angle; min_line_px: inner lines shorter than this
-    (8-connected pixels; specks of folded skinning or mesh noise) are dropped; silhouette / occlusion / creases / parts: which lines;
-    interior: the drawing's interior lines carried by the surface (the ``line`` buffer)."""
+    on the boundary); depth_jump_m: occlusion contour threshold; crease_deg: normal crease angle;
+    min_line_px: inner lines shorter than this (8-connected pixels; specks of folded skinning or
+    mesh noise) are dropped; silhouette / occlusion / creases / parts: which lines; interior: the
+    drawing's interior lines carried by the surface (the ``line`` buffer)."""
 
     enabled: bool = True
     line_color: tuple[int, int, int] | None = None
