@@ -3,19 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
 
 from rig2wave.diffusion.sdi import Reference, SDIInputs
 
-
-@pytest.fixture(autouse=True)
-def single_thread():
-    """Tiny models are overhead-bound: one intra-op thread is ~10x faster on a busy shared CPU."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 class FakeDenoiser:

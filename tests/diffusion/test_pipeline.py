@@ -9,7 +9,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from fakes import FakeModels, write_guidance, single_thread  # noqa: E402,F401
+from fakes import FakeModels, write_guidance  # noqa: E402
 
 from rig2wave.diffusion.pipeline import Guidance, RefineConfig, model_mask, refine, replace  # noqa: E402
 from rig2wave.diffusion.sdi import SDIConfig, StagePlan  # noqa: E402

@@ -10,7 +10,7 @@ import pytest
 torch = pytest.importorskip("torch")
 weights = pytest.importorskip("rig2wave.diffusion.weights")
 
-from fakes import write_guidance, single_thread  # noqa: E402,F401
+from fakes import write_guidance  # noqa: E402
 
 from rig2wave.cli import main  # noqa: E402
 from rig2wave.io.files import read_image  # noqa: E402

@@ -6,7 +6,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from fakes import FakeDenoiser, fake_decode, make_inputs, single_thread  # noqa: E402,F401
+from fakes import FakeDenoiser, fake_decode, make_inputs  # noqa: E402
 
 from rig2wave.diffusion.sdi import (  # noqa: E402
     CountingModel,

@@ -22,14 +22,6 @@ def read_manifest(path: Path) -> list[tuple[str, tuple[int, ...], list[str]]]:
     return rows
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """Tiny models gain nothing from threads; on a shared CPU torch's default threads slow them 10-50x."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
-
 
 @pytest.fixture(scope="session")
 def read_rows():
