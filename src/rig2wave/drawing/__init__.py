@@ -2,8 +2,9 @@
 
 from rig2wave.drawing.contours import detect_contours, line_style, remove_contours
 from rig2wave.drawing.foreground import check_mask, segment_paper
-from rig2wave.drawing.joints import (AD_JOINTS, ad_to_canonical, auto_joints, canonical_to_ad, read_char_cfg,
-                                     write_char_cfg)
+from rig2wave.drawing.ad_canonical import AD_JOINTS, ad_to_canonical, canonical_to_ad
+from rig2wave.drawing.char_cfg import read_char_cfg, write_char_cfg
+from rig2wave.drawing.detect_joints import auto_joints
 from rig2wave.drawing.prepare import DrawingConfig, prepare_drawing
 from rig2wave.drawing.preview import drawing_preview
 

@@ -11,7 +11,8 @@ from rig2wave.config import check_range
 from rig2wave.domain import Drawing
 from rig2wave.drawing.contours import detect_contours, line_style, remove_contours
 from rig2wave.drawing.foreground import check_mask, composite_on_white, segment_paper
-from rig2wave.drawing.joints import EXTRA_JOINTS_MODES, SNAP_PX, auto_joints, read_char_cfg
+from rig2wave.drawing.char_cfg import EXTRA_JOINTS_MODES, SNAP_PX, read_char_cfg
+from rig2wave.drawing.detect_joints import auto_joints
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import read_image, read_mask
 from rig2wave.runtime import Timings
