@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import sys
 import time
 from pathlib import Path
@@ -14,20 +15,50 @@ from rig2wave import FORMAT_VERSION, __version__
 
 T = TypeVar("T")
 
-#: Set by the CLI's --quiet; library callers pass ``quiet=`` explicitly.
+#: Set by the CLI's --quiet; library callers pass ``quiet=`` explicitly or use :func:`output`.
 QUIET = False
+
+#: Per-call output settings (progress bars, info messages) set by :func:`output`, e.g. by the Python API;
+#: a context variable, so concurrent API calls in different threads do not see each other's settings.
+_OUTPUT: contextvars.ContextVar[tuple[bool | None, bool | None]] = contextvars.ContextVar(
+    "rig2wave_output", default=(None, None))
+
+
+@contextlib.contextmanager
+def output(progress: bool | None = None, quiet: bool | None = None) -> Iterator[None]:
+    """Within the block: ``progress`` True draws bars always, False never, None only when stderr is a
+    terminal (the CLI's default); ``quiet`` True silences bars and info messages, None defers to QUIET."""
+    token = _OUTPUT.set((progress, quiet))
+    try:
+        yield
+    finally:
+        _OUTPUT.reset(token)
+
+
+def _quiet(quiet: bool | None) -> bool:
+    if quiet is not None:
+        return quiet
+    ctx = _OUTPUT.get()[1]
+    return QUIET if ctx is None else ctx
 
 
 def progress(it: Iterable[T], desc: str, total: int | None = None, quiet: bool | None = None) -> Iterable[T]:
-    """tqdm progress over ``it`` on stderr, silenced by --quiet."""
+    """tqdm progress over ``it`` on stderr: drawn only when stderr is a terminal (so logs and pipes get no
+    bars) unless :func:`output` says otherwise; silenced by --quiet."""
+    if _quiet(quiet):
+        return it
+    bars = _OUTPUT.get()[0]
+    if bars is False:
+        return it
     from tqdm import tqdm
 
-    q = QUIET if quiet is None else quiet
-    return tqdm(it, desc=desc, total=total, disable=q, leave=False, file=sys.stderr, dynamic_ncols=True)
+    # disable=None is tqdm's "disable when the file is not a TTY"
+    return tqdm(it, desc=desc, total=total, disable=None if bars is None else False, leave=False,
+                file=sys.stderr, dynamic_ncols=True)
 
 
 def info(msg: str, quiet: bool | None = None) -> None:
-    if not (QUIET if quiet is None else quiet):
+    if not _quiet(quiet):
         print(msg, file=sys.stderr)
 
 
