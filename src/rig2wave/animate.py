@@ -16,6 +16,7 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -217,11 +218,15 @@ def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path)
 
 def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfig | None, out_dir: str | Path,
             character_dir: str | Path | None = None, timings: Timings | None = None,
-            record: dict | None = None) -> Path:
+            record: dict | None = None, mask_weight: np.ndarray | None = None,
+            extra: Callable[[Path], None] | None = None) -> Path:
     """Write the animation folder (docs/conventions.md) for ``character`` moved by ``motion`` (a
     built-in name, a BVH path, or a domain.Motion on the character's skeleton) into ``out_dir``.
     ``character_dir``: the saved build folder to copy into OUT/character (else it is saved anew).
-    ``record``: extra plain-data fields for run.json (the CLI records its seed and inputs there)."""
+    ``record``: extra plain-data fields for run.json (the CLI records its seed and inputs there).
+    ``mask_weight``: (V,) per-vertex weight rendered into the mask sequence M instead of
+    ``character.sdi_weight`` (``edit``: SDI ∪ edit; the dynamics keep using sdi_weight).
+    ``extra``: called with the staging folder before it is renamed, to add files atomically."""
     from rig2wave.render.raster import Rasterizer
 
     cfg = validate(cfg or AnimateConfig())
@@ -262,7 +267,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
             char_status = _save_character(character, None if character_dir is None else Path(character_dir),
                                           stage / "character")
         with timings("render"), Rasterizer(W, H, cull_back_faces=cfg.cull_back_faces) as raster:
-            raster.set_character(character)
+            raster.set_character(character, attr=mask_weight)
             pool = PngPool()
             videos = [VideoWriter(stage / VIDEO_FORMATS[f], m.fps) for f in cfg.formats]
             try:
@@ -334,6 +339,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
         record = run_record("animate", to_dict(cfg), timings, num_frames=F, fps=m.fps,
                             motion=m.meta, character=char_status, glb=glb, camera=camera.to_dict(),
                             dynamics=dyn_report, **(record or {}))
+        if extra is not None:
+            extra(stage)
         write_json(stage / "run.json", record)
     info(f"animation written to {out_dir} ({F} frames, {timings.total():.1f} s)")
     return out_dir
