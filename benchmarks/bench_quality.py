@@ -1,0 +1,276 @@
+"""Quality of characters built from drawings the project was not tuned on (issue 11).
+
+For every drawing of the generated test set (rig2wave.assets.testset), AnimatedDrawings' char1-char3
+(when ../shared is there) and the bundled example, it builds the character, renders the rest pose
+from the front, the side (90 degrees) and the back (180 degrees), runs a turn and jumping jacks
+with dynamics, and reports (figures from rig2wave.evaluation.quality):
+
+  hair_back / hair_front  fraction of the head region that is hair-coloured from behind / in front
+  torso, head, arm, shin  depth / width of the rest mesh's cross-section (as the side view shows it)
+  white                   worst fraction of untextured white pixels inside the character over the
+                          rendered frames, minus the drawing's own white fraction
+  frag                    line fragments of the rest render / of the drawing
+  ssim                    rest-pose SSIM against the drawing
+  hair_amp, hair_lag      hair secondary motion (p95 px at the render size, lag s) in jumping jacks
+  cloth_amp, cloth_lag    the same for cloth (dynamic vertices of the body layer)
+  stretch                 largest cloth edge length / rest length over both clips
+  pen_mm                  deepest leg-through-cloth penetration (leg capsules) over both clips (mm)
+
+and writes a contact sheet per drawing (front, side, back, and hard frames: the jumping-jacks frame
+of largest secondary motion and two frames of the turn) into OUT/sheets/, plus OUT/quality.json and
+OUT/quality.md.
+
+    python benchmarks/bench_quality.py --out /tmp/quality [--size 384] [--frames 72] [--only NAME ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import resource
+import sys
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from rig2wave.animate import AnimateConfig, load_motion
+from rig2wave.assets.testset import SPECS, write_character
+from rig2wave.build import BuildConfig, build_character
+from rig2wave.domain import forward_kinematics, skinning_transforms
+from rig2wave.drawing import DrawingConfig
+from rig2wave.dynamics import simulate_detailed
+from rig2wave.dynamics.config import DynamicsConfig
+from rig2wave.evaluation import quality as Q
+from rig2wave.motion.config import MotionConfig
+from rig2wave.render.camera import Camera
+from rig2wave.render.raster import Rasterizer
+from rig2wave.render.skinning import SKINNING
+from rig2wave.style.fidelity import rest_pose_fidelity
+from rig2wave.style.stylize import STYLE_BUFFERS, StyleConfig, stylize
+
+REPO = Path(__file__).resolve().parents[1]
+AD = REPO.parent / "shared" / "data" / "animated_drawings" / "examples"
+COLUMNS = ("hair_back", "hair_front", "torso", "head", "arm", "shin", "white", "frag", "ssim",
+           "hair_amp", "hair_lag", "cloth_amp", "cloth_lag", "stretch", "pen_mm")
+
+
+def cases(data: Path, seed: int, only: list[str] | None):
+    """(name, DrawingConfig, meta) of every drawing."""
+    from rig2wave.assets import example_paths
+
+    for spec in SPECS:
+        if only and spec.name not in only:
+            continue
+        files = write_character(spec, data / spec.name, seed)
+        dc = DrawingConfig(image=str(files["drawing"]), mask=str(files["mask"]), joints=str(files["joints"]),
+                           **{k: str(files[k]) for k in ("hair_front", "sdi_front", "sdi_back") if k in files})
+        yield spec.name, dc, {"human": spec.human, "long_hair": spec.long_hair, "tuned": False}
+    for name in ("char1", "char2", "char3"):
+        d = AD / "characters" / name
+        if d.is_dir() and (not only or name in only):
+            yield name, DrawingConfig(image=str(d / "texture.png"), mask=str(d / "mask.png"),
+                                      joints=str(d / "char_cfg.yaml")), {"human": True, "long_hair": False, "tuned": False}
+    if not only or "example" in only:
+        p = example_paths()
+        yield "example", DrawingConfig(image=str(p["drawing"]), joints=str(p["joints"]), hair_front=str(p["hair_front"]),
+                                       sdi_front=str(p["sdi_front"]), sdi_back=str(p["sdi_back"])), \
+            {"human": True, "long_hair": True, "tuned": True}
+
+
+def joint(ch, name):
+    return ch.skeleton.rest_positions[ch.skeleton.names.index(name)].astype(np.float64)
+
+
+def thickness(ch) -> dict[str, float]:
+    """depth / width of the body layer at the chest, mid-head, mid upper arm and mid shin."""
+    d = ch.drawing
+    v = ch.mesh.vertices[ch.mesh.part == 0]
+    mpp = ch.framing.metres_per_px
+    D = cv2.distanceTransform(np.pad(d.mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+
+    def radius_at(p, k=1.6):
+        x, y = np.round(ch.framing.to_pixels(p[None])[0]).astype(int)
+        H, W = D.shape
+        return k * float(D[min(max(y, 0), H - 1), min(max(x, 0), W - 1)]) * mpp + 0.01
+
+    out = {}
+    chest, hips = joint(ch, "chest"), joint(ch, "hips")
+    # torso: the run of the drawing's row at chest height that holds the chest
+    x, y = np.round(ch.framing.to_pixels(chest[None])[0]).astype(int)
+    xs = np.nonzero(d.mask[min(max(y, 0), d.mask.shape[0] - 1)])[0]
+    runs = np.split(xs, np.nonzero(np.diff(xs) > 1)[0] + 1)
+    run = next((r for r in runs if r[0] <= x <= r[-1]), xs)
+    half = 0.5 * (run[-1] - run[0] + 1) * mpp
+    out["torso"] = Q.depth_width(v, hips, chest, frac=1.0, half_len=0.02, radius=1.02 * half)
+    h0, h1 = joint(ch, "head"), joint(ch, "head_top")
+    out["head"] = Q.depth_width(v, h0, h1, frac=0.5, half_len=0.02, radius=0.6 * float(np.linalg.norm(h1 - h0)))
+    a, b = joint(ch, "right_arm"), joint(ch, "right_forearm")
+    out["arm"] = Q.depth_width(v, a, b, frac=0.5, half_len=0.015, radius=radius_at(0.5 * (a + b)))
+    a, b = joint(ch, "right_leg"), joint(ch, "right_foot")
+    out["shin"] = Q.depth_width(v, a, b, frac=0.5, half_len=0.015, radius=radius_at(0.5 * (a + b)))
+    return out
+
+
+LEG_BONES = [(f"{s}_{a}", f"{s}_{b}") for s in ("right", "left") for a, b in (("up_leg", "leg"), ("leg", "foot"))]
+
+
+def leg_capsules(ch, world):
+    """Leg capsules: rest (4, 2, 3), per frame (F, 4, 2, 3) and radii (4,) = half the shin's width."""
+    names = ch.skeleton.names
+    idx = np.array([[names.index(a), names.index(b)] for a, b in LEG_BONES])
+    rest = ch.skeleton.rest_positions[idx].astype(np.float64)
+    frames = world[:, :, :3, 3][:, idx]
+    v = ch.mesh.vertices[ch.mesh.part == 0]
+    radii = []
+    for s in ("right", "left"):
+        a, b = joint(ch, f"{s}_leg"), joint(ch, f"{s}_foot")
+        w, _ = Q.section_extent(v, a, b, 0.5, 0.015, 0.08)
+        radii += [0.5 * w] * 2
+    return rest, frames, np.array(radii)
+
+
+def head_region(ch, cam: Camera, frame: int, alpha: np.ndarray) -> np.ndarray:
+    """The head ellipse (head .. head_top, width 0.8 x its height) projected into a view, inside alpha."""
+    (p0, p1), _ = cam.project(np.stack([joint(ch, "head"), joint(ch, "head_top")]), frame)
+    b = 0.5 * float(np.linalg.norm(p1 - p0))
+    return Q.ellipse_mask(alpha.shape, 0.5 * (p0 + p1), (0.8 * b, b)) & alpha
+
+
+def render_views(raster, ch, verts, cam, frames, style):
+    out = []
+    px_per_m = cam.height / cam.view_height
+    for f in frames:
+        b = raster.render(verts if verts.ndim == 2 else verts[f], cam, f, STYLE_BUFFERS)
+        out.append((stylize(b, ch, style, px_per_m=px_per_m), b["alpha"]))
+    return out
+
+
+def label(img, text):
+    img = img.copy()
+    cv2.putText(img, text, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (200, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def evaluate(name, dc, meta, args, sheets: Path) -> dict:
+    ch = build_character(BuildConfig(drawing=dc))
+    d = ch.drawing
+    row: dict = {"name": name, **meta}
+    row.update(thickness(ch))
+    row["ssim"] = rest_pose_fidelity(ch)["ssim"]
+    style = StyleConfig()
+    S = args.size
+    rest = ch.mesh.vertices
+    cam = Camera.fit(S, S, rest)
+    cam = dataclasses.replace(cam, azimuth_deg=np.array([0.0, 90.0, 180.0], np.float32))
+    hair_rgb = skin_rgb = None
+    if d.hair_front is not None and d.hair_front.any():
+        hair_rgb = Q.median_colour(d.image_nc, d.hair_front, 3)
+        from rig2wave.reconstruct.texture import head_region as draw_head
+
+        face = draw_head(d.mask, d.joints2d) & ~d.hair_front
+        skin_rgb = Q.median_colour(d.image_nc, face, 2)
+    white_ref = Q.near_white_fraction(d.image, cv2.erode(d.mask.astype(np.uint8), np.ones((5, 5))) > 0)
+    tiles, whites = [], []
+    with Rasterizer(S, S) as raster:
+        raster.set_character(ch)
+        views = render_views(raster, ch, rest, cam, [0, 1, 2], style)
+        for (img, alpha), t in zip(views, ("front", "side 90", "back 180")):
+            tiles.append(label(img, t))
+            whites.append(Q.near_white_fraction(img, cv2.erode(alpha.astype(np.uint8), np.ones((5, 5))) > 0))
+        if hair_rgb is not None:
+            others = [skin_rgb] if np.isfinite(skin_rgb).all() else []
+            row["hair_front"] = Q.colour_coverage(views[0][0], head_region(ch, cam, 0, views[0][1]), hair_rgb, others)
+            row["hair_back"] = Q.colour_coverage(views[2][0], head_region(ch, cam, 2, views[2][1]), hair_rgb, others)
+        stretch, pen = 1.0, 0.0
+        for mname in ("jumping_jacks", "spin"):
+            src = str(AD / "bvh" / "cmu1" / "jumping_jacks.bvh") if mname == "jumping_jacks" else "spin"
+            if mname == "jumping_jacks" and not Path(src).is_file():
+                src = "jump"
+            acfg = AnimateConfig(motion=MotionConfig(end=args.frames, fps=30.0))
+            m = load_motion(src, ch, acfg)
+            world = forward_kinematics(ch.skeleton, m)
+            kin = SKINNING["lbs"](rest, ch.skin_joints, ch.skin_weights, skinning_transforms(ch.skeleton, world))
+            res = simulate_detailed(ch, world, kin, m.fps, DynamicsConfig())
+            dyn = res.vertices
+            mcam = Camera.fit(S, S, rest, kin[::4].reshape(-1, 3), num_frames=len(kin))
+            px_per_m = mcam.height / mcam.view_height
+            hair_w = np.where(ch.mesh.part == 1, res.weight, 0.0)
+            cloth_w = np.where(ch.mesh.part == 0, res.weight, 0.0)
+            if mname == "jumping_jacks":
+                for key, w in (("hair", hair_w), ("cloth", cloth_w)):
+                    al = Q.amplitude_lag(dyn, kin, w, m.fps, px_per_m)
+                    row[f"{key}_amp"], row[f"{key}_lag"] = al["amplitude_px"], al["lag_s"]
+            if (cloth_w >= 0.5).any():
+                stretch = max(stretch, Q.edge_stretch(rest, dyn, ch.mesh.faces, cloth_w))
+                c = cloth_w >= 0.5
+                pen = max(pen, Q.penetration(rest[c], dyn[::2, c], *leg_capsules(ch, world[::2])))
+            F = len(dyn)
+            if mname == "jumping_jacks":
+                disp = np.abs(dyn - kin).reshape(F, -1).max(axis=1)
+                hard = [int(np.argmax(disp))] if disp.max() > 0 else [F // 2]
+            else:
+                hard = [F // 4, F // 2]
+            check = sorted(set(range(0, F, max(1, F // 8))) | set(hard))
+            for f, (img, alpha) in zip(check, render_views(raster, ch, dyn, mcam, check, style)):
+                whites.append(Q.near_white_fraction(img, cv2.erode(alpha.astype(np.uint8), np.ones((5, 5))) > 0))
+                if f in hard:
+                    tiles.append(label(img, f"{mname} f{f}"))
+        row["stretch"], row["pen_mm"] = stretch, pen * 1000.0
+    row["white"] = max(whites) - white_ref
+    frag_r = Q.line_fragments(views[0][0], d.line_color, views[0][1])
+    frag_d = Q.line_fragments(d.image, d.line_color, d.mask)
+    row["frag"] = frag_r / max(frag_d, 1)
+    sheet = np.concatenate([cv2.resize(t, (256, 256), interpolation=cv2.INTER_AREA) for t in tiles], axis=1)
+    cv2.imwrite(str(sheets / f"{name}.png"), sheet[..., ::-1])
+    return row
+
+
+def fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.2f}"
+    return str(v)
+
+
+def table(rows: list[dict]) -> str:
+    head = "| drawing | " + " | ".join(COLUMNS) + " |"
+    lines = [head, "|" + "---|" * (len(COLUMNS) + 1)]
+    for r in rows:
+        lines.append(f"| {r['name']} | " + " | ".join(fmt(r.get(c)) for c in COLUMNS) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True, help="folder for quality.json, quality.md and sheets/")
+    ap.add_argument("--size", type=int, default=384)
+    ap.add_argument("--frames", type=int, default=72, help="frames of each clip (30 fps)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--only", nargs="*", default=None)
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    sheets = out / "sheets"
+    sheets.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, dc, meta in cases(Path(tmp), args.seed, args.only):
+            t0 = resource.getrusage(resource.RUSAGE_SELF)
+            row = evaluate(name, dc, meta, args, sheets)
+            t1 = resource.getrusage(resource.RUSAGE_SELF)
+            row["cpu_s"] = (t1.ru_utime - t0.ru_utime) + (t1.ru_stime - t0.ru_stime)
+            rows.append(row)
+            print(f"{name}: " + ", ".join(f"{c}={fmt(row.get(c))}" for c in COLUMNS) + f"  ({row['cpu_s']:.1f} CPU-s)",
+                  file=sys.stderr)
+    (out / "quality.json").write_text(json.dumps(rows, indent=1, default=float) + "\n")
+    md = table(rows)
+    (out / "quality.md").write_text(md + "\n")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
