@@ -163,7 +163,8 @@ def bench_guidance(character, motion, out: Path, n: int = 32, size=(768, 512)) -
     from rig2wave.animate import AnimateConfig, clip_points, deform, gpu_skinning
     from rig2wave.domain import Motion, forward_kinematics, skinning_transforms
     from rig2wave.render.camera import Camera
-    from rig2wave.render.guidance import GUIDANCE_BUFFERS, GuidanceConfig, PngPool, frame_guidance
+    from rig2wave.io.png import PngPool
+    from rig2wave.render.guidance import GUIDANCE_BUFFERS, GuidanceConfig, frame_guidance
     from rig2wave.render.openpose import draw_openpose, keypoints_from_world
     from rig2wave.render.raster import Rasterizer
 
@@ -214,7 +215,7 @@ def bench_frame_costs(character, motion, n: int = 32, size: int = 500) -> None:
     from rig2wave.render.camera import Camera
     from rig2wave.render.guidance import GUIDANCE_BUFFERS, GuidanceConfig, frame_guidance
     from rig2wave.render.openpose import draw_openpose, keypoints_from_world
-    from rig2wave.render.png import encode_png
+    from rig2wave.io.png import encode_png
     from rig2wave.render.raster import Rasterizer
     from rig2wave.style import STYLE_BUFFERS, StyleConfig, stylize
 

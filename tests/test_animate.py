@@ -388,7 +388,7 @@ def test_camera_and_rigid_pixels_do_not_depend_on_dynamics(example_character_dir
 
 
 def test_gif_durations_follow_the_frame_rate():
-    from rig2wave.render.video import gif_durations
+    from rig2wave.io.video import gif_durations
 
     d = gif_durations(30, 30.0)
     assert all(x % 10 == 0 and x >= 20 for x in d)

@@ -26,13 +26,13 @@ from rig2wave.domain import Character, Motion, forward_kinematics, skinning_tran
 from rig2wave.dynamics import DynamicsConfig
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import atomic_dir, check_writable_dir, write_json
+from rig2wave.io.png import PngPool
+from rig2wave.io.video import VideoWriter
 from rig2wave.motion import MotionConfig, load_source, retarget
 from rig2wave.render.camera import Camera, CameraConfig, extreme_points
-from rig2wave.render.guidance import (GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, PngPool, contact_sheet,
-                                     frame_guidance)
+from rig2wave.render.guidance import GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, contact_sheet, frame_guidance
 from rig2wave.render.openpose import draw_openpose, keypoints_from_world
 from rig2wave.render.skinning import SKINNING
-from rig2wave.render.video import VideoWriter
 from rig2wave.runtime import Timings, info, progress, run_record
 from rig2wave.style import STYLE_BUFFERS, StyleConfig, stylize
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import importlib.metadata
+import platform
 import sys
 import time
-from pathlib import Path
 from typing import Any, Iterable, Iterator, TypeVar
 
 import numpy as np
@@ -14,6 +15,10 @@ import numpy as np
 from rig2wave import FORMAT_VERSION, __version__
 
 T = TypeVar("T")
+
+#: distributions whose versions run.json and ``rig2wave env`` record (read from package metadata: nothing is imported)
+PACKAGES = ["numpy", "scipy", "opencv-python-headless", "scikit-image", "pillow", "trimesh", "pygltflib",
+            "moderngl", "imageio", "imageio-ffmpeg", "pyyaml", "tqdm", "torch", "safetensors"]
 
 #: Set by the CLI's --quiet; library callers pass ``quiet=`` explicitly or use :func:`output`.
 QUIET = False
@@ -85,10 +90,19 @@ class Timings:
         return float(sum(self.seconds.values()))
 
 
+def versions() -> dict[str, str]:
+    """rig2wave's, Python's and each of PACKAGES' version ("not installed" where absent)."""
+    out = {"rig2wave": __version__, "python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
 def run_record(command: str, config: dict[str, Any], timings: Timings, **extra: Any) -> dict[str, Any]:
     """The content of a run.json: command, config, versions, timings, and extra fields."""
-    from rig2wave.commands.env import versions
-
     return {
         "format_version": FORMAT_VERSION,
         "rig2wave": __version__,
@@ -100,9 +114,3 @@ def run_record(command: str, config: dict[str, Any], timings: Timings, **extra: 
         "total_s": round(timings.total(), 4),
         **extra,
     }
-
-
-def write_run_json(out_dir: str | Path, record: dict[str, Any]) -> Path:
-    from rig2wave.io.files import write_json
-
-    return write_json(Path(out_dir) / "run.json", record)

@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from rig2wave import runtime
     from rig2wave.build import build_character, save_character
     from rig2wave.config import to_dict
-    from rig2wave.io.files import check_out_dir, check_writable_dir
+    from rig2wave.io.files import check_out_dir, check_writable_dir, write_run_json
 
     runtime.QUIET = args.quiet
     out = Path(args.out)
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     character = build_character(cfg, timings)
     with timings("save"):
         save_character(character, out)
-    runtime.write_run_json(out, runtime.run_record("build", to_dict(cfg), timings, seed=args.seed, out=str(out)))
+    write_run_json(out, runtime.run_record("build", to_dict(cfg), timings, seed=args.seed, out=str(out)))
     m, s = character.mesh, character.skeleton
     stages = ", ".join(f"{k} {v:.2f}" for k, v in timings.seconds.items())
     print(f"built {out}: {m.num_vertices} vertices, {len(m.faces)} faces, {int((m.part == 1).sum())} hair vertices, "

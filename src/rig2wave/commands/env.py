@@ -3,28 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
-import platform
 
-from rig2wave import __version__
-
-#: distributions whose versions are recorded (read from package metadata: nothing is imported)
-PACKAGES = ["numpy", "scipy", "opencv-python-headless", "scikit-image", "pillow", "trimesh", "pygltflib",
-            "moderngl", "imageio", "imageio-ffmpeg", "pyyaml", "tqdm", "torch", "safetensors"]
+from rig2wave.runtime import versions
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     pass
-
-
-def versions() -> dict[str, str]:
-    out = {"rig2wave": __version__, "python": platform.python_version()}
-    for name in PACKAGES:
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
 
 
 def backends() -> dict[str, str]:

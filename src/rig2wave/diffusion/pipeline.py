@@ -40,8 +40,9 @@ from rig2wave.config import check_range, to_dict, validate
 from rig2wave.diffusion.sdi import VARIANTS, Reference, SDIConfig, SDIInputs, sample_sdi
 from rig2wave.diffusion.windows import OverlapAverager, plan_windows
 from rig2wave.errors import ConfigError, InputError, WeightsError, require
-from rig2wave.io.files import atomic_dir, check_out_dir, check_writable_dir, read_image, read_mask, write_image
-from rig2wave.runtime import Timings, info, progress, run_record, write_run_json
+from rig2wave.io.files import (atomic_dir, check_out_dir, check_writable_dir, read_image, read_mask, write_image,
+                               write_run_json)
+from rig2wave.runtime import Timings, info, progress, run_record
 
 torch = require("torch", "diffusion")
 
@@ -278,7 +279,7 @@ def refine(animation_dir: str | Path, weights_dir: str | Path | None, cfg: Refin
     generator = torch.Generator().manual_seed(int(seed))
     record_windows = []
     with atomic_dir(out_dir, protect) as stage:
-        from rig2wave.render.video import VideoWriter
+        from rig2wave.io.video import VideoWriter
 
         (stage / "frames").mkdir()
         video = VideoWriter(stage / "video.mp4", guidance.fps)

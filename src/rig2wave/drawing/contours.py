@@ -11,6 +11,10 @@ opening of diameter ``max_width_px``: whatever survives the opening is not thin.
 Removal: Telea inpainting (``cv2.inpaint``) of the (slightly dilated) line pixels, with the outside of
 the silhouette replaced by the nearest fill colour first, so rim colours come from the fills and not
 from the paper; outside the silhouette I_nc is white.
+
+Interior lines (:func:`interior_lines`): the detected lines away from the silhouette (faces, pleats,
+waistbands), which the drawing-style frames carry on the surface; the outline itself is redrawn from
+the geometry.
 """
 
 from __future__ import annotations
@@ -185,3 +189,18 @@ def line_style(rgb: np.ndarray, contour: np.ndarray, width: bool = True) -> tupl
     if not width:
         return color, 2.0
     return color, _width(contour)
+
+
+#: Contour pixels nearer than this many line widths to the drawing's silhouette are its outline,
+#: which the geometric silhouette line replaces; the rest are interior lines.
+OUTLINE_BAND_WIDTHS = 1.5
+
+
+def interior_lines(drawing) -> np.ndarray:
+    """(H, W) float32 in {0, 1}: the drawing's contour pixels (``contour_mask``) farther than
+    OUTLINE_BAND_WIDTHS line widths inside the silhouette of ``drawing.mask`` (the outline is left
+    to the geometric silhouette line), in the drawing's framing."""
+    mask = np.asarray(drawing.mask, bool)
+    inside = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    band = OUTLINE_BAND_WIDTHS * max(float(drawing.line_width_px), 1.0)
+    return (np.asarray(drawing.contour_mask, bool) & (inside > band)).astype(np.float32)

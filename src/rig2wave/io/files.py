@@ -17,6 +17,7 @@ from typing import Any, Iterable, Iterator
 import numpy as np
 
 from rig2wave.errors import InputError
+from rig2wave.runtime import info
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -152,8 +153,6 @@ def atomic_dir(path: str | os.PathLike, protect: Iterable[str | os.PathLike] = (
     content is complete, so a failed run leaves the earlier output intact. Earlier rig2wave outputs
     nested in the old folder (e.g. ANIM/refined/) that the new content lacks are moved into it.
     """
-    from rig2wave.runtime import info
-
     path = check_out_dir(path, protect)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -266,3 +265,8 @@ def read_mask(path: str | os.PathLike, what: str = "mask") -> np.ndarray:
     if img.ndim == 3:
         img = img[..., :3].mean(axis=2)
     return img > 127
+
+
+def write_run_json(out_dir: str | Path, record: dict[str, Any]) -> Path:
+    """``out_dir/run.json`` (a ``runtime.run_record``), written atomically."""
+    return write_json(Path(out_dir) / "run.json", record)

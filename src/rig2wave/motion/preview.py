@@ -54,7 +54,7 @@ def contact_sheet(rows: list[tuple[str, np.ndarray]], columns: int = 6) -> np.nd
 def write_previews(out_dir: str | Path, items: list[tuple[str, Motion]], skeleton: Skeleton, size: int = 192) -> list[Path]:
     """``<name>.gif`` per motion and ``motions.png`` (a contact sheet of all) in ``out_dir``."""
     from rig2wave.io.files import write_image
-    from rig2wave.render.video import write_video
+    from rig2wave.io.video import write_video
 
     out_dir = Path(out_dir)
     rows, paths = [], []

@@ -180,19 +180,3 @@ def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None) -> Source
                                 for n, ch in zip(data.names, data.channels)}}
     return SourceMotion(list(data.names), data.parents, (data.offsets @ B.T) * unit, Rw, Tw,
                         _snap_fps(data.frame_time), jmap, data.end_site.copy(), meta)
-
-
-def load_source(name_or_path: str | Path, cfg: MotionConfig | None = None) -> SourceMotion:
-    """A built-in clip by name (see ``list_motions``) or a ``.bvh`` file path."""
-    from rig2wave.motion.library import BUILTIN, builtin_source
-
-    s = str(name_or_path)
-    if s in BUILTIN:
-        return builtin_source(s)
-    p = Path(s)
-    if p.suffix.lower() == ".bvh" or p.exists():
-        if not p.is_file():
-            raise InputError(f"motion file '{p}' does not exist")
-        return source_from_bvh(p, cfg)
-    raise InputError(f"unknown motion '{s}': give a .bvh file or one of the built-in motions: "
-                     f"{', '.join(BUILTIN)}")

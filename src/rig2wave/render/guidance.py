@@ -11,23 +11,19 @@ of docs/conventions.md (``guidance/``):
   d = far - (v - 1) / 65534 * (far - near), near/far in meta.json (larger v = nearer).
 * ``silhouette/``: L uint8, 255 = character.
 
-PNGs are encoded by a small thread pool (:class:`PngPool`) with rig2wave.render.png's fast encoder
-(Up filter, zlib level 1 RLE; about 3x faster than Pillow).
+The caller writes them with rig2wave.io.png (:class:`PngPool`: the fast encoder on worker threads,
+Up filter, zlib level 1 RLE; about 3x faster than Pillow).
 """
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 import numpy as np
 
 from rig2wave.config import check_range
 from rig2wave.errors import ConfigError
+from rig2wave.io.png import as_rgb
 from rig2wave.render.openpose import CHANNEL_ORDERS
-from rig2wave.render.png import write_png
-from rig2wave.render.video import as_rgb
 
 #: Folder name per guidance sequence, in the order they are written.
 SEQUENCES = ("coarse", "mask", "coarse_masked", "pose", "depth", "silhouette")
@@ -105,31 +101,3 @@ def contact_sheet(frames: list[dict[str, np.ndarray]], final: list[np.ndarray] |
             cells.append(as_rgb(final[i]))  # RGBA (transparent) frames composited on white
         rows.append(np.concatenate(cells, axis=1))
     return np.concatenate(rows, axis=0)
-
-
-class PngPool:
-    """Encode PNGs on worker threads (zlib releases the GIL). Paths go into a staging folder that
-    the caller renames atomically; ``close`` waits and re-raises the first error."""
-
-    def __init__(self, workers: int | None = None) -> None:
-        self.pool = ThreadPoolExecutor(max_workers=workers or min(4, (os.cpu_count() or 2)))
-        self.futures: list[Future] = []
-
-    def submit(self, path: Path, img: np.ndarray) -> None:
-        self.futures.append(self.pool.submit(write_png, Path(path), np.asarray(img)))
-        if len(self.futures) > 256:  # bound memory: wait for the oldest
-            done, self.futures = self.futures[:128], self.futures[128:]
-            for f in done:
-                f.result()
-
-    def close(self, raise_errors: bool = True) -> None:
-        try:
-            for f in self.futures:
-                if raise_errors:
-                    f.result()
-                else:
-                    f.exception()
-        finally:
-            self.futures = []
-            self.pool.shutdown(wait=True)
-

@@ -286,8 +286,8 @@ class Rasterizer:
 
     def set_character(self, character, attr: np.ndarray | None = None) -> None:
         """Mesh, rest normals, parts, textures of a domain.Character; attr defaults to sdi_weight;
-        the line texture is the drawing's interior lines (rig2wave.style.interior_lines)."""
-        from rig2wave.style.stylize import interior_lines
+        the line texture is the drawing's interior lines (rig2wave.drawing.contours.interior_lines)."""
+        from rig2wave.drawing.contours import interior_lines
         mesh = character.mesh
         if attr is None:
             attr = character.sdi_weight

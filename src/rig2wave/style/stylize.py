@@ -7,7 +7,7 @@ Edges are found on the rasterizer's per-pixel buffers, between 4-neighbours, and
 * occlusion contours: a depth jump larger than ``depth_jump_m`` (an arm in front of the torso);
 * creases: normals turning by more than ``crease_deg``;
 * layer boundaries: ``part`` changes (hair over body);
-* the drawing's interior lines (faces, pleats, waistbands): :func:`interior_lines` of the drawing,
+* the drawing's interior lines (faces, pleats, waistbands): :func:`rig2wave.drawing.contours.interior_lines`,
   carried by the surface — the rasterizer samples it at each visible point's rest position on the
   front-facing surface (its ``line`` buffer, see ``Rasterizer.set_lines``).
 
@@ -29,10 +29,6 @@ from rig2wave.errors import ConfigError, InputError
 
 #: Buffers stylize reads from the rasterizer (``line`` is optional).
 STYLE_BUFFERS = ("color", "alpha", "depth", "normal", "part", "line")
-
-#: Contour pixels nearer than this many line widths to the drawing's silhouette are its outline,
-#: which the geometric silhouette line replaces; the rest are interior lines.
-OUTLINE_BAND_WIDTHS = 1.5
 
 #: Orthographic view height over the character height when the render's scale is unknown.
 DEFAULT_VIEW_SCALE = 1.35
@@ -137,16 +133,6 @@ def _distance(mask: np.ndarray) -> np.ndarray:
     if not mask.any():
         return np.full(mask.shape, np.inf, np.float32)
     return cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-
-
-def interior_lines(drawing) -> np.ndarray:
-    """(H, W) float32 in {0, 1}: the drawing's contour pixels (``contour_mask``) farther than
-    OUTLINE_BAND_WIDTHS line widths inside the silhouette of ``drawing.mask`` (the outline is left
-    to the geometric silhouette line), in the drawing's framing."""
-    mask = np.asarray(drawing.mask, bool)
-    inside = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
-    band = OUTLINE_BAND_WIDTHS * max(float(drawing.line_width_px), 1.0)
-    return (np.asarray(drawing.contour_mask, bool) & (inside > band)).astype(np.float32)
 
 
 def line_style(character: Character | None, cfg: StyleConfig, px_per_m: float | None, height: int):

@@ -427,7 +427,7 @@ def validation_video(models, dataset: ClipDataset, cfg: TrainConfig, step: int, 
     from rig2wave.diffusion.pipeline import RefineConfig, refine
     from rig2wave.diffusion.sdi import SDIConfig
     from rig2wave.io.files import read_image
-    from rig2wave.render.video import write_video
+    from rig2wave.io.video import write_video
 
     rec = dataset.records[0]
     clip_dir = dataset.root / rec["path"]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rig2wave.render.png import encode_png, write_png
+from rig2wave.io.png import encode_png, write_png
 
 
 @pytest.mark.parametrize("shape,dtype", [((7, 5), np.uint8), ((7, 5), np.uint16), ((7, 5, 3), np.uint8),

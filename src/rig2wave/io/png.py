@@ -8,12 +8,18 @@ Lossless; any PNG reader decodes the result (tests compare with Pillow's decoder
 
 Supported arrays: (H, W) uint8 (grey), (H, W) uint16 (16-bit grey), (H, W, 3) uint8 (RGB),
 (H, W, 4) uint8 (RGBA).
+
+:class:`PngPool` encodes many PNGs on worker threads (zlib releases the GIL); :func:`as_rgb` composites
+RGBA frames on white for the writers that need RGB.
 """
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
@@ -54,3 +60,38 @@ def write_png(path, img: np.ndarray) -> None:
     """Write ``encode_png(img)`` to ``path`` (callers stage it for an atomic rename)."""
     with open(path, "wb") as fh:
         fh.write(encode_png(img))
+
+
+def as_rgb(frame: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8: an RGBA frame composited on white (alpha in uint16, no overflow), RGB as is."""
+    if frame.ndim == 3 and frame.shape[2] == 4:
+        a = frame[..., 3:4].astype(np.uint16)
+        return ((frame[..., :3] * a + 255 * (255 - a)) // 255).astype(np.uint8)
+    return frame
+
+
+class PngPool:
+    """Encode PNGs on worker threads (zlib releases the GIL). Paths go into a staging folder that
+    the caller renames atomically; ``close`` waits and re-raises the first error."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.pool = ThreadPoolExecutor(max_workers=workers or min(4, (os.cpu_count() or 2)))
+        self.futures: list[Future] = []
+
+    def submit(self, path: Path, img: np.ndarray) -> None:
+        self.futures.append(self.pool.submit(write_png, Path(path), np.asarray(img)))
+        if len(self.futures) > 256:  # bound memory: wait for the oldest
+            done, self.futures = self.futures[:128], self.futures[128:]
+            for f in done:
+                f.result()
+
+    def close(self, raise_errors: bool = True) -> None:
+        try:
+            for f in self.futures:
+                if raise_errors:
+                    f.result()
+                else:
+                    f.exception()
+        finally:
+            self.futures = []
+            self.pool.shutdown(wait=True)

@@ -25,14 +25,7 @@ from typing import Iterable
 import numpy as np
 
 from rig2wave.errors import InputError
-
-
-def as_rgb(frame: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8: an RGBA frame composited on white (alpha in uint16, no overflow), RGB as is."""
-    if frame.ndim == 3 and frame.shape[2] == 4:
-        a = frame[..., 3:4].astype(np.uint16)
-        return ((frame[..., :3] * a + 255 * (255 - a)) // 255).astype(np.uint8)
-    return frame
+from rig2wave.io.png import PngPool, as_rgb
 
 
 class _Mp4:
@@ -116,8 +109,6 @@ class _Gif:
 
 class _PngFolder:
     def __init__(self, tmp: Path, fps: float) -> None:
-        from rig2wave.render.guidance import PngPool
-
         tmp.mkdir()
         self.tmp, self.pool, self.n = tmp, PngPool(), 0
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from rig2wave.errors import InputError
-from rig2wave.render.video import VideoWriter, write_video
+from rig2wave.io.video import VideoWriter, write_video
 
 
 def _frames(n=5, h=21, w=33, alpha=False):

@@ -1,0 +1,24 @@
+"""Where a motion comes from: a built-in clip by name or a BVH file (the one entry the commands use)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rig2wave.errors import InputError
+from rig2wave.motion.config import MotionConfig
+from rig2wave.motion.library import BUILTIN, builtin_source
+from rig2wave.motion.source import SourceMotion, source_from_bvh
+
+
+def load_source(name_or_path: str | Path, cfg: MotionConfig | None = None) -> SourceMotion:
+    """A built-in clip by name (see ``list_motions``) or a ``.bvh`` file path."""
+    s = str(name_or_path)
+    if s in BUILTIN:
+        return builtin_source(s)
+    p = Path(s)
+    if p.suffix.lower() == ".bvh" or p.exists():
+        if not p.is_file():
+            raise InputError(f"motion file '{p}' does not exist")
+        return source_from_bvh(p, cfg)
+    raise InputError(f"unknown motion '{s}': give a .bvh file or one of the built-in motions: "
+                     f"{', '.join(BUILTIN)}")
