@@ -32,3 +32,12 @@ def shared_data() -> Path:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(autouse=True)
+def _not_quiet():
+    """The CLI's --quiet sets the process-wide ``runtime.QUIET``; in-process CLI tests must not leak it."""
+    from rig2wave import runtime
+
+    yield
+    runtime.QUIET = False
