@@ -28,10 +28,11 @@ def inputs(variant: str, seed: int = 1, frames: int = F) -> dict:
     return d
 
 
-# seeded tiny models on fixed inputs: out.flatten()[[0, 17, 100, 255]], mean, std (float64)
+# seeded tiny models on fixed inputs: out.flatten()[[0, 17, 100, 255]], mean, std (float64); regression guard,
+# re-recorded when the reference frame became T_ref(E_ref) + T_refpose(E_refpose) (issue 10)
 GOLDEN = {
-    "unianimate": ([-0.3754202, -0.2998762, -0.2542177, -0.4049118], 0.0106284390, 0.3767890388),
-    "r2w": ([-0.5450944, 0.2684957, -0.1713717, 0.5256791], -0.0232827203, 0.2979503874),
+    "unianimate": ([-0.3967344, -0.1875978, -0.2431199, -0.4295206], 0.0056786300, 0.3849504361),
+    "r2w": ([-0.5752155, 0.2422646, -0.1171792, 0.5698537], -0.0126322911, 0.2960548182),
 }
 
 
@@ -138,24 +139,93 @@ def test_text_context_buffer_is_used_and_not_in_state_dict():
         model.set_text_context(torch.zeros(1, 76, 32))
 
 
-def test_training_dropout_all_zero_equals_unconditional_branch():
-    model = build("r2w", p_all_zero=1.0, p_all_keep=0.0)
+def _no_module_dropout(model: VideoUNet) -> VideoUNet:
+    """Isolate the condition dropout from the layers' own dropout (attention / MLP) in train mode."""
+    for m in model.modules():
+        if isinstance(m, torch.nn.Dropout):
+            m.p = 0.0
+        if hasattr(m, "dropout") and isinstance(m.dropout, float):
+            m.dropout = 0.0
+    return model
+
+
+def test_training_dropout_all_zero_drops_every_condition_but_the_reference():
+    """p_all_zero = 1: pose frames, coarse input and CLIP tokens are zeroed; the reference frame (z_ref and
+    P_ref) is kept, as the released UNet applies no dropout to it."""
+    model = _no_module_dropout(build("r2w", p_all_zero=1.0, p_all_keep=0.0))
     d = inputs("r2w")
     with torch.no_grad():
         uncond = model(d["x"], d["t"])
         model.train()
         dropped = model(**d)
-    torch.testing.assert_close(dropped, uncond, atol=1e-6, rtol=1e-5)
+        other = dict(d, image=d["image"] + 1, coarse_image=1 - d["coarse_image"], dwpose=d["dwpose"].clone())
+        other["dwpose"][:, :, 1:] = 1 - other["dwpose"][:, :, 1:]  # the pose frames, not P_ref
+        dropped_other = model(**other)
+        no_ref = model(**{k: v for k, v in d.items() if k != "randomref"})
+    torch.testing.assert_close(dropped, dropped_other, atol=1e-6, rtol=1e-5)  # dropped inputs do not matter
+    torch.testing.assert_close(no_ref, uncond, atol=1e-6, rtol=1e-5)
+    assert (dropped - uncond).abs().max() > 1e-3  # the reference stays in
+
+
+def test_reference_frame_composition_matches_the_released_forward():
+    """Frame 0 = T_ref(E_ref(z_ref)) + T_refpose(E_refpose(P_ref)), each encoder with its own frame
+    transformer (UNetSD_UniAnimate / UNetSD_Rigging2Waving). The old composition T_ref(E_ref + E_refpose)
+    never ran randomref_pose2_embedding_after and fails both checks."""
+    from rig2wave.diffusion.models.unet import _along_frames
+
+    for variant in ("unianimate", "r2w"):
+        model = build(variant)
+        d = inputs(variant)
+        lat = (h, w)
+        with torch.no_grad():
+            e_ref = model.randomref_embedding2(d["randomref"][:, :, 0])
+            e_pose = model.randomref_pose2_embedding(d["dwpose"][:, :, 0], lat)
+            hand = (_along_frames(model.randomref_embedding_after2, e_ref, B)
+                    + _along_frames(model.randomref_pose2_embedding_after, e_pose, B))
+            got = model.reference_embedding(d["randomref"], d["dwpose"][:, :, :1], lat)
+            torch.testing.assert_close(got, hand, atol=0, rtol=0)
+            old = _along_frames(model.randomref_embedding_after2, e_ref + e_pose, B)
+            assert (old - hand).abs().max() > 1e-3
+
+            # the full forward reads it: perturbing only randomref_pose2_embedding_after changes the output
+            before = model(**d)
+            for prm in model.randomref_pose2_embedding_after.parameters():
+                prm.add_(0.05 * torch.randn(prm.shape, generator=torch.Generator().manual_seed(prm.numel())))
+            after = model(**d)
+            assert (after - before).abs().max() > 1e-4, variant
+            # ... and it is not read without P_ref or without the reference latent
+            no_pose = {k: v for k, v in d.items() if k != "dwpose"}
+            no_ref = {k: v for k, v in d.items() if k != "randomref"}
+            model2 = build(variant)
+            torch.testing.assert_close(model(**no_pose), model2(**no_pose), atol=0, rtol=0)
+            torch.testing.assert_close(model(**no_ref), model2(**no_ref), atol=0, rtol=0)
+
+
+def test_reference_frame_is_frame_zero_of_the_unet_input():
+    """The model output equals a forward whose frame 0 is the hand-composed reference: checked by swapping
+    the model's reference_embedding for the hand composition."""
+    from rig2wave.diffusion.models.unet import _along_frames
+
+    model = build("r2w")
+    d = inputs("r2w")
+    with torch.no_grad():
+        expected = model(**d)
+
+        def hand(randomref, ref_pose, lat):
+            e_ref = model.randomref_embedding2(randomref[:, :, 0])
+            e_pose = model.randomref_pose2_embedding(ref_pose[:, :, 0], lat)
+            return (_along_frames(model.randomref_embedding_after2, e_ref, B)
+                    + _along_frames(model.randomref_pose2_embedding_after, e_pose, B))
+
+        model.reference_embedding = hand
+        torch.testing.assert_close(model(**d), expected, atol=0, rtol=0)
+        model.reference_embedding = lambda *a: hand(*a) + 0.1  # the forward really reads frame 0 from it
+        assert (model(**d) - expected).abs().max() > 1e-4
 
 
 def test_training_dropout_is_seeded_by_generator():
-    model = build("r2w", misc_dropout=0.5, p_all_zero=0.0, p_all_keep=0.0)
+    model = _no_module_dropout(build("r2w", misc_dropout=0.5, p_all_zero=0.0, p_all_keep=0.0))
     model.train()
-    for m in model.modules():  # isolate the condition dropout from the adapters' attention dropout
-        if isinstance(m, torch.nn.Dropout):
-            m.p = 0.0
-        if hasattr(m, "dropout") and isinstance(m.dropout, float):
-            m.dropout = 0.0
     d = inputs("r2w")
     outs = []
     with torch.no_grad():

@@ -12,7 +12,9 @@ the input conv. The reference (its latent + its pose) is prepended as frame 0 an
 
 Input assembly (paper Method "Coarse Animation Refinement"):
     concat = E_pose(P_1..N) [+ E_local(I_ref) (u_theta) | + E_coarse([C·(1−M), M]) (v_theta)]   (B, 8, F, h, w)
-    frames 1..F: [z_t ‖ concat]  (12 ch);  frame 0: E_ref(z_ref) + E_refpose(P_ref)  (12 ch)
+    frames 1..F: [z_t ‖ concat]  (12 ch)
+    frame 0: T_ref(E_ref(z_ref)) + T_refpose(E_refpose(P_ref))  (12 ch), each encoder with its own frame
+             transformer T (``randomref_embedding_after2``, ``randomref_pose2_embedding_after``), as released
 
 Empty-text tokens: the 77 context tokens (OpenCLIP penultimate layer for "") live in the non-persistent
 buffer ``zero_y`` (1, 77, context_dim) — not a state_dict entry, as in the official code. Set it with
@@ -501,7 +503,8 @@ class VideoUNet(nn.Module):
 
         Each sample is 'all dropped' with p_all_zero, 'all kept' with p_all_keep, else every condition is
         dropped independently with misc_dropout. A dropped condition becomes zeros, exactly what the
-        unconditional (None) branch feeds. Identity in eval mode.
+        unconditional (None) branch feeds. Applied to the pose, local/coarse and CLIP-image embeddings; the
+        reference frame (z_ref, P_ref) is never dropped, as in the released UNet. Identity in eval mode.
         """
         if not self.training:
             return lambda e: e
@@ -514,6 +517,28 @@ class VideoUNet(nn.Module):
             return e * (~d).to(device=device, dtype=e.dtype).view(b, *([1] * (e.dim() - 1)))
 
         return drop
+
+    def reference_embedding(self, randomref: torch.Tensor, ref_pose: torch.Tensor | None,
+                            latent_size: tuple[int, int]) -> torch.Tensor:
+        """Frame 0 of the UNet input: E_ref(z_ref) [+ E_refpose(P_ref)] -> (B, concat_dim + in_dim, 1, h, w).
+
+        As the released ``forward`` composes it, each encoder runs through *its own* frame transformer and
+        the two results are added::
+
+            randomref_embedding_after2(randomref_embedding2(z_ref))
+              + randomref_pose2_embedding_after(randomref_pose2_embedding(P_ref))
+
+        ``randomref`` (B, in_dim, >=1, h, w): only frame 0 is read; ``ref_pose`` (B, 3, 1, H, W) or None
+        (no pose given: the latent term alone). No condition dropout here: the released training keeps the
+        reference branch whenever the reference is given.
+        """
+        dtype = self.out[2].weight.dtype
+        b = randomref.shape[0]
+        ref = _along_frames(self.randomref_embedding_after2, self.randomref_embedding2(randomref[:, :, 0].to(dtype)), b)
+        if ref_pose is not None:
+            e = self.randomref_pose2_embedding(ref_pose[:, :, 0].to(dtype), latent_size)
+            ref = ref + _along_frames(self.randomref_pose2_embedding_after, e, b)
+        return ref
 
     def _run(self, layers: nn.Module, h: torch.Tensor, ctx: _Ctx) -> torch.Tensor:
         for layer in layers if isinstance(layers, nn.ModuleList) else [layers]:
@@ -567,12 +592,8 @@ class VideoUNet(nn.Module):
                 e = enc(_frames_to_batch(cond.to(dtype)), lat)
                 concat = concat + drop(_along_frames(after, e, b))
 
-        ref = x.new_zeros(b, cfg.concat_dim + cfg.in_dim, 1, h, w)
-        if randomref is not None:
-            e = self.randomref_embedding2(randomref[:, :, 0].to(dtype))
-            if ref_pose is not None:
-                e = e + self.randomref_pose2_embedding(ref_pose[:, :, 0], lat)
-            ref = drop(_along_frames(self.randomref_embedding_after2, e, b))
+        ref = self.reference_embedding(randomref, ref_pose, lat) if randomref is not None \
+            else x.new_zeros(b, cfg.concat_dim + cfg.in_dim, 1, h, w)
 
         h0 = _frames_to_batch(torch.cat([ref, torch.cat([x, concat], dim=1)], dim=2))  # (B·(F+1), 12, h, w)
         frames = f + 1
