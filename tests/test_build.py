@@ -212,10 +212,6 @@ def _six_arms(d):
                 prev = name
 
 
-def _antenna(d):
-    d["skeleton"].append({"name": "antenna", "parent": "neck", "loc": [256, 60]})
-
-
 BAD = {  # case -> (function of tmp_path giving extra CLI args, the file the message must name)
     "corrupt image": lambda t: ([(t / "bad.png").write_bytes(b"\x89PNG garbage") and t / "bad.png"], "bad.png"),
     "truncated image": lambda t: ([(t / "cut.png").write_bytes(example_paths()["drawing"].read_bytes()[:3000])
@@ -226,7 +222,6 @@ BAD = {  # case -> (function of tmp_path giving extra CLI args, the file the mes
     "joint outside": lambda t: ([None, "--joints", _char_cfg(t / "outside.yaml", _move_hand)], "outside.yaml"),
     "missing parent": lambda t: ([None, "--joints", _char_cfg(t / "orphan.yaml", _orphan)], "orphan.yaml"),
     "huge image": lambda t: ([_png_header(t / "huge.png", 20000, 20000)], "huge.png"),
-    "extra joint on no limb": lambda t: ([None, "--joints", _char_cfg(t / "antenna.yaml", _antenna)], "antenna.yaml"),
     "huge mask": lambda t: ([None, "--mask", _png_header(t / "hugemask.png", 20000, 20000)], "hugemask.png"),
     "bad build config": lambda t: ([None, "--build-config", _yaml(t / "cfg.yaml", {"rig": {"max_influences": 9}})],
                                    "cfg.yaml"),

@@ -65,10 +65,12 @@ def build_character(cfg: BuildConfig, timings: Timings | None = None) -> Charact
 
     def skeleton():
         rec = state["rec"]
-        state["skeleton"] = lift_skeleton(state["drawing"].joints2d, rec.mesh, rec.framing)
+        d = state["drawing"]
+        state["skeleton"] = lift_skeleton(d.joints2d, rec.mesh, rec.framing, d.meta.get("joint_parents"))
 
     def weights():
-        state["weights"] = compute_skin_weights(state["rec"].mesh, state["skeleton"], cfg.rig)
+        state["weights"] = compute_skin_weights(state["rec"].mesh, state["skeleton"], cfg.rig,
+                                                exclude=state["drawing"].meta.get("virtual_joints", ()))
 
     stages = [("drawing", drawing), ("reconstruct", recon), ("skeleton", skeleton), ("weights", weights)]
     for name, run in progress(stages, desc="build"):

@@ -84,7 +84,7 @@ def test_shared_annotations_read(shared_data):
 @pytest.mark.parametrize("edit, match", [
     (lambda d: d["skeleton"][3].pop("parent"), "joint 'neck' has no 'parent' key"),
     (lambda d: d["skeleton"][4].update(parent="chest_bone"), "parent 'chest_bone', which is not a joint"),
-    (lambda d: d["skeleton"].pop(6), "lacks the joint\\(s\\) right_hand"),
+    (lambda d: d["skeleton"].pop(3), "lacks the trunk joint\\(s\\) neck"),
     (lambda d: d["skeleton"][5].update(loc=[900, 10]), "'right_elbow' at \\(900, 10\\) lies outside the 512x512"),
     (lambda d: d["skeleton"][5].update(loc=["a", 2]), "'right_elbow' has loc"),
     (lambda d: d["skeleton"][5].update(loc=[5, 5]), "'right_elbow' at \\(5, 5\\) is .* px outside the character"),

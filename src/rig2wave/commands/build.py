@@ -79,4 +79,8 @@ def run(args: argparse.Namespace) -> int:
     stages = ", ".join(f"{k} {v:.2f}" for k, v in timings.seconds.items())
     print(f"built {out}: {m.num_vertices} vertices, {len(m.faces)} faces, {int((m.part == 1).sum())} hair vertices, "
           f"{s.num_joints} joints in {timings.total():.2f} s ({stages})")
+    from rig2wave.drawing.char_cfg import describe_roles
+
+    for line in describe_roles(character.drawing.meta if character.drawing is not None else {}):
+        runtime.info(f"  joint {line}")
     return 0

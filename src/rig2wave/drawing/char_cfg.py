@@ -11,6 +11,7 @@ the canonical ones.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -18,6 +19,7 @@ import numpy as np
 
 from rig2wave.drawing.ad_canonical import (AD_COPY, AD_JOINTS, AD_LIMB_CHILD, AD_TO_CANONICAL, ad_to_canonical,
                                            canonical_to_ad, nearest_inside, unit)
+from rig2wave.drawing.body_plan import normalize_skeleton
 from rig2wave.errors import InputError
 
 #: Distance (px) within which a given joint outside the silhouette is snapped onto it.
@@ -26,18 +28,49 @@ SNAP_PX = 6.0
 EXTRA_JOINTS_MODES = ("extend", "error", "ignore")
 
 
+@dataclass
+class CharCfgJoints:
+    """A char_cfg.yaml read for rigging.
+
+    joints: rig joint name -> (2,) float32 pixel (x, y): the canonical joints, then extra limbs
+    (``<canonical>_<k>``), extra heads (``head_<k>``) and free joints (their own names);
+    free_parents: free joint -> its parent's rig name; virtual: canonical joints the drawing has no limb
+    for (stubs no vertex follows); body_plan: 'biped' or 'quadruped'; roles: file joint name ->
+    {"joint": rig name, "moves": how} (see :func:`describe_roles`).
+    """
+
+    joints: dict[str, np.ndarray]
+    free_parents: dict[str, str] = field(default_factory=dict)
+    virtual: list[str] = field(default_factory=list)
+    body_plan: str = "biped"
+    roles: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def meta(self) -> dict:
+        """The JSON-able part, for ``Drawing.meta``."""
+        return {"body_plan": self.body_plan, "joint_parents": dict(self.free_parents),
+                "virtual_joints": list(self.virtual), "joint_roles": {k: dict(v) for k, v in self.roles.items()}}
+
+
 def read_char_cfg(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarray | None = None,
                   hair: np.ndarray | None = None, snap_px: float = SNAP_PX,
                   extra_joints: str = "extend", image: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Read an AnimatedDrawings char_cfg.yaml: :func:`read_char_cfg_joints` (same arguments) ``.joints``."""
+    return read_char_cfg_joints(path, image_shape, mask, hair, snap_px, extra_joints, image).joints
+
+
+def read_char_cfg_joints(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarray | None = None,
+                         hair: np.ndarray | None = None, snap_px: float = SNAP_PX, extra_joints: str = "extend",
+                         image: np.ndarray | None = None, body_plan: str = "auto") -> CharCfgJoints:
     """Read an AnimatedDrawings char_cfg.yaml (keys width, height, skeleton: [{loc, name, parent}]).
 
     image_shape: (H, W, ...) of the drawing the joints belong to; mask: (H, W) bool silhouette (joints
     outside it are snapped when within ``snap_px`` px, refused beyond); hair: (H, W) bool front hair
     mask (improves the neck/head estimate); image: (H, W, 3) uint8 drawing (drawn eyes place the face
-    points). ``extra_joints``: joints AD does not define (extra limbs) are, with "extend", rigged as
-    extra canonical limbs (:func:`extra_limb_names`); "error" refuses them, "ignore" drops them
-    (their limbs then follow the nearest bones through skinning).
-    Returns canonical joint name -> (2,) float32 pixel (x, y), extra limbs after the canonical joints.
+    points). Any joint tree AnimatedDrawings accepts is read (:mod:`rig2wave.drawing.body_plan`:
+    numbered/tagged limb copies, quadrupeds, missing limbs, extra heads, tails). ``extra_joints``:
+    joints beyond AD's 16 are, with "extend", all rigged; "error" refuses them, "ignore" drops them
+    (their parts then follow the nearest bones through skinning). ``body_plan``: 'auto' (from the
+    joints), 'biped' or 'quadruped'.
     """
     import yaml
 
@@ -76,7 +109,8 @@ def read_char_cfg(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarr
         if name in joints:
             raise InputError(f"joints file '{path}': joint '{name}' appears twice; keep one")
         joints[name] = xy
-        parents[name] = entry["parent"]
+        parents[name] = None if entry["parent"] is None else str(entry["parent"])
+    data_names = list(joints)
     for name, parent in parents.items():
         if parent is not None and parent not in joints:
             raise InputError(f"joints file '{path}': joint '{name}' has parent '{parent}', which is not a joint "
@@ -89,27 +123,86 @@ def read_char_cfg(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarr
             f"joints file '{path}' has joints beyond the AnimatedDrawings humanoid (two arms, two legs): "
             f"{', '.join(extra)}; remove them, or set drawing.extra_joints to 'extend' (rig them as extra "
             f"limbs) or 'ignore' (they then move with the nearest body bones)")
-    if extra_joints == "ignore":
-        joints = {n: v for n, v in joints.items() if n in AD_JOINTS}
-        extra = []
-    if "root" not in joints and "hip" in joints:
-        joints["root"] = joints["hip"]
-    joints.setdefault("hip", joints.get("root"))
-    missing = [n for n in AD_JOINTS if joints.get(n) is None]
-    if missing:
-        raise InputError(f"joints file '{path}' lacks the joint(s) {', '.join(missing)}; all of "
-                         f"{', '.join(AD_JOINTS)} are needed")
+    _check_loops(parents, path)
     for name, xy in joints.items():
         if not (-0.5 <= xy[0] <= W - 0.5 and -0.5 <= xy[1] <= H - 0.5):
             raise InputError(f"joints file '{path}': joint '{name}' at ({xy[0]:g}, {xy[1]:g}) lies outside the "
                              f"{W}x{H} drawing; fix its loc")
-    if mask is not None:
-        joints = _snap_to_mask(joints, mask, snap_px, path)
-    out = ad_to_canonical({n: joints[n] for n in AD_JOINTS}, mask, hair, image)
-    if extra:
-        out.update(extend_limbs(out, {n: joints[n] for n in extra},
-                                extra_limb_names(joints, parents, path), mask))
-    return out
+    norm = normalize_skeleton(joints, parents, path, body_plan)
+    J, P = norm.joints, norm.parents
+    if extra_joints == "ignore":
+        J = {n: v for n, v in J.items() if n in AD_JOINTS}
+    if mask is not None:  # the file's joints that are rigged, under their file names (for the message)
+        kept = {f: joints[f] for f in joints if norm.renamed.get(f) in J}
+        J.update({norm.renamed[f]: v for f, v in _snap_to_mask(kept, mask, snap_px, path).items()})
+        if "root" not in joints:
+            J["root"] = J["hip"]
+    for n in norm.virtual:  # stubs stay inside the image and on the character
+        J[n] = np.clip(J[n], 0.0, [W - 1.0, H - 1.0])
+    if mask is not None and norm.virtual:
+        J.update(nearest_inside(mask, {n: J[n] for n in norm.virtual}))
+    free = [n for n in norm.free if n in J]
+    limbs = [n for n in J if n not in AD_JOINTS and n not in free]
+    out = ad_to_canonical({n: J[n] for n in AD_JOINTS}, mask, hair, image)
+    names = extra_limb_names({n: J[n] for n in (*AD_JOINTS, *limbs)}, P, path) if limbs else {}
+    if limbs:
+        out.update(extend_limbs(out, {n: J[n] for n in limbs}, names, mask))
+    rig_name = {n: AD_TO_CANONICAL.get(n, n) for n in AD_JOINTS}
+    rig_name.update({"root": "hips", "hip": "hips", "torso": "chest", "neck": "head"})
+    rig_name.update(names)
+    rig_name.update({n: n for n in free})
+    free_parents = {}
+    for n in free:  # parents precede children in the file's tree order
+        out[n] = np.asarray(J[n], np.float32)
+        free_parents[n] = rig_name[str(P[n])]
+    virtual = sorted({AD_TO_CANONICAL[n] for n in norm.virtual} |
+                     {f"{AD_TO_CANONICAL[n][:-4]}_shoulder" for n in norm.virtual if n.endswith("_shoulder")})
+    ren = norm.renamed
+    roles = {}
+    for f in data_names:
+        if f not in ren or ren[f] not in rig_name or (extra_joints == "ignore" and ren[f] not in AD_JOINTS):
+            roles[f] = {"joint": "", "moves": "ignored (follows the nearest bones through skinning)"}
+            continue
+        r = rig_name[ren[f]]
+        if ren[f] in free:
+            moves = f"keeps its rest pose on {free_parents[r]}"
+        elif r in names.values():
+            moves = f"like {base_name_of(r)}"
+        else:
+            moves = "driven by the motion"
+        roles[f] = {"joint": r, "moves": moves}
+    for n in virtual:
+        roles[f"({n})"] = {"joint": n, "moves": "virtual: the drawing has no such limb; no vertex follows it"}
+    return CharCfgJoints(out, free_parents, virtual, norm.body_plan, roles)
+
+
+def describe_roles(meta: dict) -> list[str]:
+    """One line per joint of a char_cfg that is not simply driven by the motion (extra limbs, extra
+    heads, free and virtual joints), from ``Drawing.meta`` as :meth:`CharCfgJoints.meta` wrote it."""
+    roles = meta.get("joint_roles") or {}
+    lines = [f"{f} -> {r['joint'] or '(none)'}: {r['moves']}" for f, r in roles.items()
+             if r["moves"] != "driven by the motion"]
+    if meta.get("body_plan", "biped") != "biped":
+        lines.insert(0, f"body plan: {meta['body_plan']}")
+    return lines
+
+
+def base_name_of(name: str) -> str:
+    """``right_arm_2`` -> ``right_arm`` (the canonical twin of an extra-limb joint)."""
+    m = AD_COPY.match(name)
+    return m.group("base") if m else name
+
+
+def _check_loops(parents: dict[str, object], path) -> None:
+    """InputError naming the joints when the parents form a loop (or no joint is the root)."""
+    for start in parents:
+        seen, n = [], start
+        while n is not None:
+            if n in seen:
+                raise InputError(f"joints file '{path}': the parents of joint '{n}' form a loop "
+                                 f"({' -> '.join((*seen[seen.index(n):], n))}); fix the parent names")
+            seen.append(n)
+            n = parents[n]
 
 
 def extra_limb_names(joints: dict[str, np.ndarray], parents: dict[str, object], path) -> dict[str, str]:
@@ -141,8 +234,15 @@ def extra_limb_names(joints: dict[str, np.ndarray], parents: dict[str, object], 
     centre_x = float(joints["torso"][0])
     for n in sorted(extra, key=lambda n: (depth[n], n)):
         p = str(parents[n])
-        pt = twin[p]
         m = AD_COPY.match(n)
+        if m and m.group("base") in ("head", "neck"):  # an extra head: a copy of the head, on the neck
+            k = max(int(m.group("k")), 2)
+            while f"head_{k}" in used:
+                k += 1
+            twin[n], k_of[n], names[n] = "neck", k, f"head_{k}"
+            used.add(names[n])
+            continue
+        pt = twin.get(p, p)
         if m and m.group("base") in AD_LIMB_CHILD:
             t = m.group("base")
             if AD_JOINTS[t] != pt:

@@ -11,7 +11,8 @@ from rig2wave.config import check_range
 from rig2wave.domain import Drawing
 from rig2wave.drawing.contours import detect_contours, line_style, remove_contours
 from rig2wave.drawing.foreground import check_mask, composite_on_white, segment_paper
-from rig2wave.drawing.char_cfg import EXTRA_JOINTS_MODES, SNAP_PX, read_char_cfg
+from rig2wave.drawing.body_plan import BODY_PLANS
+from rig2wave.drawing.char_cfg import EXTRA_JOINTS_MODES, SNAP_PX, read_char_cfg_joints
 from rig2wave.drawing.detect_joints import auto_joints
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import read_image, read_mask
@@ -51,6 +52,7 @@ class DrawingConfig:
     # joints
     snap_px: float = SNAP_PX
     extra_joints: str = "extend"  # joints beyond AD's 16: "extend" (extra limbs), "error", "ignore"
+    body_plan: str = "auto"  # of a char_cfg skeleton: "auto" (from its joints), "biped", "quadruped"
 
     def validate(self) -> None:
         w = "drawing"
@@ -65,6 +67,9 @@ class DrawingConfig:
             check_range(w, "line_color_tol", self.line_color_tol, 0.0, 442.0)
         check_range(w, "inpaint_radius_px", self.inpaint_radius_px, 1, 32)
         check_range(w, "snap_px", self.snap_px, 0.0, 100.0)
+        if self.body_plan not in BODY_PLANS:
+            raise ConfigError(f"drawing.body_plan = {self.body_plan!r}; use one of "
+                              f"{', '.join(repr(m) for m in BODY_PLANS)}")
         if self.extra_joints not in EXTRA_JOINTS_MODES:
             raise ConfigError(f"drawing.extra_joints = {self.extra_joints!r}; use one of "
                               f"{', '.join(repr(m) for m in EXTRA_JOINTS_MODES)}")
@@ -118,11 +123,13 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
         sdi_back = _optional_mask(cfg.sdi_back, "sdi_back mask", shape, cfg.image, mask)
     with t("drawing.joints"):
         if cfg.joints:
-            joints = read_char_cfg(cfg.joints, shape, mask=mask, hair=hair_front, snap_px=cfg.snap_px,
-                                   extra_joints=cfg.extra_joints, image=rgb)
+            layout = read_char_cfg_joints(cfg.joints, shape, mask=mask, hair=hair_front, snap_px=cfg.snap_px,
+                                          extra_joints=cfg.extra_joints, image=rgb, body_plan=cfg.body_plan)
+            joints, joints_meta = layout.joints, layout.meta()
         else:
             try:
                 joints = auto_joints(mask, rgb, hair=hair_front)
+                joints_meta = {}
             except InputError as exc:
                 raise InputError(f"drawing '{cfg.image}': {exc}") from None
     with t("drawing.contours"):
@@ -133,7 +140,7 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
         # wide strokes have wider soft edges: dilate the line mask by 1 px per 8 px of line width
         image_nc = remove_contours(rgb, mask, contour, cfg.inpaint_radius_px, dilate_px=1 + int(width // 8))
     meta = {"mask_source": source, "joints_source": "char_cfg" if cfg.joints else "auto",
-            "image_size": [int(shape[1]), int(shape[0])]}
+            "image_size": [int(shape[1]), int(shape[0])], **joints_meta}
     return Drawing(image=rgb, mask=mask, image_nc=image_nc, contour_mask=contour, joints2d=joints,
                    hair_front=hair_front, hair_right=hair_right, sdi_front=sdi_front, sdi_back=sdi_back,
                    line_color=color, line_width_px=float(width), source=str(Path(cfg.image)), meta=meta)

@@ -39,12 +39,14 @@ def joint_side(name: str) -> str:
     return "right" if b.startswith("right_") else "left" if b.startswith("left_") else "center"
 
 
-def skeleton_layout(joint_names) -> tuple[list[str], np.ndarray]:
-    """Names (canonical first, then extra limbs) and parents for a set of 2D joint names.
+def skeleton_layout(joint_names, free_parents: dict[str, str] | None = None) -> tuple[list[str], np.ndarray]:
+    """Names (canonical first, then extra limbs, then free joints) and parents for a set of 2D joint names.
 
-    Raises InputError for missing canonical joints or names that are neither canonical nor
-    ``<canonical>_<k>`` copies."""
-    given = set(joint_names)
+    free_parents: free joints (tails, ears: joints of no canonical limb) -> their parent's name; they
+    come last, parents first. Raises InputError for missing canonical joints or names that are neither
+    canonical, ``<canonical>_<k>`` copies nor free joints."""
+    free_parents = dict(free_parents or {})
+    given = set(joint_names) - set(free_parents)
     canon = [n for n, _ in CANONICAL_JOINTS]
     parent_of = dict(CANONICAL_JOINTS)
     missing = [n for n in canon if n not in given]
@@ -75,17 +77,29 @@ def skeleton_layout(joint_names) -> tuple[list[str], np.ndarray]:
             cp = parent_of[m.group("base")]
             p = f"{cp}_{m.group('k')}" if f"{cp}_{m.group('k')}" in given else cp
         parents.append(-1 if p is None else names.index(p))
+    todo = [n for n in joint_names if n in free_parents]
+    while todo:
+        ready = [n for n in todo if free_parents[n] in names]
+        if not ready:
+            raise InputError(f"free joint(s) {', '.join(todo)} hang from joints that are not in the skeleton "
+                             f"({', '.join(sorted({free_parents[n] for n in todo}))})")
+        for n in ready:
+            names.append(n)
+            parents.append(names.index(free_parents[n]))
+        todo = [n for n in todo if n not in ready]
     return names, np.array(parents, np.int32)
 
 
-def lift_skeleton(joints2d: dict[str, np.ndarray], mesh: Mesh, framing: Framing) -> Skeleton:
+def lift_skeleton(joints2d: dict[str, np.ndarray], mesh: Mesh, framing: Framing,
+                  free_parents: dict[str, str] | None = None) -> Skeleton:
     """3D rest skeleton from 2D joints.
 
-    joints2d: name -> (2,) pixel (x, y) in the drawing (canonical names, optionally extra limbs);
+    joints2d: name -> (2,) pixel (x, y) in the drawing (canonical names, optionally extra limbs and
+    free joints, whose parents ``free_parents`` gives);
     mesh: the reconstructed character (body layer = part 0); framing: pixel <-> world map.
     Returns a Skeleton with (J, 3) float32 rest positions in metres.
     """
-    names, parents = skeleton_layout(joints2d.keys())
+    names, parents = skeleton_layout(list(joints2d), free_parents)
     body = mesh.part == 0
     body_faces = mesh.faces[body[mesh.faces].all(axis=1)]
     if len(body_faces) == 0:

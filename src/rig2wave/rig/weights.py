@@ -69,8 +69,9 @@ class RigConfig:
         check_range("rig", "foot_extension", self.foot_extension, 0.0, 2.0)
 
 
-def bone_segments(skeleton: Skeleton, cfg: RigConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Segments that stand for each skinning joint's bone.
+def bone_segments(skeleton: Skeleton, cfg: RigConfig, exclude=()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Segments that stand for each skinning joint's bone (``exclude``: joints that skin nothing,
+    e.g. the virtual limbs of a drawing without arms).
 
     A joint's bone runs to each of its skinning children (hips -> spine and both up-legs); the
     head's runs to head_top; an end joint (hand, foot) gets an extension along its parent's
@@ -78,10 +79,10 @@ def bone_segments(skeleton: Skeleton, cfg: RigConfig) -> tuple[np.ndarray, np.nd
     P = skeleton.rest_positions.astype(np.float64)
     a, b, owner = [], [], []
     for j, name in enumerate(skeleton.names):
-        if name in LANDMARK_JOINTS:
+        if name in LANDMARK_JOINTS or name in exclude:
             continue
         kids = skeleton.children(j)
-        skin_kids = [c for c in kids if skeleton.names[c] not in LANDMARK_JOINTS]
+        skin_kids = [c for c in kids if skeleton.names[c] not in LANDMARK_JOINTS and skeleton.names[c] not in exclude]
         ends = [P[c] for c in skin_kids]
         if not ends:
             tops = [c for c in kids if skeleton.names[c] == "head_top"]
@@ -131,8 +132,9 @@ def _heat_solve(vertices, faces, H, P) -> np.ndarray:
     return W
 
 
-def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None = None):
-    """Bone-heat skinning weights with at most ``cfg.max_influences`` joints per vertex.
+def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None = None, exclude=()):
+    """Bone-heat skinning weights with at most ``cfg.max_influences`` joints per vertex (joints in
+    ``exclude``, e.g. virtual limbs, get no weight).
 
     Returns (skin_joints (V, 4) int32 joint indices, skin_weights (V, 4) float32): rows sum to 1,
     weights in [0, 1] sorted in decreasing order, unused slots weight 0 and joint 0.
@@ -142,7 +144,7 @@ def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None =
     V = mesh.num_vertices
     verts = mesh.vertices.astype(np.float64)
     faces = mesh.faces.astype(np.int64)
-    seg_a, seg_b, seg_joint = bone_segments(skeleton, cfg)
+    seg_a, seg_b, seg_joint = bone_segments(skeleton, cfg, frozenset(exclude))
     skin_j = np.unique(seg_joint)  # skinning joints, column order of the weight matrix
     col_of = {int(j): k for k, j in enumerate(skin_j)}
     seg_col = np.array([col_of[int(j)] for j in seg_joint])
