@@ -16,7 +16,7 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from rig2wave.config import check_range, to_dict, validate
 from rig2wave.domain import Character, Motion, forward_kinematics, skinning_transforms
 from rig2wave.dynamics import DynamicsConfig
 from rig2wave.errors import ConfigError, InputError
-from rig2wave.io.files import atomic_dir, check_writable_dir, write_json
+from rig2wave.io.files import atomic_dir, check_out_dir, check_writable_dir, write_json
 from rig2wave.io.png import PngPool
 from rig2wave.io.video import VideoWriter
 from rig2wave.motion import MotionConfig, load_source, retarget
@@ -219,14 +219,16 @@ def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path)
 def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfig | None, out_dir: str | Path,
             character_dir: str | Path | None = None, timings: Timings | None = None,
             record: dict | None = None, mask_weight: np.ndarray | None = None,
-            extra: Callable[[Path], None] | None = None) -> Path:
+            extra: Callable[[Path], None] | None = None, protect: Iterable[str | Path] = ()) -> Path:
     """Write the animation folder (docs/conventions.md) for ``character`` moved by ``motion`` (a
     built-in name, a BVH path, or a domain.Motion on the character's skeleton) into ``out_dir``.
     ``character_dir``: the saved build folder to copy into OUT/character (else it is saved anew).
     ``record``: extra plain-data fields for run.json (the CLI records its seed and inputs there).
     ``mask_weight``: (V,) per-vertex weight rendered into the mask sequence M instead of
     ``character.sdi_weight`` (``edit``: SDI ∪ edit; the dynamics keep using sdi_weight).
-    ``extra``: called with the staging folder before it is renamed, to add files atomically."""
+    ``extra``: called with the staging folder before it is renamed, to add files atomically.
+    ``protect``: input files (the drawing, masks, ...) ``out_dir`` must not replace; the character
+    folder and a BVH file are protected too, and ``out_dir`` may not lie inside the character folder."""
     from rig2wave.render.raster import Rasterizer
 
     cfg = validate(cfg or AnimateConfig())
@@ -234,6 +236,9 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"output '{out_dir}' exists and is not a directory; choose another --out")
+    protect = [*protect, character_dir, motion if isinstance(motion, (str, Path)) and Path(motion).is_file() else None]
+    sealed = [] if character_dir is None else [character_dir]
+    check_out_dir(out_dir, protect, sealed=sealed)  # before any work: inputs and foreign files are never replaced
     check_writable_dir(out_dir.parent)
     W, H = cfg.resolution()
 
@@ -262,7 +267,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                                              dyn_report["secondary_motion_m"].items() if k.endswith("_m")
                                              and k != "leak_max_m"}
 
-    with atomic_dir(out_dir) as stage:
+    with atomic_dir(out_dir, protect, sealed=sealed) as stage:
         with timings("character"):
             char_status = _save_character(character, None if character_dir is None else Path(character_dir),
                                           stage / "character")

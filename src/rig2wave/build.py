@@ -161,15 +161,16 @@ def character_json(ch: Character) -> dict[str, Any]:
     }
 
 
-def save_character(character: Character, out_dir: str | Path) -> Path:
-    """Write the character folder ``out_dir`` atomically (see the module docstring)."""
+def save_character(character: Character, out_dir: str | Path, protect: tuple = ()) -> Path:
+    """Write the character folder ``out_dir`` atomically (see the module docstring); it never
+    replaces a folder holding one of the ``protect``ed input paths."""
     from rig2wave.io.gltf import export_glb
     from rig2wave.rig.preview import render_preview
 
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"output '{out_dir}' exists and is not a folder; choose another --out")
-    with atomic_dir(out_dir) as tmp:
+    with atomic_dir(out_dir, protect) as tmp:
         export_glb(character, tmp / "character.glb")
         write_json(tmp / "character.json", character_json(character))
         _write_npz(tmp / "character.npz", _arrays(character))

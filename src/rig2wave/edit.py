@@ -306,5 +306,5 @@ def edit_animation(anim_dir: str | Path, edited: str | Path, out_dir: str | Path
         write_json(e / "edit.json", record["edit"])
 
     animate(ed.character, str(src), acfg, out_dir, timings=timings, record=record,
-            mask_weight=np.maximum(sdi, w_edit), extra=extra)
+            mask_weight=np.maximum(sdi, w_edit), extra=extra, protect=[anim_dir, edited, painted])
     return Path(out_dir), report

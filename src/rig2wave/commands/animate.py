@@ -105,15 +105,18 @@ def run(args: argparse.Namespace) -> int:
     from rig2wave.animate import animate
     from rig2wave.build import build_character, load_character
     from rig2wave.commands.build import build_config_from_args
-    from rig2wave.io.files import check_writable_dir
+    from rig2wave.io.files import check_out_dir, check_writable_dir
 
     runtime.QUIET = args.quiet
     cfg = config_from_args(args)  # bad options fail before any work
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out '{out}' exists and is not a folder; choose another --out")
-    check_writable_dir(out.resolve().parent)
     src = Path(args.input)
+    protect = [src, args.motion if Path(args.motion).is_file() else None, args.config, args.mapping,
+               *(getattr(args, k, None) for k in BUILD_OPTIONS)]
+    check_out_dir(out, protect, sealed=[src] if src.is_dir() else [])  # inputs are never replaced
+    check_writable_dir(out.resolve().parent)
     if not (Path(args.motion).is_file() or args.motion in dict(list_motions())):
         load_source(args.motion, cfg.motion)  # the clear unknown-motion error, before any build work
     timings = runtime.Timings()
@@ -134,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     inputs = {"input": str(src), "motion_arg": str(args.motion),
               **{k: getattr(args, k) for k in BUILD_OPTIONS if getattr(args, k, None)}}
     animate(character, args.motion, cfg, out, character_dir=character_dir, timings=timings,
-            record={"seed": args.seed, "inputs": inputs})
+            record={"seed": args.seed, "inputs": inputs}, protect=protect)
     print(f"animation written to {out} ({timings.total():.1f} s: "
           + ", ".join(f"{k} {v:.2f}" for k, v in timings.seconds.items()) + ")")
     return 0

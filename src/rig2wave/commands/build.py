@@ -68,12 +68,13 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--out '{out}' exists and is not a folder; choose another --out")
     cfg = build_config_from_args(args)
     d = cfg.drawing
-    check_out_dir(out, protect=[d.image, d.mask, d.joints, d.hair_front, d.hair_right, d.sdi_front, d.sdi_back])
+    protect = (d.image, d.mask, d.joints, d.hair_front, d.hair_right, d.sdi_front, d.sdi_back, args.build_config)
+    check_out_dir(out, protect=protect)
     check_writable_dir(out.resolve().parent)
     timings = runtime.Timings()
     character = build_character(cfg, timings)
     with timings("save"):
-        save_character(character, out)
+        save_character(character, out, protect)
     write_run_json(out, runtime.run_record("build", to_dict(cfg), timings, seed=args.seed, out=str(out)))
     m, s = character.mesh, character.skeleton
     stages = ", ".join(f"{k} {v:.2f}" for k, v in timings.seconds.items())

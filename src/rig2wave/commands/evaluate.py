@@ -7,9 +7,6 @@ mask, the optical-flow secondary-motion figure (rig2wave.evaluation); prints a t
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
-
-from rig2wave.errors import InputError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,16 +18,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                                           "folder (guidance/mask); default: from guidance/")
     parser.add_argument("--no-secondary-motion", action="store_true", help="skip the optical-flow figure")
     parser.add_argument("--out", metavar="report.json", help="write the report as JSON")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
 
 
 def run(args: argparse.Namespace) -> int:
     from rig2wave import runtime
     from rig2wave.evaluation import EvaluateConfig, evaluate, format_table
-    from rig2wave.io.files import write_json
+    from rig2wave.io.files import check_out_file, write_json
 
     runtime.QUIET = args.quiet
-    if args.out and Path(args.out).is_dir():  # before the metrics run (atomic_path refuses it too)
-        raise InputError(f"--out '{args.out}' is a folder; give a file path, e.g. '{Path(args.out) / 'report.json'}'")
+    if args.out:  # before the metrics run: never a folder, an input or (without --overwrite) an existing file
+        check_out_file(args.out, [args.pred, args.reference, args.mask, args.sdi_mask], overwrite=args.overwrite)
     report = evaluate(EvaluateConfig(pred=args.pred, reference=args.reference, mask=args.mask,
                                      sdi_mask=args.sdi_mask, secondary_motion=not args.no_secondary_motion))
     if args.out:

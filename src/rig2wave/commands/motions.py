@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 import rig2wave.runtime as runtime
+from rig2wave.errors import InputError
 
 
 def add_motion_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
@@ -44,6 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preview", metavar="DIR", help="write stick-figure previews (DIR/<name>.gif and "
                         "DIR/motions.png) of the built-in motions, or of the given BVH files, on the reference "
                         "skeleton")
+    parser.add_argument("--overwrite", action="store_true", help="--export: replace existing DIR/<name>.bvh files")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,15 +54,23 @@ def run(args: argparse.Namespace) -> int:
     runtime.QUIET = args.quiet
     cfg = MotionConfig(**motion_overrides(args)).validate()
     if args.preview:
+        from rig2wave.io.files import atomic_dir, check_out_dir, write_run_json
         from rig2wave.motion import reference_skeleton, retarget
         from rig2wave.motion.preview import write_previews
 
+        check_out_dir(args.preview, args.bvh)  # before the work: never the inputs' folder or foreign files
+        timings = runtime.Timings()
         sk = reference_skeleton()
         names = args.bvh or [n for n, _ in list_motions()]
-        items = [(Path(n).stem, retarget(load_source(n, cfg), sk, cfg))
-                 for n in runtime.progress(names, "retarget")]
-        for p in write_previews(args.preview, items, sk):
-            runtime.info(f"wrote {p}")
+        with timings("retarget"):
+            items = [(Path(n).stem, retarget(load_source(n, cfg), sk, cfg))
+                     for n in runtime.progress(names, "retarget")]
+        with atomic_dir(args.preview, args.bvh) as stage:
+            with timings("preview"):
+                paths = write_previews(stage, items, sk)
+            write_run_json(stage, runtime.run_record("motions --preview", {"motions": names}, timings))
+        for p in paths:
+            runtime.info(f"wrote {Path(args.preview) / p.name}")
         return 0
     if args.bvh:
         for path in args.bvh:
@@ -72,6 +82,12 @@ def run(args: argparse.Namespace) -> int:
                 print(f"  {k:15s} <- {v}")
         return 0
     if args.export:
+        from rig2wave.io.files import check_out_file
+
+        if Path(args.export).exists() and not Path(args.export).is_dir():
+            raise InputError(f"--export '{args.export}' is a file; give a folder")
+        for name, _ in list_motions():  # every file first: a refusal writes nothing
+            check_out_file(Path(args.export) / f"{name}.bvh", overwrite=args.overwrite, what="exported file")
         for p in export_builtin(args.export):
             runtime.info(f"wrote {p}")
         return 0

@@ -9,7 +9,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
+import socket
 import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -103,25 +105,33 @@ OUTPUT_MARKERS = {
 }
 
 
-def is_rig2wave_output(folder: str | os.PathLike) -> bool:
-    """True if ``folder`` holds a marker file of OUTPUT_MARKERS written by rig2wave."""
+#: markers of the folders the resumable commands add to (never replaced as a whole): a dataset
+#: (``dataset build``) and a training run (``train``)
+DATASET_MARKERS = {"dataset.json": lambda m: "format_version" in m and "options" in m}
+TRAIN_MARKERS = {"train_config.json": lambda m: "format_version" in m and "config" in m}
+
+
+def is_rig2wave_output(folder: str | os.PathLike, markers: dict | None = None) -> bool:
+    """True if ``folder`` holds a marker file of ``markers`` (default OUTPUT_MARKERS) written by rig2wave."""
     folder = Path(folder)
-    for name, test in OUTPUT_MARKERS.items():
+    for name, test in (OUTPUT_MARKERS if markers is None else markers).items():
         try:
-            meta = json.loads((folder / name).read_text())
-        except (OSError, ValueError):
+            meta = json.loads((folder / name).read_text(encoding="utf-8"))
+        except (OSError, ValueError):  # UnicodeDecodeError is a ValueError
             continue
         if isinstance(meta, dict) and test(meta):
             return True
     return False
 
 
-def check_out_dir(path: str | os.PathLike, protect: Iterable[str | os.PathLike] = ()) -> Path:
+def check_out_dir(path: str | os.PathLike, protect: Iterable[str | os.PathLike] = (),
+                  markers: dict | None = None, sealed: Iterable[str | os.PathLike] = ()) -> Path:
     """Check that folder ``path`` may be (re)written; returns it resolved.
 
     Refused with an InputError: a path that is a file; the current folder or one above it; a
-    folder equal to or above a ``protect``ed path (the command's inputs); an existing non-empty
-    folder that is not an earlier rig2wave output (see OUTPUT_MARKERS).
+    folder equal to or above a ``protect``ed path (the command's inputs), or inside a ``sealed``
+    one (an input folder copied whole into the output); an existing non-empty folder that is not
+    an earlier rig2wave output (a marker of ``markers``, default OUTPUT_MARKERS).
     """
     given = path
     path = Path(path).resolve()
@@ -138,35 +148,101 @@ def check_out_dir(path: str | os.PathLike, protect: Iterable[str | os.PathLike] 
         if rp == path or path in rp.parents:
             raise InputError(f"refusing to replace '{given}': it holds the input '{p}'; "
                              "choose an --out outside the inputs")
-    if path.is_dir() and any(path.iterdir()) and not is_rig2wave_output(path):
+    for p in sealed:
+        if p is not None and Path(p).resolve() in path.parents:
+            raise InputError(f"refusing to write '{given}' inside the input folder '{p}' (it is copied into the "
+                             "output); choose an --out outside it")
+    if path.is_dir() and any(path.iterdir()) and not is_rig2wave_output(path, markers):
+        if markers is not None and is_rig2wave_output(path):
+            raise InputError(f"refusing to write into '{given}': it is another rig2wave command's output "
+                             f"(it lacks {' or '.join(markers)}); choose a new or empty --out")
         raise InputError(f"refusing to replace '{given}': it holds files rig2wave did not write; "
                          "choose a new or empty --out, or delete it yourself")
     return path
 
 
+def check_out_file(path: str | os.PathLike, protect: Iterable[str | os.PathLike] = (), overwrite: bool = False,
+                   what: str = "--out") -> Path:
+    """Check that file ``path`` may be written; returns it. Refused with an InputError: a folder, one
+    of the ``protect``ed input files, and an existing file unless ``overwrite``."""
+    given, path = path, Path(path)
+    if path.is_dir():
+        raise InputError(f"{what} '{given}' is a folder; give a file path, e.g. '{path / 'report.json'}'")
+    rp = path.resolve()
+    for p in protect:
+        if p is not None and Path(p).resolve() == rp:
+            raise InputError(f"refusing to write {what} '{given}': it is the input '{p}'; choose another {what}")
+    if path.exists() and not overwrite:
+        raise InputError(f"{what} '{given}' exists; pass --overwrite to replace it, or choose another {what}")
+    return path
+
+
+def _host() -> str:
+    return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:40] or "host"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
+
+
+def remove_stale_temps(path: str | os.PathLike) -> list[Path]:
+    """Remove the hidden ``.NAME.tmp.HOST.PID.*`` folders beside ``path`` that atomic_dir runs of dead
+    processes (``kill -9``, power loss) on this host left; returns them. A dead run's ``.NAME.old.*``
+    folder (the previous output, moved aside during the swap) is moved back when ``path`` is missing."""
+    path = Path(path)
+    if os.name != "posix" or not path.parent.is_dir():
+        return []
+    pat = re.compile(rf"^\.{re.escape(path.name)}\.(tmp|old)\.([A-Za-z0-9-]+)\.(\d+)\.")
+    removed = []
+    for e in sorted(path.parent.iterdir()):
+        m = pat.match(e.name)
+        if m is None or not e.is_dir() or e.is_symlink() or m.group(2) != _host() or _pid_alive(int(m.group(3))):
+            continue
+        if m.group(1) == "tmp":
+            shutil.rmtree(e, ignore_errors=True)
+            removed.append(e)
+            info(f"removed '{e}', left by an interrupted run (process {m.group(3)})")
+        elif not path.exists():
+            os.replace(e, path)
+            info(f"restored '{path}' from '{e}', left by an interrupted run (process {m.group(3)})")
+    return removed
+
+
 @contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike, protect: Iterable[str | os.PathLike] = ()) -> Iterator[Path]:
+def atomic_dir(path: str | os.PathLike, protect: Iterable[str | os.PathLike] = (),
+               sealed: Iterable[str | os.PathLike] = ()) -> Iterator[Path]:
     """Yield a fresh temporary directory beside ``path``; on success it replaces ``path``.
 
     ``path`` is checked first (check_out_dir: only an empty folder or an earlier rig2wave output is
     replaced, never one holding a ``protect``ed input). An existing ``path`` is kept until the new
     content is complete, so a failed run leaves the earlier output intact. Earlier rig2wave outputs
     nested in the old folder (e.g. ANIM/refined/) that the new content lacks are moved into it.
+    Temporary folders are named ``.NAME.tmp.HOST.PID.*``: those of dead processes are removed by the
+    next run (remove_stale_temps).
     """
-    path = check_out_dir(path, protect)
+    protect, sealed = list(protect), list(sealed)
+    path = check_out_dir(path, protect, sealed=sealed)
+    remove_stale_temps(path)
+    tag = f"{_host()}.{os.getpid()}."
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp.", dir=path.parent))
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp.{tag}", dir=path.parent))
     except OSError as exc:
         raise InputError(f"cannot create output folder '{path}' ({exc.strerror or exc}); choose another --out") from None
     os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700 folders
     try:
         yield tmp
         if path.exists():
-            check_out_dir(path, protect)  # still replaceable after the work?
+            check_out_dir(path, protect, sealed=sealed)  # still replaceable after the work?
             nested = [e.name for e in sorted(path.iterdir()) if e.is_dir() and not e.is_symlink()
                       and not (tmp / e.name).exists() and is_rig2wave_output(e)]
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old.", dir=path.parent))
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old.{tag}", dir=path.parent))
             old.rmdir()
             os.replace(path, old)
             os.replace(tmp, path)

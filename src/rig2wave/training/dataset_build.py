@@ -58,7 +58,7 @@ import numpy as np
 from rig2wave import FORMAT_VERSION
 from rig2wave.config import check_range, to_dict, validate
 from rig2wave.errors import ConfigError, InputError
-from rig2wave.io.files import check_writable_dir, write_json
+from rig2wave.io.files import DATASET_MARKERS, check_out_dir, check_writable_dir, is_rig2wave_output, write_json
 from rig2wave.runtime import Timings, info, progress, run_record
 from rig2wave.training.manifest import MANIFEST, assign_splits, checksums
 
@@ -434,6 +434,8 @@ def _worker(args) -> dict:
 def build_dataset(cfg: DatasetConfig) -> dict[str, Any]:
     """Build (or resume) this shard of the dataset, then merge; returns the merged summary."""
     validate(cfg)
+    inputs = [cfg.drawings, cfg.build_config, *(m for m in str(cfg.motions).split(",") if m and Path(m).exists())]
+    check_out_dir(cfg.out, inputs, markers=DATASET_MARKERS)  # a dataset is resumed; other folders are refused
     root = check_writable_dir(cfg.out)
     chars = discover_characters(cfg.drawings)
     motions = discover_motions(cfg.motions)
@@ -473,6 +475,14 @@ def build_dataset(cfg: DatasetConfig) -> dict[str, Any]:
     return merge_dataset(root)
 
 
+def _read_json(path: Path, fix: str) -> Any:
+    """The parsed JSON file ``path``; a corrupt or unreadable one is an InputError saying ``fix``."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise InputError(f"'{path}' is corrupt ({type(exc).__name__}: {str(exc)[:120]}); {fix}") from None
+
+
 def merge_dataset(root: str | Path) -> dict[str, Any]:
     """Rebuild manifest.jsonl from every finished clip's clip.json and summary.json from every
     shard's part (the newest report per character wins); returns the summary. Each record's split
@@ -480,15 +490,18 @@ def merge_dataset(root: str | Path) -> dict[str, Any]:
     root = Path(root)
     if not root.is_dir():
         raise InputError(f"dataset folder '{root}' does not exist")
+    if not is_rig2wave_output(root, DATASET_MARKERS):  # never rewrite summary.json/manifest.jsonl of any folder
+        raise InputError(f"'{root}' is not a dataset folder (no valid {DATASET_JSON}); give the --out of "
+                         "'rig2wave dataset build'")
     records = []
     for cj in sorted((root / "clips").glob(f"*/{CLIP_JSON}")):
-        try:
-            records.append(json.loads(cj.read_text()))
-        except json.JSONDecodeError:
-            raise InputError(f"'{cj}' is corrupt; delete its clip folder and build again") from None
-    split_info: dict[str, Any] = {}
-    if (root / DATASET_JSON).is_file():
-        split_info = json.loads((root / DATASET_JSON).read_text()).get("split", {})
+        rec = _read_json(cj, "delete its clip folder and build again")
+        if not isinstance(rec, dict) or not {"clip", "character", "split", "path"} <= set(rec):
+            raise InputError(f"'{cj}' is not a clip record; delete its clip folder and build again")
+        records.append(rec)
+    split_info = _read_json(root / DATASET_JSON, "build the dataset again").get("split", {})
+    if not isinstance(split_info, dict) or not isinstance(split_info.get("characters", {}), dict):
+        raise InputError(f"'{root / DATASET_JSON}' has a malformed 'split'; build the dataset again")
     for r in records:
         r["split"] = split_info.get("characters", {}).get(r["character"], r["split"])
     from rig2wave.io.files import write_text
@@ -497,8 +510,14 @@ def merge_dataset(root: str | Path) -> dict[str, Any]:
     characters: dict[str, dict] = {}
     parts = sorted((root / PARTS).glob("shard-*.json"), key=lambda p: p.stat().st_mtime)
     for p in parts:
-        for name, rep in json.loads(p.read_text())["characters"].items():
+        part = _read_json(p, "delete it and build that shard again")
+        reps = part.get("characters") if isinstance(part, dict) else None
+        if not isinstance(reps, dict) or not all(isinstance(r, dict) and isinstance(r.get("clips", {}), dict)
+                                                 for r in reps.values()):
+            raise InputError(f"'{p}' is not a shard report; delete it and build that shard again")
+        for name, rep in reps.items():
             characters[name] = {k: v for k, v in rep.items() if k != "tracebacks"}
+            characters[name].setdefault("clips", {})
     for name, rep in characters.items():
         rep["split"] = split_info.get("characters", {}).get(name, rep.get("split"))
     finished = {r["clip"] for r in records}

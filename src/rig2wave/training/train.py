@@ -453,7 +453,7 @@ def validation_video(models, dataset: ClipDataset, cfg: TrainConfig, step: int, 
 def fit(cfg: TrainConfig, resume: bool = True) -> dict[str, Any]:
     """Train ``cfg.steps`` steps (resuming from the newest checkpoint in ``cfg.out``); returns a summary."""
     from rig2wave.diffusion.schedule import DDIMSchedule
-    from rig2wave.io.files import check_writable_dir, write_json
+    from rig2wave.io.files import TRAIN_MARKERS, check_out_dir, check_writable_dir, write_json
 
     validate(cfg)
     dist, device = setup_distributed(cfg.device)
@@ -462,6 +462,7 @@ def fit(cfg: TrainConfig, resume: bool = True) -> dict[str, Any]:
         threads = 1  # tiny models: ops too small for intra-op threads, which only contend (bench_train.py)
     if threads is not None:
         torch.set_num_threads(threads)
+    check_out_dir(cfg.out, [cfg.dataset, cfg.weights], markers=TRAIN_MARKERS)  # a run is resumed; others refused
     out = check_writable_dir(cfg.out)
     timings = Timings()
     train_set = ClipDataset(cfg.dataset, "train", cfg.data, verify=cfg.verify, cache_mb=cfg.cache_mb)
