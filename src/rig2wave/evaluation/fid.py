@@ -15,6 +15,8 @@ distance between the frames' Gaussian and that point; identical inputs still giv
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from rig2wave.errors import InputError
@@ -41,10 +43,12 @@ def frechet_distance(mu1: np.ndarray, sigma1: np.ndarray, mu2: np.ndarray, sigma
     if mu1.shape != mu2.shape or s1.shape != s2.shape:
         raise InputError(f"FID statistics differ in size ({mu1.shape} vs {mu2.shape}); use one feature network")
     diff = mu1 - mu2
-    covmean = linalg.sqrtm(s1 @ s2)
-    if not np.isfinite(covmean).all():
-        offset = np.eye(s1.shape[0]) * SQRTM_EPS
-        covmean = linalg.sqrtm((s1 + offset) @ (s2 + offset))
+    with warnings.catch_warnings():  # singular products (fewer images than dimensions) are expected
+        warnings.simplefilter("ignore", linalg.LinAlgWarning)
+        covmean = linalg.sqrtm(s1 @ s2)
+        if not np.isfinite(covmean).all():
+            offset = np.eye(s1.shape[0]) * SQRTM_EPS
+            covmean = linalg.sqrtm((s1 + offset) @ (s2 + offset))
     if np.iscomplexobj(covmean):
         if not np.allclose(np.diagonal(covmean).imag, 0, atol=1e-3):
             raise ArithmeticError(f"FID: sqrtm has an imaginary component {np.max(np.abs(covmean.imag)):.3g}")
