@@ -98,11 +98,12 @@ def thickness(ch) -> dict[str, float]:
 
     out = {}
     chest, hips = joint(ch, "chest"), joint(ch, "hips")
-    # torso: the run of the drawing's row at chest height that holds the chest
+    # torso: the run of the drawing's body (hair removed) row at chest height that holds the chest
     x, y = np.round(ch.framing.to_pixels(chest[None])[0]).astype(int)
-    xs = np.nonzero(d.mask[min(max(y, 0), d.mask.shape[0] - 1)])[0]
+    body = d.mask & ~d.hair_front if d.hair_front is not None else d.mask
+    xs = np.nonzero(body[min(max(y, 0), d.mask.shape[0] - 1)])[0]
     runs = np.split(xs, np.nonzero(np.diff(xs) > 1)[0] + 1)
-    run = next((r for r in runs if r[0] <= x <= r[-1]), xs)
+    run = next((r for r in runs if len(r) and r[0] <= x <= r[-1]), max(runs, key=len))
     half = 0.5 * (run[-1] - run[0] + 1) * mpp
     out["torso"] = Q.depth_width(v, hips, chest, frac=1.0, half_len=0.02, radius=1.02 * half)
     h0, h1 = joint(ch, "head"), joint(ch, "head_top")

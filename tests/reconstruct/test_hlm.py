@@ -131,6 +131,7 @@ def test_back_texture_has_hair_where_the_face_was(rec, example):
     back = rec.texture_back[face].astype(float)
     assert np.median(np.abs(back - hair_colour).sum(axis=1)) < 40
     hair_core = ndimage.binary_erosion(example.hair_front, iterations=4)
+    hair_core &= np.linalg.norm(example.image.astype(float) - hair_colour, axis=-1) < 60  # hair-coloured pixels
     assert np.array_equal(rec.texture_back[hair_core], example.image[hair_core])
 
 

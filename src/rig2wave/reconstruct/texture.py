@@ -45,26 +45,57 @@ def head_region(mask: np.ndarray, joints2d: dict[str, np.ndarray]) -> np.ndarray
     return rows & mask
 
 
+#: Hair pixels farther than this (RGB, 0..255) from the hair's median colour are not used as fill
+#: sources (pixels the contour removal mistook for lines and inpainted in the skin's colour).
+_HAIR_COLOUR_TOL = 60.0
+#: The back of the head covered by hair ends this far (fraction of head height from the top) down
+#: the head ellipse: the nape below it stays the body's colour.
+_NAPE = 0.85
+
+
+def back_of_head(shape: tuple[int, int], joints2d: dict[str, np.ndarray], hair_front: np.ndarray,
+                 mask: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the head seen from behind, which any head of hair covers (short hair, buns and
+    ponytails included): the head ellipse of :func:`rig2wave.reconstruct.hlm.head_ellipse` above the
+    nape (``_NAPE`` of its height), inside ``mask``; empty when the head cannot be placed."""
+    from rig2wave.reconstruct.hlm import head_ellipse
+
+    ell = head_ellipse(shape, joints2d, hair_front, mask & ~hair_front)
+    if ell is None:
+        return np.zeros(shape, bool)
+    rows = np.nonzero(ell.any(axis=1))[0]
+    nape = rows.min() + _NAPE * (rows.max() - rows.min() + 1)
+    return ell & (np.arange(shape[0])[:, None] <= nape) & mask
+
+
 def hair_fill(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray, hair_back: np.ndarray,
               line_width_px: float = 2.0) -> np.ndarray:
-    """(H, W, 3) uint8: ``front`` with S_back^hair minus S_front^hair painted in hair colour.
+    """(H, W, 3) uint8: ``front`` with S_back^hair painted in hair colour wherever it is not hair in
+    front (HLM: from behind, S_back^hair = S_front^hair with its holes filled is all hair).
 
-    Each filled pixel takes the colour of the nearest pixel of the hair's interior (the hair
-    mask eroded by the line width + 1 px, which skips outline pixels), then the fill is blurred (sigma 3 px)
-    to hide the streaks of nearest-neighbour filling. The fill also covers the hair pixels
-    within that distance of the holes (the outline between hair and face); other hair pixels
-    are unchanged.
+    Sources are the hair's interior pixels (the hair mask eroded by the line width + 1 px, which skips
+    outline pixels) within ``_HAIR_COLOUR_TOL`` of the hair's median colour; every filled pixel takes
+    the colour of the nearest source, then the fill is blurred (sigma 3 px) to hide the streaks of
+    nearest-neighbour filling. Filled: S_back^hair minus the front hair, grown over the outline between
+    hair and face, plus front hair pixels far from the hair colour; other hair pixels are unchanged.
     """
     out = np.array(front[..., :3], np.uint8, copy=True)
-    holes = hair_back & mask & ~hair_front
-    if not holes.any():
-        return out
+    region = hair_back & mask
     seam = disk(max(2.0, line_width_px + 1.0))
-    holes = (cv2.dilate(holes.astype(np.uint8), seam) > 0) & hair_back & mask
-    core = (cv2.erode(hair_front.astype(np.uint8), seam) > 0) & ~holes
-    if not core.any():
-        core = hair_front
-    _, (iy, ix) = ndimage.distance_transform_edt(~core, return_indices=True)
+    core = (cv2.erode(hair_front.astype(np.uint8), seam) > 0)
+    if core.sum() < 16:
+        core = hair_front.copy()
+    if not core.any() or not region.any():
+        return out
+    ref = np.median(out[core].astype(np.float32), axis=0)
+    near = np.linalg.norm(out.astype(np.float32) - ref, axis=-1) <= _HAIR_COLOUR_TOL
+    holes = region & ~hair_front
+    holes = ((cv2.dilate(holes.astype(np.uint8), seam) > 0) & region) | (region & hair_front & ~near)
+    src = core & near & ~holes
+    if not src.any():
+        out[holes] = np.round(ref).astype(np.uint8)
+        return out
+    _, (iy, ix) = ndimage.distance_transform_edt(~src, return_indices=True)
     filled = out[iy, ix]
     blurred = cv2.GaussianBlur(filled, (0, 0), 3.0)
     out[holes] = blurred[holes]
@@ -76,14 +107,16 @@ def back_texture(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | N
                  line_width_px: float = 2.0) -> np.ndarray:
     """(H, W, 3) uint8 back texture, indexed with the front's (x, y) (not mirrored).
 
-    Heuristics: (1) inside S_back^hair, everything that is not hair in front (the face, the
-    neck between strands) takes hair colour (:func:`hair_fill`), so the back of the head
-    carries hair; (2) without hair, small dark features (eyes, mouth, brows) inside
+    Heuristics: (1) with hair, S_back^hair together with the back of the head
+    (:func:`back_of_head`) takes hair colour (:func:`hair_fill`), so the back of the head carries
+    hair and never the face; (2) without hair, small dark features (eyes, mouth, brows) inside
     the head region are inpainted from their surroundings; (3) elsewhere the back repeats
     the front (clothes continue round the body).
     """
-    if hair_front is not None and hair_back is not None and hair_front.any():
-        return hair_fill(front, mask, hair_front, hair_back, line_width_px)
+    if hair_front is not None and hair_front.any():
+        back = np.asarray(hair_back, bool) if hair_back is not None else np.zeros(mask.shape, bool)
+        back = back | back_of_head(mask.shape, joints2d, np.asarray(hair_front, bool), np.asarray(mask, bool))
+        return hair_fill(front, mask, hair_front, back, line_width_px)
     bgr = np.ascontiguousarray(front[..., ::-1])
     radius = 5
     head = head_region(mask, joints2d)

@@ -1,0 +1,61 @@
+"""Floors on the quality figures of characters of the generated test set (issue 11), rendered
+like benchmarks/bench_quality.py does, on drawings the reconstruction was not tuned on."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from rig2wave.assets.testset import SPECS, write_character
+from rig2wave.evaluation import quality as Q
+
+SPEC = {s.name: s for s in SPECS}
+
+
+def _build(tmp_path, name):
+    from rig2wave.build import BuildConfig, build_character
+    from rig2wave.drawing import DrawingConfig
+
+    files = write_character(SPEC[name], tmp_path / name, seed=0)
+    dc = DrawingConfig(image=str(files["drawing"]), mask=str(files["mask"]), joints=str(files["joints"]),
+                       **{k: str(files[k]) for k in ("hair_front", "sdi_front", "sdi_back") if k in files})
+    return build_character(BuildConfig(drawing=dc))
+
+
+def _joint(ch, name):
+    return ch.skeleton.rest_positions[ch.skeleton.names.index(name)].astype(np.float64)
+
+
+def _views(ch, size=256):
+    from rig2wave.render.camera import Camera
+    from rig2wave.render.raster import Rasterizer
+    from rig2wave.style.stylize import STYLE_BUFFERS, StyleConfig, stylize
+
+    cam = Camera.fit(size, size, ch.mesh.vertices)
+    cam = dataclasses.replace(cam, azimuth_deg=np.array([0.0, 90.0, 180.0], np.float32))
+    with Rasterizer(size, size) as r:
+        r.set_character(ch)
+        out = []
+        for f in range(3):
+            b = r.render(ch.mesh.vertices, cam, f, STYLE_BUFFERS)
+            out.append((stylize(b, ch, StyleConfig(), px_per_m=cam.height / cam.view_height), b["alpha"]))
+    return cam, out
+
+
+@pytest.mark.parametrize("name", ["long_cape_hidden", "pigtails_dress_crossed", "ponytail_skirt"])
+def test_back_of_the_head_is_hair(tmp_path, name):
+    from rig2wave.reconstruct.texture import head_region
+
+    ch = _build(tmp_path, name)
+    d = ch.drawing
+    cam, views = _views(ch)
+    hair = Q.median_colour(d.image_nc, d.hair_front, 3)
+    skin = Q.median_colour(d.image_nc, head_region(d.mask, d.joints2d) & ~d.hair_front, 2)
+    (p0, p1), _ = cam.project(np.stack([_joint(ch, "head"), _joint(ch, "head_top")]), 2)
+    b = 0.5 * float(np.linalg.norm(p1 - p0))
+    back_img, back_alpha = views[2]
+    region = Q.ellipse_mask(back_alpha.shape, 0.5 * (p0 + p1), (0.8 * b, b)) & back_alpha
+    assert Q.colour_coverage(back_img, region, hair, [skin]) >= 0.8
+    # and no untextured white anywhere inside the character, in any view
+    for img, alpha in views:
+        assert Q.near_white_fraction(img, alpha) < 0.01
