@@ -62,7 +62,8 @@ def test_cli_command_draws_no_bars_into_a_pipe(tmp_path):
                                                                                       "motions.png")]
 
 
-def test_output_context_forces_or_silences(capsys):
+def test_output_context_forces_or_silences(capsys, monkeypatch):
+    monkeypatch.setattr(runtime, "QUIET", False)  # CLI tests in the same process set it
     with runtime.output(progress=True):
         list(runtime.progress(range(3), "forced", total=3))
     assert "forced" in capsys.readouterr().err

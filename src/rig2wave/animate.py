@@ -1,5 +1,8 @@
 """``animate``: a character + a motion -> the 3D-guided animation and its guidance sequences.
 
+``rig2wave.animate(character, motion, ...)`` (this module, callable: :func:`run_animation`) is the stable
+Python entry point that ``rig2wave animate`` calls; it returns an :class:`rig2wave.animation.Animation`.
+
 Pipeline (one readable loop per stage; shapes in the docstrings of the modules used):
 retarget (rig2wave.motion) -> forward kinematics -> skinning (LBS / DQS) -> secondary dynamics hook
 (rig2wave.dynamics, when ``cfg.dynamics.mode != "off"``) -> camera framing fixed over the clip ->
@@ -377,3 +380,63 @@ def guidance_meta(cfg: AnimateConfig, camera: Camera, motion: Motion, num_frames
         "skinning": cfg.skinning,
         "motion": motion.meta,
     }
+
+
+# ------------------------------------------------------------------------------------------ Python API
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def run_animation(character, motion: str | Path | Motion, /, *, out: str | Path | None = None,
+                  config: AnimateConfig | dict | None = None, progress: bool | None = False,
+                  quiet: bool | None = True, timings: Timings | None = None, record: dict | None = None,
+                  protect: Iterable[str | Path] = (), **options):
+    """``rig2wave.animate(character, motion, ...)``: write the animation folder and return it opened,
+    an :class:`rig2wave.animation.Animation` (frames and guidance loaded lazily, paths, timings).
+
+    character: a Character (``rig2wave.build(...)``) or a character folder (loaded, then copied into
+    OUT/character); motion: a built-in name, a BVH path or a domain.Motion on the character's skeleton (both
+    positional, so that ``motion={"end": 60}`` is the AnimateConfig field);
+    out: the folder (None: a temporary one, removed with the returned object unless
+    ``Animation.keep_temporary(dest)``); config: an AnimateConfig or a dict of its keys; options:
+    AnimateConfig fields overriding it (``size="256x256"``, ``formats=("png",)``,
+    ``dynamics={"mode": "on"}``: nested dicts merge), validated once; progress / quiet: as in
+    ``rig2wave.build``; timings: collects seconds per stage; record: extra run.json fields; protect:
+    input paths ``out`` must not replace (the character folder and a BVH file always are)."""
+    from rig2wave import animation as anim_mod
+    from rig2wave import runtime
+    from rig2wave.build import load_character
+    from rig2wave.config import from_dict
+
+    if isinstance(config, AnimateConfig) and not options:
+        cfg = validate(config)
+    else:
+        base = to_dict(config) if isinstance(config, AnimateConfig) else dict(config or {})
+        cfg = from_dict(AnimateConfig, _merge(base, options), where="animate")
+    timings = timings if timings is not None else Timings()
+    character_dir = None
+    with runtime.output(progress=progress, quiet=quiet):
+        if not isinstance(character, Character):
+            character_dir = Path(character)
+            with timings("load_character"):
+                character = load_character(character_dir)
+        root = anim_mod.temporary_root() if out is None else None
+        try:
+            path = animate(character, motion, cfg, root / "animation" if root else out,
+                           character_dir=character_dir, timings=timings, record=record, protect=protect)
+        except BaseException:
+            if root is not None:
+                shutil.rmtree(root, ignore_errors=True)
+            raise
+    result = anim_mod.Animation.open(path, character=character)
+    if root is not None:
+        anim_mod.remove_with(result, root)
+    return result
+
+
+from rig2wave import _entry  # noqa: E402  (last: the module is complete)
+
+_entry.install(__name__, run_animation)

@@ -1,6 +1,7 @@
 """Character building: drawing -> prepared drawing -> layered 3D mesh -> skeleton -> skin weights.
 
-``build_character(cfg)`` runs the four stages (one loop, timed per stage); ``save_character`` writes
+``rig2wave.build(drawing, ...)`` (this module, callable: :func:`build`) is the stable Python entry point
+that ``rig2wave build`` calls. ``build_character(cfg)`` runs the four stages (one loop, timed per stage); ``save_character`` writes
 the character folder atomically (staged in a temporary sibling, renamed into place, so a failed
 save leaves an earlier folder intact); ``load_character`` reads it back exactly.
 
@@ -35,6 +36,7 @@ from rig2wave.errors import InputError
 from rig2wave.io.files import atomic_dir, write_image, write_json
 from rig2wave.reconstruct import ReconstructConfig, reconstruct
 from rig2wave.rig import RigConfig, compute_skin_weights, lift_skeleton
+from rig2wave import runtime
 from rig2wave.runtime import Timings, progress
 
 OPTIONAL_MASKS = ("hair_front", "hair_right", "sdi_front", "sdi_back")
@@ -83,6 +85,52 @@ def build_character(cfg: BuildConfig, timings: Timings | None = None) -> Charact
         sdi_weight=rec.sdi_weight, drawing=state["drawing"], config=to_dict(cfg),
         meta={"source": str(cfg.drawing.image), "timings_s": {k: round(v, 4) for k, v in timings.seconds.items()},
               "versions": versions()})
+
+
+def build(drawing: str | Path | BuildConfig, *, mask: str | Path | None = None, joints: str | Path | None = None,
+          hair_front: str | Path | None = None, hair_right: str | Path | None = None,
+          sdi_front: str | Path | None = None, sdi_back: str | Path | None = None,
+          config: BuildConfig | dict | None = None, out: str | Path | None = None, progress: bool | None = False,
+          quiet: bool | None = True, timings: Timings | None = None, record: dict | None = None,
+          protect: tuple = ()) -> Character:
+    """``rig2wave.build(drawing, ...)``: one drawing -> a rigged, textured Character (the Python API).
+
+    drawing: the drawing file (PNG/JPEG), or a complete BuildConfig; mask ... sdi_back: its companion
+    files as in ``rig2wave build`` (255 = set); config: a BuildConfig or a dict of its keys
+    (drawing/reconstruct/rig) that the files above override; out: also write the character folder
+    there (atomically, with run.json; inputs inside it are refused); progress: True draws progress
+    bars, False (default) never, None only on a terminal; quiet: no info messages (default);
+    timings: collects seconds per stage; record: extra plain-data fields for run.json; protect: more
+    input paths ``out`` must not replace (the drawing's files always are)."""
+    from rig2wave.config import from_dict
+    from rig2wave.io.files import check_out_dir, check_writable_dir, write_run_json
+
+    if isinstance(drawing, BuildConfig):
+        if config is not None:
+            raise InputError("build: give either a BuildConfig as the drawing or config=, not both")
+        config, drawing = drawing, None
+    data = to_dict(config) if isinstance(config, BuildConfig) else dict(config or {})
+    files = {"image": drawing, "mask": mask, "joints": joints, "hair_front": hair_front, "hair_right": hair_right,
+             "sdi_front": sdi_front, "sdi_back": sdi_back}
+    if not isinstance(data.get("drawing", {}), dict):
+        raise InputError("build config: 'drawing' must be a mapping")
+    data["drawing"] = {**data.get("drawing", {}), **{k: str(v) for k, v in files.items() if v is not None}}
+    cfg = from_dict(BuildConfig, data, where="build")
+    if out is not None:
+        out = Path(out)
+        d = cfg.drawing
+        protect = (d.image, d.mask, d.joints, d.hair_front, d.hair_right, d.sdi_front, d.sdi_back, *protect)
+        check_out_dir(out, protect=protect)
+        check_writable_dir(out.resolve().parent)
+    timings = timings if timings is not None else Timings()
+    with runtime.output(progress=progress, quiet=quiet):
+        character = build_character(cfg, timings)
+        if out is not None:
+            with timings("save"):
+                save_character(character, out, protect)
+            write_run_json(out, runtime.run_record("build", to_dict(cfg), timings, out=str(out),
+                                                           **(record or {})))
+    return character
 
 
 def versions() -> dict[str, str]:
@@ -251,3 +299,8 @@ def load_character(path: str | Path) -> Character:
             (len(mesh.faces) and int(mesh.faces.max()) >= V):
         raise InputError(f"'{npath}' holds inconsistent arrays (vertices {V}, joints {J}); {fix}")
     return ch
+
+
+from rig2wave import _entry  # noqa: E402  (last: the module is complete)
+
+_entry.install(__name__, build)

@@ -100,10 +100,8 @@ BUILD_OPTIONS = ("mask", "joints", "hair_front", "hair_right", "sdi_front", "sdi
 
 
 def run(args: argparse.Namespace) -> int:
-    from rig2wave import runtime
+    from rig2wave import animate, build, runtime
     from rig2wave.motion import list_motions, load_source
-    from rig2wave.animate import animate
-    from rig2wave.build import build_character, load_character
     from rig2wave.commands.build import build_config_from_args
     from rig2wave.io.files import check_out_dir, check_writable_dir
 
@@ -124,20 +122,18 @@ def run(args: argparse.Namespace) -> int:
     if src.is_dir() and given:
         raise InputError(f"{', '.join(given)} only apply when building from a drawing, but '{src}' is a built "
                          f"character folder; rebuild it with 'rig2wave build' or pass the drawing instead")
+    # the Python API's entry points; bars only on a terminal, --quiet silences
+    ui = {"progress": None, "quiet": args.quiet, "timings": timings}
     if src.is_dir():
-        with timings("load_character"):
-            character = load_character(src)
-        character_dir = src
+        character = src  # loaded and copied into OUT/character by rig2wave.animate
     elif src.is_file():
-        build_cfg = build_config_from_args(args, drawing=src)
-        character = build_character(build_cfg, timings)
-        character_dir = None
+        character = build(build_config_from_args(args, drawing=src), **ui)
     else:
         raise InputError(f"'{src}' does not exist; give a drawing (PNG/JPEG) or a character folder")
     inputs = {"input": str(src), "motion_arg": str(args.motion),
               **{k: getattr(args, k) for k in BUILD_OPTIONS if getattr(args, k, None)}}
-    animate(character, args.motion, cfg, out, character_dir=character_dir, timings=timings,
-            record={"seed": args.seed, "inputs": inputs}, protect=protect)
+    animate(character, args.motion, out=out, config=cfg, record={"seed": args.seed, "inputs": inputs},
+            protect=protect, **ui)
     print(f"animation written to {out} ({timings.total():.1f} s: "
           + ", ".join(f"{k} {v:.2f}" for k, v in timings.seconds.items()) + ")")
     return 0

@@ -57,25 +57,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rig2wave import runtime
-    from rig2wave.build import build_character, save_character
-    from rig2wave.config import to_dict
-    from rig2wave.io.files import check_out_dir, check_writable_dir, write_run_json
+    from rig2wave import build, runtime
 
     runtime.QUIET = args.quiet
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out '{out}' exists and is not a folder; choose another --out")
-    cfg = build_config_from_args(args)
-    d = cfg.drawing
-    protect = (d.image, d.mask, d.joints, d.hair_front, d.hair_right, d.sdi_front, d.sdi_back, args.build_config)
-    check_out_dir(out, protect=protect)
-    check_writable_dir(out.resolve().parent)
     timings = runtime.Timings()
-    character = build_character(cfg, timings)
-    with timings("save"):
-        save_character(character, out, protect)
-    write_run_json(out, runtime.run_record("build", to_dict(cfg), timings, seed=args.seed, out=str(out)))
+    # the Python API's entry point; bars only on a terminal, --quiet silences
+    character = build(build_config_from_args(args), out=out, progress=None, quiet=args.quiet, timings=timings,
+                      record={"seed": args.seed}, protect=(args.build_config,))
     m, s = character.mesh, character.skeleton
     stages = ", ".join(f"{k} {v:.2f}" for k, v in timings.seconds.items())
     print(f"built {out}: {m.num_vertices} vertices, {len(m.faces)} faces, {int((m.part == 1).sum())} hair vertices, "
