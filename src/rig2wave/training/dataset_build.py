@@ -32,7 +32,8 @@ Robustness and scale:
   with the same options resumes;
 - split: decided from the full character list (``manifest.assign_splits``, so every shard computes
   the same one) and stored in ``dataset.json``; a later build with another --eval-fraction /
-  --eval-characters re-splits: ``merge`` relabels every record's split from ``dataset.json``;
+  --eval-characters re-splits: ``merge`` relabels every record's split from ``dataset.json``; a dataset of
+  one character is split by clip instead (``manifest.clip_splits``: one motion held out for eval);
 - failures are reported, not fatal: a character whose build fails (or a clip whose animation fails)
   is listed with its reason in ``summary.json`` and in the shard's ``parts/`` report;
 - parallel: ``workers`` processes (spawned, one character per task);
@@ -60,7 +61,7 @@ from rig2wave.config import check_range, to_dict, validate
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import DATASET_MARKERS, check_out_dir, check_writable_dir, is_rig2wave_output, write_json
 from rig2wave.runtime import Timings, info, progress, run_record
-from rig2wave.training.manifest import MANIFEST, assign_splits, checksums
+from rig2wave.training.manifest import MANIFEST, assign_splits, checksums, clip_splits
 
 IMAGE_NAMES = ("texture", "drawing", "image")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -379,8 +380,9 @@ def _finished(clip_json: Path, options: dict[str, Any]) -> str | None:
 
 
 def process_character(name: str, files: dict[str, str], motions: dict[str, str], cfg: DatasetConfig,
-                      split: str) -> dict:
-    """Build one character (in ``split``, "train" | "eval") and all its clips; never raises for a bad
+                      split: str, clip_split: dict[str, str] | None = None) -> dict:
+    """Build one character (in ``split``, "train" | "eval"; ``clip_split`` overrides it per clip) and all its
+    clips; never raises for a bad
     drawing or motion: the report holds "status" ("ok" | "partial" | "failed") and a reason per
     failure. A clip whose clip.json records other content options is rebuilt, never reused."""
     from rig2wave.animate import animate
@@ -410,7 +412,7 @@ def process_character(name: str, files: dict[str, str], motions: dict[str, str],
             src = turntable_motion(character.skeleton, cfg.turntable_frames, cfg.fps) if source is None else source
             animate(character, src, acfg, clip_dir, character_dir=char_dir)
             _link_character(clip_dir, name)
-            rec = clip_record(root, clip, name, motion, split, options)
+            rec = clip_record(root, clip, name, motion, (clip_split or {}).get(clip, split), options)
             write_json(clip_dir / CLIP_JSON, rec)  # written last: marks the clip finished
             report["clips"][clip] = why
         except Exception as exc:  # noqa: BLE001 - a bad motion is reported, the others go on
@@ -422,12 +424,12 @@ def process_character(name: str, files: dict[str, str], motions: dict[str, str],
 
 
 def _worker(args) -> dict:
-    name, files, motions, cfg_dict, split = args
+    name, files, motions, cfg_dict, split, clip_split = args
     from rig2wave import runtime
     from rig2wave.config import from_dict
 
     runtime.QUIET = True
-    return process_character(name, files, motions, from_dict(DatasetConfig, cfg_dict, "dataset"), split)
+    return process_character(name, files, motions, from_dict(DatasetConfig, cfg_dict, "dataset"), split, clip_split)
 
 
 # ------------------------------------------------------------------------------------------ build + merge
@@ -445,10 +447,14 @@ def build_dataset(cfg: DatasetConfig) -> dict[str, Any]:
     options = content_options(cfg)
     check_dataset_options(root, options)
     split, split_note = assign_splits(chars, cfg.eval_fraction, cfg.eval_characters)
+    jobs = ([TURNTABLE] if cfg.turntable_frames > 0 else []) + list(motions)
+    by_clip, clip_note = clip_splits(chars, [f"{c}__{m}" for c in chars for m in jobs], cfg.eval_fraction,
+                                     cfg.eval_characters)
+    split_note = clip_note or split_note
     write_json(root / DATASET_JSON, {
         "format_version": FORMAT_VERSION, "options": options,
         "split": {"eval_fraction": cfg.eval_fraction, "eval_characters": list(cfg.eval_characters),
-                  "note": split_note, "characters": split}})
+                  "note": split_note, "characters": split, "clips": by_clip}})
     if split_note:
         info(f"dataset: {split_note}")
     i, n = cfg.shard or (0, 1)
@@ -457,7 +463,7 @@ def build_dataset(cfg: DatasetConfig) -> dict[str, Any]:
          f"{' + turntable' if cfg.turntable_frames else ''}, {cfg.workers} worker(s)")
     timings = Timings()
     cfg_dict = to_dict(cfg)
-    tasks = [(k, v, motions, cfg_dict, split[k]) for k, v in mine.items()]
+    tasks = [(k, v, motions, cfg_dict, split[k], by_clip) for k, v in mine.items()]
     with timings("build"):
         if cfg.workers > 1 and len(tasks) > 1:
             import multiprocessing as mp
@@ -465,8 +471,8 @@ def build_dataset(cfg: DatasetConfig) -> dict[str, Any]:
             with mp.get_context("spawn").Pool(min(cfg.workers, len(tasks))) as pool:
                 reports = list(progress(pool.imap(_worker, tasks), "characters", total=len(tasks)))
         else:
-            reports = [process_character(k, v, motions, cfg, s)
-                       for k, v, _, _, s in progress(tasks, "characters", total=len(tasks))]
+            reports = [process_character(k, v, motions, cfg, s, c)
+                       for k, v, _, _, s, c in progress(tasks, "characters", total=len(tasks))]
     part = {"format_version": FORMAT_VERSION, "shard": [i, n], "config": cfg_dict,
             "timings_s": timings.seconds, "characters": {r["character"]: r for r in reports}}
     write_json(root / PARTS / f"shard-{i}-of-{n}.json", part)
@@ -503,7 +509,8 @@ def merge_dataset(root: str | Path) -> dict[str, Any]:
     if not isinstance(split_info, dict) or not isinstance(split_info.get("characters", {}), dict):
         raise InputError(f"'{root / DATASET_JSON}' has a malformed 'split'; build the dataset again")
     for r in records:
-        r["split"] = split_info.get("characters", {}).get(r["character"], r["split"])
+        r["split"] = split_info.get("clips", {}).get(r["clip"]) or split_info.get("characters", {}).get(
+            r["character"], r["split"])
     from rig2wave.io.files import write_text
 
     write_text(root / MANIFEST, "".join(json.dumps(r, sort_keys=True) + "\n" for r in records))

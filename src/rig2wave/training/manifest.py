@@ -85,6 +85,22 @@ def assign_splits(characters: Iterable[str], eval_fraction: float,
     return split, note
 
 
+def clip_splits(characters: Iterable[str], clips: Iterable[str], eval_fraction: float,
+                eval_characters: Iterable[str] = ()) -> tuple[dict[str, str], str | None]:
+    """Clip -> split overrides for a dataset of ONE character (where a split by character must leave one
+    split empty), and the note saying so; ``{}``, None otherwise. With 0 < eval_fraction < 1, no
+    eval_characters and at least two clips, the clip with the smallest ``split_hash`` goes to eval and
+    the others stay in the character's split (train), so training validates on a held-out motion. A pure
+    function of the names, like ``assign_splits``."""
+    names, clips = sorted(set(characters)), sorted(set(clips))
+    if len(names) != 1 or tuple(eval_characters) or not 0.0 < eval_fraction < 1.0 or len(clips) < 2:
+        return {}, None
+    held = min(clips, key=split_hash)
+    others = [c for c in clips if c != held]
+    return ({held: "eval", **{c: "train" for c in others}},
+            f"one character: its clips are split by motion ('{held}' held out for eval, {len(others)} train)")
+
+
 def read_manifest(dataset: Path) -> list[dict[str, Any]]:
     path = Path(dataset) / MANIFEST
     if not path.is_file():
