@@ -17,7 +17,6 @@ threads wait on each other); ``--threads 1`` (default) gives stable figures.
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
 import torch
@@ -28,18 +27,10 @@ from rig2wave.diffusion.models import (
 )
 from rig2wave.diffusion.weights import tiny_models
 
+from timing import measure  # benchmarks/timing.py
+
 OFFICIAL = {"u_theta": 1_416_564_300, "v_theta": 1_416_564_588, "v_theta trainable": 273_642_952,
             "vae": 83_653_863, "clip": 986_109_441}
-
-
-def _time(fn, repeat: int) -> float:
-    fn()  # warm-up
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def _inputs(cfg: UNetConfig, variant: str, frames: int, size: int, g: torch.Generator) -> dict:
@@ -82,17 +73,17 @@ def timings(frames: int, size: int, repeat: int) -> None:
     with torch.no_grad():
         for name, unet in (("v_theta", m.v_theta), ("u_theta", m.u_theta)):
             cond = _inputs(unet.cfg, unet.variant, frames, size, g)
-            tc = _time(lambda: unet(x, t, **cond), repeat)
-            tu = _time(lambda: unet(x, t), repeat)
+            tc = measure(lambda: unet(x, t, **cond), repeat, warmup=1).wall
+            tu = measure(lambda: unet(x, t), repeat, warmup=1).wall
             print(f"  {name} forward: conditional {tc * 1e3:7.1f} ms, unconditional {tu * 1e3:7.1f} ms "
                   f"({tc / frames * 1e3:.1f} ms per frame)")
         img = torch.rand(frames, 3, size, size, generator=g) * 2 - 1
-        te = _time(lambda: m.vae.encode(img), repeat)
+        te = measure(lambda: m.vae.encode(img), repeat, warmup=1).wall
         z = m.vae.encode(img)
-        td = _time(lambda: m.vae.decode(z), repeat)
+        td = measure(lambda: m.vae.decode(z), repeat, warmup=1).wall
         print(f"  vae: encode {te / frames * 1e3:6.1f} ms/frame, decode {td / frames * 1e3:6.1f} ms/frame")
-        ti = _time(lambda: m.encode_image(img[:1] * 0.5 + 0.5), repeat)
-        tt = _time(lambda: m.clip.encode_empty_text(), repeat)
+        ti = measure(lambda: m.encode_image(img[:1] * 0.5 + 0.5), repeat, warmup=1).wall
+        tt = measure(lambda: m.clip.encode_empty_text(), repeat, warmup=1).wall
         print(f"  clip: image embedding {ti * 1e3:6.1f} ms, empty-text tokens {tt * 1e3:6.1f} ms")
 
 

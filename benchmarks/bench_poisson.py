@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,8 @@ from rig2wave.io.files import read_image, read_mask
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "diffusion"))
 from test_poisson import _reference_blend  # noqa: E402  (the slow exact solver lives with the tests)
+
+from timing import measure  # noqa: E402  (benchmarks/timing.py)
 
 EXAMPLE = ROOT / "src" / "rig2wave" / "assets" / "example"
 
@@ -50,15 +51,6 @@ def scene(H: int, W: int, frame: int = 0) -> tuple[np.ndarray, np.ndarray, np.nd
     return C, D, ~body
 
 
-def timed(fn, repeats: int):
-    best_cpu = best_wall = np.inf
-    for _ in range(repeats):
-        c, w = time.process_time(), time.perf_counter()
-        out = fn()
-        best_cpu, best_wall = min(best_cpu, time.process_time() - c), min(best_wall, time.perf_counter() - w)
-    return out, best_cpu, best_wall
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, nargs=2, default=(768, 512), metavar=("H", "W"))
@@ -69,8 +61,10 @@ def main() -> None:
     C, D, M = scene(H, W)
     print(f"{H}x{W}, regenerate region {M.mean():.1%} of the frame, tol {TOL:g}")
 
-    ref, ref_cpu, ref_wall = timed(lambda: _reference_blend(C, D, M), 1)
-    out, cpu, wall = timed(lambda: poisson_blend(C, D, M), args.repeats)
+    r = measure(lambda: _reference_blend(C, D, M), 1)
+    ref, ref_cpu, ref_wall = r.result, r.cpu_min, r.wall_min
+    r = measure(lambda: poisson_blend(C, D, M), args.repeats)
+    out, cpu, wall = r.result, r.cpu_min, r.wall_min
     err = np.abs(out - ref).max() * 255
     print(f"exact sparse LU (before): {ref_cpu:6.3f} CPU-s {ref_wall:6.3f} wall-s per frame")
     print(f"multigrid, 1 frame:       {cpu:6.3f} CPU-s {wall:6.3f} wall-s per frame  "
@@ -82,7 +76,8 @@ def main() -> None:
     frames = [scene(H, W, f) for f in range(F)]
     Cs, Ds, Ms = (np.stack(a) for a in zip(*frames))
     for batch in (1, F):
-        outs, cpu_f, wall_f = timed(lambda: poisson_blend_frames(Cs, Ds, Ms, batch=batch), args.repeats)
+        r = measure(lambda: poisson_blend_frames(Cs, Ds, Ms, batch=batch), args.repeats)
+        outs, cpu_f, wall_f = r.result, r.cpu_min, r.wall_min
         print(f"multigrid, {F} frames, {batch} at a time: {cpu_f / F:6.3f} CPU-s {wall_f / F:6.3f} wall-s per frame "
               f"({ref_cpu * F / cpu_f:.1f}x CPU)")
     errs = [np.abs(outs[f] - _reference_blend(*frames[f])).max() * 255 for f in range(min(F, 2))]

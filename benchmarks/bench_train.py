@@ -11,7 +11,6 @@ all on one thread, and whole fit() runs with 1 and 2 torch threads. Prints secon
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import tempfile
 import time
@@ -29,14 +28,7 @@ from rig2wave.training.data import ClipDataset, DataConfig  # noqa: E402
 from rig2wave.training.train import (TrainConfig, build_models, diffusion_loss, fit, select_trainable,  # noqa: E402
                                      to_model_inputs, validation_inputs, validation_loss)
 
-
-def median_time(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from timing import measure  # benchmarks/timing.py
 
 
 def main() -> None:
@@ -63,13 +55,13 @@ def main() -> None:
     no_cache = ClipDataset(ds, "train", data, cache_mb=0)
     cached = ClipDataset(ds, "train", data)
     cached.sample(0, rng), cached.sample(1, rng)
-    t_data0 = median_time(lambda: no_cache.sample(0, rng), a.repeat)
-    t_data1 = median_time(lambda: cached.sample(0, rng), a.repeat)
+    t_data0 = measure(lambda: no_cache.sample(0, rng), a.repeat).wall
+    t_data1 = measure(lambda: cached.sample(0, rng), a.repeat).wall
     s = [cached.sample(0, rng)]
     ref_cache: dict = {}
     to_model_inputs(s, models, dev, ref_cache)
-    t_enc0 = median_time(lambda: to_model_inputs(s, models, dev), a.repeat)
-    t_enc1 = median_time(lambda: to_model_inputs(s, models, dev, ref_cache), a.repeat)
+    t_enc0 = measure(lambda: to_model_inputs(s, models, dev), a.repeat).wall
+    t_enc1 = measure(lambda: to_model_inputs(s, models, dev, ref_cache), a.repeat).wall
     z0, conds = to_model_inputs(s, models, dev, ref_cache)
     gen = torch.Generator().manual_seed(0)
     unet.train()
@@ -78,12 +70,12 @@ def main() -> None:
         loss = diffusion_loss(unet, z0, conds, abar, gen, 0.1)
         loss.backward()
 
-    t_step = median_time(step, a.repeat)
+    t_step = measure(step, a.repeat).wall
     val_set = ClipDataset(ds, "eval", data)
     inputs = validation_inputs(models, val_set, cfg, dev)
-    t_val0 = median_time(lambda: validation_loss(unet, validation_inputs(models, val_set, cfg, dev), cfg, abar, dev),
-                         a.repeat)
-    t_val1 = median_time(lambda: validation_loss(unet, inputs, cfg, abar, dev), a.repeat)
+    t_val0 = measure(lambda: validation_loss(unet, validation_inputs(models, val_set, cfg, dev), cfg, abar, dev),
+                         a.repeat).wall
+    t_val1 = measure(lambda: validation_loss(unet, inputs, cfg, abar, dev), a.repeat).wall
     rows = [("data: sample (decode PNGs, augment, mask)", t_data0, t_data1),
             ("encode: VAE frames + reference VAE/CLIP", t_enc0, t_enc1),
             ("validation loss (2 samples)", t_val0, t_val1)]
