@@ -130,3 +130,25 @@ def test_failed_run_keeps_earlier_output(tmp_path):
     with pytest.raises(RuntimeError):
         refine(anim, None, cfg_of(), models=Broken())
     assert all(np.array_equal(a, b) for a, b in zip(before, frames(out)))
+
+
+def test_pose_maps_are_resized_nearest(tmp_path, monkeypatch):
+    """The pose maps (and P_ref) reach the model with only the palette's colours: nearest resizing, as the
+    released loader; bilinear would blend limb colours into new ones at every edge."""
+    import rig2wave.diffusion.pipeline as pipeline
+
+    anim = write_guidance(tmp_path / "anim", num_frames=2)
+    seen = []
+    real = pipeline.sample_sdi
+
+    def spy(v, u, inp, *a, **k):
+        seen.append(inp.dwpose)
+        return real(v, u, inp, *a, **k)
+
+    monkeypatch.setattr(pipeline, "sample_sdi", spy)
+    refine(anim, None, cfg_of(model_size=(128, 192)), seed=0, models=FakeModels())
+    src = np.concatenate([read_image(p).reshape(-1, 3) for p in sorted((anim / "guidance" / "pose").glob("*.png"))])
+    palette = {tuple(c) for c in np.unique(src, axis=0)}
+    got = np.rint(seen[0][0].permute(1, 2, 3, 0).reshape(-1, 3).numpy() * 255).astype(np.uint8)
+    assert {tuple(c) for c in np.unique(got, axis=0)} <= palette
+    assert len(palette) >= 2

@@ -84,7 +84,8 @@ def test_u_theta_only_in_stage2(variant):
 def test_bld_blends_to_the_end_with_contoured_reference():
     cfg = SDIConfig(variant="bld")
     _, v, u, inp = run(cfg)
-    assert [c["t"] for c in u.calls][::2] == [t for t in range(951, 0, -50) if t < 951]
+    tau2 = StagePlan.of(cfg).tau2  # 801 for the default alpha 0.8
+    assert [c["t"] for c in u.calls][::2] == [t for t in range(951, 0, -50) if t < tau2]
     assert all(c["image"] is inp.ref.image for c in v.calls + u.calls if c["cond"])
 
 
@@ -143,15 +144,16 @@ def test_guide_scale_one_skips_unconditional_branch():
     cfg = SDIConfig(guide_scale=1.0, guide_scale_sdi=1.0)
     res, v, u, _ = run(cfg)
     assert all(c["cond"] for c in v.calls + u.calls)
-    assert sum(res.forwards.values()) == 31
+    plan = StagePlan.of(cfg)
+    assert sum(res.forwards.values()) == 2 * plan.T + plan.k_alpha - 2 * plan.k_beta == 32
 
 
 def test_preview_callback_every_step_and_determinism():
     seen = []
     res1, *_ = run(SDIConfig(), on_x0=lambda stage, i, t, x0: seen.append((stage, i, t, tuple(x0.shape))))
     plan = StagePlan.of(SDIConfig())
-    assert [s for s, *_ in seen] == ["stage1"] + ["stage2"] * 5 + ["stage3"] * 20
-    assert [t for _, _, t, _ in seen[6:]] == list(plan.timesteps)
+    assert [s for s, *_ in seen] == ["stage1"] * 4 + ["stage2"] * 4 + ["stage3"] * 20  # alpha 0.8, beta 0.6
+    assert [t for _, _, t, _ in seen[8:]] == list(plan.timesteps)
     res2, *_ = run(SDIConfig())
     res3, *_ = run(SDIConfig(), seed=8)
     assert torch.equal(res1.z0, res2.z0) and torch.equal(res1.C_inpainted, res2.C_inpainted)
@@ -183,3 +185,19 @@ def test_config_validation():
         from_dict(SDIConfig, {"alpah": 0.9})
     SDIConfig(alpha=0.0, beta=0.7).validate()  # alpha = 0: plain sampling, beta unused
     assert SDIConfig(alpha=0.0).resolved_variant == "wo_sdi"
+    assert (SDIConfig().alpha, SDIConfig().beta) == (0.8, 0.6)  # the released configs/inference.yaml
+
+
+@pytest.mark.parametrize("alpha,beta", [(0.6, 0.7), (0.7, 0.7), (0.72, 0.7)])
+def test_sample_sdi_validates_its_own_config(alpha, beta):
+    """Called directly (not via the CLI) with alpha <= beta (or no whole step between them), sample_sdi
+    raises the CLI's ConfigError before any UNet call instead of running an incoherent schedule."""
+    v, u = CountingModel(FakeDenoiser(0.3)), CountingModel(FakeDenoiser(-0.2))
+    with pytest.raises(ConfigError, match="no SDI step") as err:
+        sample_sdi(v, u, make_inputs(), SDIConfig(alpha=alpha, beta=beta), torch.Generator().manual_seed(0), fake_decode)
+    with pytest.raises(ConfigError) as cli_err:
+        SDIConfig(alpha=alpha, beta=beta).validate()
+    assert str(err.value) == str(cli_err.value)
+    assert v.calls == u.calls == 0
+    with pytest.raises(ConfigError, match="finite"):
+        sample_sdi(v, u, make_inputs(), SDIConfig(alpha=float("nan")), torch.Generator(), fake_decode)

@@ -18,8 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", help="output folder (default ANIMATION_DIR/refined)")
     parser.add_argument("--config", metavar="YAML", help="RefineConfig as YAML; flags given override it")
     s = parser.add_argument_group("sampling (SDI)")
-    s.add_argument("--alpha", type=float, help="tau_2 = alpha*T, start of the injection (default 0.95; 0 = no SDI)")
-    s.add_argument("--beta", type=float, help="tau_1 = beta*T, end of the injection (default 0.7)")
+    s.add_argument("--alpha", type=float, help="tau_2 = alpha*T, start of the injection (default 0.8, the released config; 0 = no SDI)")
+    s.add_argument("--beta", type=float, help="tau_1 = beta*T, end of the injection (default 0.6, the released config)")
     s.add_argument("--steps", type=int, help="DDIM steps T (default 20)")
     s.add_argument("--variant",
                    help="SDI ablation: wo_sdi, bld, bld_rs, bld_rs_rd (default, the paper's method)")

@@ -1,7 +1,8 @@
 """``refine``: the animation folder's guidance sequences -> SDI-refined frames and video.
 
 Reads ``guidance/`` as written by ``rig2wave animate`` (docs/conventions.md), resizes it to the model size
-(the paper stretches 512 x 512 to 512 wide x 768 high; masks with nearest, images bilinear), encodes the
+(the paper stretches 512 x 512 to 512 wide x 768 high; masks and pose maps with nearest, as the released
+loader does, so the pose colours stay the palette's; images bilinear), encodes the
 references with CLIP and the VAE, and samples the video window by window (:mod:`rig2wave.diffusion.windows`)
 with the SDI sampler (:mod:`rig2wave.diffusion.sdi`). Frames whose latents are final are decoded (VAE, in
 chunks of frames), resized back to the guidance size and streamed to disk, so memory does not grow with the
@@ -273,7 +274,7 @@ def refine(animation_dir: str | Path, weights_dir: str | Path | None, cfg: Refin
         for key, name in (("ref", "image.png"), ("ref_nc", "image_nc.png")):
             img = _video(resize(guidance.ref(name), (W, H))[None], device)  # (1, 3, 1, H, W)
             refs[key] = Reference(codec.clip(img[:, :, 0]), codec.encode(img))
-        P_ref = _video(resize(guidance.ref("pose.png"), (W, H))[None], device)
+        P_ref = _video(resize(guidance.ref("pose.png"), (W, H), nearest=True)[None], device)
 
     windows = plan_windows(N, cfg.context, cfg.overlap)
     generator = torch.Generator().manual_seed(int(seed))
@@ -291,7 +292,8 @@ def refine(animation_dir: str | Path, weights_dir: str | Path | None, cfg: Refin
                 next_start = windows[w + 1][0] if w + 1 < len(windows) else None
                 with timings("read_guidance"):
                     coarse = _video(np.stack([resize(c, (W, H)) for c in guidance.frames("coarse", a, b)]), device)
-                    pose = _video(np.stack([resize(p, (W, H)) for p in guidance.frames("pose", a, b)]), device)
+                    pose = _video(np.stack([resize(p, (W, H), nearest=True) for p in guidance.frames("pose", a, b)]),
+                                  device)
                     sdi_m = np.stack([resize(m, (W, H), nearest=True) for m in guidance.frames("mask", a, b)])
                     sil = np.stack([resize(m, (W, H), nearest=True) for m in guidance.frames("silhouette", a, b)])
                     M = torch.from_numpy(model_mask(sdi_m, sil, cfg.mask_background)).to(device)[None, None].float()

@@ -59,7 +59,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from rig2wave.config import check_range
+from rig2wave.config import check_range, validate
 from rig2wave.diffusion.poisson import poisson_blend_frames
 from rig2wave.diffusion.schedule import NUM_TRAIN_TIMESTEPS, DDIMSchedule
 from rig2wave.errors import ConfigError, require
@@ -75,10 +75,14 @@ class Denoiser(Protocol):
 
 @dataclass
 class SDIConfig:
-    """Sampler settings (defaults: the paper's recommended alpha/beta and the released code's constants)."""
+    """Sampler settings (defaults: the released code's configs/inference.yaml and constants).
 
-    alpha: float = 0.95  # tau_2 = alpha * T: start of the injection
-    beta: float = 0.7  # tau_1 = beta * T: end of the injection
+    alpha/beta default to the released 0.8/0.6 (inside the paper's recommended ranges [0.7, 0.95] and
+    [0.5, 0.7]; the paper reports artifacts near alpha = 0.95).
+    """
+
+    alpha: float = 0.8  # tau_2 = alpha * T: start of the injection
+    beta: float = 0.6  # tau_1 = beta * T: end of the injection
     steps: int = 20  # DDIM steps T
     guide_scale_sdi: float = 1.5  # CFG scale of stages 1-2
     guide_scale: float = 2.5  # CFG scale of stage 3 and of plain (w/o SDI) sampling
@@ -289,8 +293,11 @@ def sample_sdi(
     """Sample one window with the configured variant (Algorithm 1 for ``bld_rs_rd``).
 
     ``decode`` is needed for ``bld_rs_rd`` (the estimate at tau_1); ``u_theta`` for every variant but
-    ``wo_sdi``. ``timings``: a :class:`rig2wave.runtime.Timings` receiving seconds per stage.
+    ``wo_sdi``. ``timings``: a :class:`rig2wave.runtime.Timings` receiving seconds per stage. ``cfg`` is
+    validated here too (the same ConfigError as the CLI, e.g. for alpha <= beta), so a direct call cannot
+    run an incoherent schedule.
     """
+    validate(cfg, "sdi")
     sched = DDIMSchedule(cfg.steps)
     plan = StagePlan.of(cfg)
     variant = cfg.resolved_variant
