@@ -15,7 +15,8 @@ def add_animate_arguments(parser: argparse.ArgumentParser, motion_default: str |
     """Motion, output and rendering options (shared with ``rig2wave demo``)."""
     g = parser.add_argument_group("animation")
     g.add_argument("--motion", required=motion_default is None, default=motion_default, metavar="NAME_OR_BVH",
-                   help="a built-in motion name (see 'rig2wave motions') or a BVH file"
+                   help="a built-in motion name (see 'rig2wave motions'), a BVH file or an AnimatedDrawings "
+                        "motion config (motion.yaml: its BVH, frame range and up axis)"
                         + (f" (default {motion_default})" if motion_default else ""))
     g.add_argument("--size", default=None, metavar="WxH", help="output size in pixels (default 512x512)")
     g.add_argument("--fps", type=float, default=None, help="output frame rate (default: the motion's)")

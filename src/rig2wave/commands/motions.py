@@ -13,8 +13,9 @@ def add_motion_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGro
     """How a BVH source is read and retargeted (MotionConfig fields); reusable by animate/demo
     together with ``motion_overrides``. Every default is None = keep the config's value."""
     parser.add_argument("--mapping", metavar="YAML", help="joint mapping file, 'canonical_name: source_joint' per "
-                        "line, for BVH skeletons rig2wave does not recognise")
-    parser.add_argument("--up-axis", choices=["auto", "y", "z"], help="the BVH's up axis (default auto)")
+                        "line, for BVH skeletons rig2wave does not recognise, or an AnimatedDrawings retarget config")
+    parser.add_argument("--up-axis", choices=["auto", "y", "z", "x", "-y", "-z", "-x", "+y", "+z", "+x"],
+                        help="the BVH's up axis, the axis its head points along (default auto)")
     parser.add_argument("--unit", help="metres per BVH unit: auto (default), m, cm, mm, inch, ft or a number")
     parser.add_argument("--heading", choices=["first_frame", "source"],
                         help="first_frame (default): face the camera at the first frame; source: keep the file's")

@@ -21,8 +21,9 @@ class MotionConfig:
       slerp for rotations, linear for the root).
     start, end: trim in *output* frames (after resampling), ``end`` exclusive, None = to the end.
     mapping: YAML file ``canonical_name: source_joint`` overriding/completing the automatic map.
-    up_axis: the source's up axis, "auto" (from the rest pose: hips -> head), "y" (CMU, Mixamo)
-      or "z" (the AnimatedDrawings fair1 files). A Z-up source is turned by -90 deg about X.
+    up_axis: the source's up axis, "auto" (hips -> head in the frames, else in the rest pose: works when
+      an exporter lays the rest pose along +X), "y" (CMU, Mixamo), "z" (the AnimatedDrawings fair1
+      files), "x", "-y", "-z" or "-x". A Z-up source is turned by -90 deg about X.
     unit: metres per source unit, a name in UNITS_M, a number, or "auto" (rest hip height
       scaled to REFERENCE_HIP_HEIGHT_M). Only absolute thresholds depend on it; retargeting
       scales the root by the target/source leg-length ratio either way.
@@ -58,8 +59,11 @@ class MotionConfig:
         check_range(w, "start", self.start, 0)
         if self.end is not None and self.end <= self.start:
             raise ConfigError(f"motion.end = {self.end} must be greater than motion.start = {self.start}")
-        if self.up_axis not in ("auto", "y", "z"):
-            raise ConfigError(f"motion.up_axis = {self.up_axis!r}; use 'auto', 'y' or 'z'")
+        if isinstance(self.up_axis, str) and self.up_axis.startswith("+"):
+            self.up_axis = self.up_axis[1:]  # AnimatedDrawings writes '+y' / '+z'
+        if self.up_axis not in ("auto", "y", "z", "x", "-y", "-z", "-x"):
+            raise ConfigError(f"motion.up_axis = {self.up_axis!r}; use 'auto' or the axis the character's head "
+                              f"points along in the file: y, z, x, -y, -z or -x")
         if isinstance(self.unit, str) and self.unit != "auto" and self.unit not in UNITS_M:
             raise ConfigError(f"motion.unit = {self.unit!r}; use 'auto', a number of metres per unit, "
                               f"or one of {sorted(UNITS_M)}")

@@ -1,4 +1,4 @@
-"""Where a motion comes from: a built-in clip by name or a BVH file (the one entry the commands use)."""
+"""Where a motion comes from: a built-in clip by name, a BVH file or an AnimatedDrawings motion config (the one entry the commands use)."""
 
 from __future__ import annotations
 
@@ -7,15 +7,18 @@ from pathlib import Path
 from rig2wave.errors import InputError
 from rig2wave.motion.config import MotionConfig
 from rig2wave.motion.library import BUILTIN, builtin_source
-from rig2wave.motion.source import SourceMotion, source_from_bvh
+from rig2wave.motion.source import SourceMotion, source_from_ad_motion, source_from_bvh
 
 
 def load_source(name_or_path: str | Path, cfg: MotionConfig | None = None) -> SourceMotion:
-    """A built-in clip by name (see ``list_motions``) or a ``.bvh`` file path."""
+    """A built-in clip by name (see ``list_motions``), a ``.bvh`` file path or an AnimatedDrawings
+    motion config (``.yaml``, :func:`rig2wave.motion.source.source_from_ad_motion`)."""
     s = str(name_or_path)
     if s in BUILTIN:
         return builtin_source(s)
     p = Path(s)
+    if p.suffix.lower() in (".yaml", ".yml"):
+        return source_from_ad_motion(p, cfg)
     if p.suffix.lower() == ".bvh" or p.exists():
         if not p.is_file():
             raise InputError(f"motion file '{p}' does not exist")

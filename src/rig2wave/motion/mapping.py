@@ -120,16 +120,18 @@ def _structural(names: list[str], parents: np.ndarray, rest: np.ndarray, m: dict
 
 
 def load_mapping_file(path: str | Path) -> dict[str, str | None]:
-    """Read a user mapping YAML ``canonical_name: source_joint`` (null = leave unmapped)."""
-    import yaml
+    """Read a user mapping YAML ``canonical_name: source_joint`` (null = leave unmapped), or an
+    AnimatedDrawings retarget config (:mod:`rig2wave.motion.ad_config`)."""
+    from rig2wave.motion.ad_config import is_retarget_config, load_ad_yaml, read_retarget_config
 
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"mapping file '{path}' cannot be read: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"mapping file '{path}' must hold 'canonical_name: source_joint' lines")
+        data = load_ad_yaml(path, "mapping file")
+    except InputError as exc:
+        raise ConfigError(str(exc).replace("must be a YAML mapping", "must hold 'canonical_name: source_joint' "
+                                           "lines")) from None
+    if is_retarget_config(data):  # an AnimatedDrawings retarget config
+        return dict(read_retarget_config(path, data).mapping)
     bad = sorted(str(k) for k in data if k not in CANONICAL_NAMES)
     if bad:
         raise ConfigError(f"mapping file '{path}': unknown canonical joint(s) {bad}; valid names are "

@@ -28,7 +28,7 @@ from rig2wave.errors import InputError
 from rig2wave.motion import rotations as rot
 from rig2wave.motion.config import MotionConfig
 from rig2wave.motion.ik import two_bone_ik
-from rig2wave.motion.source import SourceMotion, read_settings, source_from_bvh
+from rig2wave.motion.source import SourceMotion, read_settings, source_from_ad_motion, source_from_bvh
 
 #: joint -> the child that defines its bone direction
 BONE_CHILD = {"spine": "chest", "neck": "head", "head": "head_top",
@@ -97,8 +97,9 @@ def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None 
     their canonical twin (``right_arm``), after foot cleanup, so an extra arm or leg moves like it.
     """
     cfg = (cfg or MotionConfig()).validate()
-    if source.meta.get("format") == "bvh" and source.meta.get("read_with") != read_settings(cfg):
-        source = source_from_bvh(source.meta["source"], cfg)  # cfg's mapping/up axis/unit decide the reading
+    if source.meta.get("format") in ("bvh", "ad_motion") and source.meta.get("read_with") != read_settings(cfg):
+        reread = source_from_bvh if source.meta["format"] == "bvh" else source_from_ad_motion
+        source = reread(source.meta["source"], cfg)  # cfg's mapping/up axis/unit decide the reading
     src = prepare_source(source, cfg)
     F = src.num_frames
     names = list(skeleton.names)

@@ -17,12 +17,21 @@ from rig2wave.errors import InputError
 from rig2wave.motion import rotations as rot
 from rig2wave.motion.config import REFERENCE_HIP_HEIGHT_M, UNITS_M, MotionConfig
 
+def _up_basis(axis: str) -> np.ndarray:
+    """(3, 3) rotation taking the file's ``axis`` (e.g. "y", "-x") onto world +Y, keeping the frame
+    right-handed: Y-up is the identity; Z-up (-Y forward, fair1) maps (x, y, z) -> (x, z, -y)."""
+    R = {"y": np.eye(3), "-y": rot.axis_rotation("X", np.pi),
+         "z": rot.axis_rotation("X", -np.pi / 2), "-z": rot.axis_rotation("X", np.pi / 2),
+         "x": rot.axis_rotation("Z", np.pi / 2), "-x": rot.axis_rotation("Z", -np.pi / 2)}[axis]
+    return np.round(R, 12)
+
+
+#: Up axes a source may have (MotionConfig.up_axis, besides "auto").
+UP_AXES = ("y", "z", "x", "-y", "-z", "-x")
 #: Basis change from a source's axes to world axes (+Y up), per up axis.
-UP_BASIS = {
-    "y": np.eye(3),
-    # Z-up, -Y forward (fair1): world (x, y, z) = (x, z, -y)
-    "z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
-}
+UP_BASIS = {a: _up_basis(a) for a in UP_AXES}
+#: A direction is "along" an axis when that component holds this fraction of its length.
+AXIS_DOMINANCE = 0.7
 
 
 @dataclass
@@ -122,18 +131,43 @@ def _snap_fps(frame_time: float) -> float:
     return float(r) if r > 0 and abs(1.0 / r - frame_time) < 5e-5 else fps
 
 
-def _detect_up(rest: np.ndarray, hips: int, head: int, path: str, quiet: bool = False) -> str:
-    """'y' or 'z' from the rest pose's hips -> head direction (``quiet``: 'none' instead of raising)."""
-    v = rest[head] - rest[hips]
-    axis = int(np.argmax(np.abs(v)))
-    if axis == 1 and v[1] > 0:
-        return "y"
-    if axis == 2 and v[2] > 0:
-        return "z"
-    if quiet:
-        return "none"
-    raise InputError(f"BVH file '{path}': cannot tell its up axis (hips -> head points along "
-                     f"{'-' if v[axis] < 0 else '+'}{'XYZ'[axis]}); set motion.up_axis to 'y' or 'z'")
+def _axis_of(v: np.ndarray) -> tuple[str, float, tuple[float, ...]]:
+    """The signed axis ('y', '-x', ...) a (3,) vector points along most, how dominant it is
+    (|component| / length, 1 = exactly along it) and the unit direction (3 decimals)."""
+    n = float(np.linalg.norm(v))
+    if n <= 1e-12:
+        return "none", 0.0, (0.0, 0.0, 0.0)
+    k = int(np.argmax(np.abs(v)))
+    return ("-" if v[k] < 0 else "") + "xyz"[k], float(abs(v[k]) / n), tuple(round(float(c) / n, 3) for c in v)
+
+
+def body_up(rest: np.ndarray, P: np.ndarray | None, hips: int, head: int) -> dict[str, tuple]:
+    """Where the body's hips -> head points: in the rest pose and in the frames (the median direction
+    over frames of P (F, J, 3)), each as (signed axis, dominance, direction) in the file's axes."""
+    out = {"rest": _axis_of(rest[head] - rest[hips])}
+    if P is not None and len(P):
+        d = P[:, head] - P[:, hips]
+        d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+        out["frames"] = _axis_of(np.median(d, axis=0))
+    return out
+
+
+def detect_up(seen: dict[str, tuple]) -> str | None:
+    """The up axis of a source from :func:`body_up`: where the body stands in its frames when that is
+    clear (exporters such as Rokoko lay the *rest* pose along +X and stand it up in the frames), else
+    where its rest pose stands; None when neither is clear."""
+    for key in ("frames", "rest"):
+        axis, dom, _ = seen.get(key, ("none", 0.0, ()))
+        if axis != "none" and dom >= AXIS_DOMINANCE:
+            return axis
+    return None
+
+
+def _seen_text(seen: dict[str, tuple]) -> str:
+    def one(a, dom, v):
+        axis = f"{'+' if not a.startswith('-') else ''}{a.upper()}"
+        return axis if dom >= AXIS_DOMINANCE else f"({v[0]:g}, {v[1]:g}, {v[2]:g}), nearest {axis}"
+    return " and ".join(f"{one(*t)} in its {k}" for k, t in seen.items())
 
 
 def read_settings(cfg: MotionConfig) -> dict[str, Any]:
@@ -155,16 +189,36 @@ def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None) -> Source
     user = load_mapping_file(cfg.mapping) if cfg.mapping else None
     jmap, profile = map_joints(data.names, data.parents, rest_file, f"BVH file '{path}'", user, cfg.mapping or "")
     idx = {n: i for i, n in enumerate(data.names)}
-    up = cfg.up_axis if cfg.up_axis != "auto" else _detect_up(rest_file, idx[jmap["hips"]], idx[jmap["head"]], str(path))
+    hips, head = idx[jmap["hips"]], idx[jmap["head"]]
+    stride = max(1, data.num_frames // 64)  # the direction over at most ~64 frames
+    probe = SourceMotion(list(data.names), data.parents, data.offsets, R[::stride], T[::stride], 1.0, jmap)
+    _, P_file = probe.fk()
+    seen = body_up(rest_file, P_file, hips, head)
+    found = detect_up(seen)
+    options = ", ".join(UP_AXES)
+    if cfg.up_axis == "auto":
+        if found is None:
+            raise InputError(f"BVH file '{path}': cannot tell its up axis (hips -> head points along "
+                             f"{_seen_text(seen)}: along no axis clearly); set --up-axis (motion.up_axis) to "
+                             f"the axis its head points along: one of {options}")
+        up = found
+    else:
+        up = cfg.up_axis
     B = UP_BASIS[up]
-    rest = rest_file @ B.T
-    if _detect_up(rest, idx[jmap["hips"]], idx[jmap["head"]], str(path), quiet=True) != "y":
-        v = rest_file[idx[jmap["head"]]] - rest_file[idx[jmap["hips"]]]
+    standing = _axis_of(np.median((P_file[:, head] - P_file[:, hips]) @ B.T, axis=0))[0] == "y" \
+        or _axis_of((rest_file[head] - rest_file[hips]) @ B.T)[0] == "y"
+    if not standing:
+        hint = (f"the file's up axis looks like '{found}': pass --up-axis {found} (or auto)" if found
+                else f"pass the axis its head points along: one of {options}")
         raise InputError(f"BVH file '{path}': with up_axis '{up}' the character would not stand upright "
-                         f"(hips -> head points along {'XYZ'[int(np.argmax(np.abs(v)))]} in the file); "
-                         f"use up_axis 'auto' (--up-axis auto)")
+                         f"(hips -> head points along {_seen_text(seen)}); {hint}")
+    rest = rest_file @ B.T
     if cfg.unit == "auto":
-        hip_height = rest[idx[jmap["hips"]], 1] - rest[:, 1].min()
+        # hip height of the rest pose, or of the frames when the rest pose does not stand on its feet
+        P_world = P_file @ B.T
+        rest_hip = rest[hips, 1] - rest[:, 1].min()
+        pose_hip = float(np.percentile(P_world[:, hips, 1] - P_world[:, :, 1].min(axis=1), 95))  # legs straight
+        hip_height = rest_hip if _axis_of(rest[head] - rest[hips])[0] == "y" else pose_hip
         if hip_height <= 1e-9:
             raise InputError(f"BVH file '{path}': the rest pose has the hips at the lowest point; cannot "
                              f"infer the unit (set motion.unit, e.g. 'cm')")
@@ -174,9 +228,38 @@ def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None) -> Source
     Rw = B @ R @ B.T
     Tw = (T @ B.T) * unit
     meta = {"source": str(path), "format": "bvh", "read_with": read_settings(cfg), "up_axis": up,
+            "up_seen": {k: v[0] for k, v in seen.items()},
             "metres_per_unit": unit,
             "mapping_profile": profile, "fps_in_file": data.fps,
             "rotation_orders": {n: "".join(c[0] for c in ch if c.endswith("rotation"))
                                 for n, ch in zip(data.names, data.channels)}}
     return SourceMotion(list(data.names), data.parents, (data.offsets @ B.T) * unit, Rw, Tw,
                         _snap_fps(data.frame_time), jmap, data.end_site.copy(), meta)
+
+
+def source_from_ad_motion(path: str | Path, cfg: MotionConfig | None = None) -> SourceMotion:
+    """The BVH of an AnimatedDrawings motion config (:mod:`rig2wave.motion.ad_config`), read with its up
+    axis (unless ``cfg.up_axis`` is set) and cut to its source frames [start_frame_idx, end_frame_idx)."""
+    from dataclasses import replace as dc_replace
+
+    from rig2wave.motion.ad_config import is_motion_config, is_retarget_config, load_ad_yaml, read_motion_config
+
+    cfg = cfg or MotionConfig()
+    path = Path(path)
+    data = load_ad_yaml(path, "motion config")
+    if is_retarget_config(data):
+        raise InputError(f"'{path}' is an AnimatedDrawings retarget config, not a motion; pass it with --mapping "
+                         f"and give the motion (a BVH file or an AnimatedDrawings motion config) with --motion")
+    if not is_motion_config(data):
+        raise InputError(f"motion '{path}' is a YAML file but not an AnimatedDrawings motion config (keys "
+                         f"filepath, start_frame_idx, end_frame_idx, up, scale); give that or a .bvh file")
+    ad = read_motion_config(path)
+    read_cfg = cfg if cfg.up_axis != "auto" else dc_replace(cfg, up_axis=ad.up)
+    src = source_from_bvh(ad.bvh, read_cfg)
+    if ad.start >= src.num_frames:
+        raise InputError(f"motion config '{path}': start_frame_idx {ad.start} is past the end of '{ad.bvh}' "
+                         f"({src.num_frames} frames); lower it")
+    src = src.trimmed(ad.start, ad.end)
+    src.meta.update({"source": str(path), "format": "ad_motion", "bvh": str(ad.bvh), "read_with": read_settings(cfg),
+                     "ad_frames": [ad.start, ad.end], "ad_recorded": ad.recorded})
+    return src
