@@ -1,7 +1,8 @@
-"""Evaluation: video metrics as pure functions (metrics.py) and the ``rig2wave evaluate`` report (report.py).
+"""Evaluation: video metrics as pure functions (metrics.py), the learned metrics (LPIPS, FID, CLIP similarity:
+models/ for the networks, loaded from local files only; deep.py for batches of frames; fid.py for the Fréchet
+distance), the ``rig2wave evaluate`` report (report.py) and the comparison table (table.py).
 
-LPIPS, FID and CLIP scores are not implemented: they need feature-network weights this package does
-not ship and will not download.
+The networks need torch; everything imported here works without it (torch is imported when a network is).
 """
 
 from rig2wave.evaluation.metrics import flicker, optical_flow, psnr, secondary_motion, ssim

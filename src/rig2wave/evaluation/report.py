@@ -1,48 +1,88 @@
-"""``rig2wave evaluate PRED --reference REF``: compare a predicted video with a reference, frame by frame.
+"""``rig2wave evaluate RUN --reference REF``: the metrics of one method's output (one clip or a folder of clips).
 
-Video folders: a folder of PNG frames, or an animation / refine folder holding ``frames/``
-(docs/conventions.md). Frames pair up by file name (both videos must have the same names and
-size: nothing is resampled). RGBA frames are composited on white.
+A **clip** is a folder of PNG frames, or an animation / refine folder holding ``frames/``
+(docs/conventions.md); ``OUT/guidance/coarse`` (the coarse render) is a clip too. A **dataset** is a folder
+whose sub-folders are clips. The clip's ``guidance/`` folder is found in it or up to two levels above it.
 
-Masks (255 = inside): ``mask`` is the region of the masked PSNR/SSIM and of flicker (usually the
-character's silhouette); ``sdi_mask`` the region of the secondary-motion figure. Each is a folder of
-per-frame PNGs with the frames' names, or an animation folder (its ``guidance/silhouette`` and
-``guidance/mask``). When not given they are taken from the reference's (else the prediction's)
-``guidance/`` if there is one.
+The **reference** decides what is compared (``against``):
 
-Report (JSON, ``format_version``): the inputs, ``metrics`` (means over frames), ``per_frame`` lists,
-and ``not_computed`` naming metrics that need feature-network weights (LPIPS, FID, CLIP score):
-these are not implemented, since no weights ship with rig2wave and nothing is downloaded.
+- ``image`` (the paper's protocol: "between the generated frames and the reference images"): every frame is
+  compared with one reference image, by default the clip's own ``guidance/ref/image.png`` (the drawing in the
+  animation's framing, mask ``guidance/ref/mask.png``); or an image file; or, for a dataset, ``REF/<clip>.png``
+  or ``REF/<clip>/`` per clip. PSNR/SSIM are not computed (the poses differ).
+- ``video``: a reference video folder with the same frame names and size (nothing is resampled): every
+  figure is per frame pair, FID between the two frame sets.
+
+Figures (``metrics``), means over frames unless said:
+
+- ``lpips`` (AlexNet LPIPS v0.1, lower = closer), ``lpips_masked`` (its spatial map inside the character:
+  frame silhouette ∪ reference silhouette);
+- ``clip_similarity`` (cosine of OpenCLIP image embeddings, 1 = same), ``clip_similarity_masked`` (each image
+  on white outside its own silhouette, cropped to the character's square box);
+- ``fid`` over the clip's frames against the reference frames (video) or the reference image (a one-image set
+  has covariance 0, see ``rig2wave.evaluation.fid``); a dataset's ``fid`` is over all its frames against all its
+  references (the distinct reference images, or all reference frames);
+- ``psnr``/``ssim`` (+ ``_masked``; video only), ``flicker_pred``/``flicker_reference`` (mean |x_{f+1} - x_f|
+  inside the silhouette) and ``secondary_*`` (optical flow inside the SDI mask; see metrics.py).
+
+The learned metrics need their networks (``rig2wave.evaluation.models``, local files only); without them they
+are listed in ``not_computed`` with the reason. Values that are not finite (PSNR of identical frames is inf, a
+mean over no pixels is NaN) are written as JSON ``null`` and listed in ``null_values``, so the JSON is strict.
+Memory: the networks see ``batch_size`` frames at a time; the classic figures hold one clip's frames (uint8).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rig2wave import FORMAT_VERSION
-from rig2wave.errors import InputError
+from rig2wave.errors import ConfigError, InputError
 from rig2wave.evaluation import metrics as M
+from rig2wave.evaluation.deep import DeepConfig
 from rig2wave.io.files import read_image
 
-NOT_COMPUTED = {"lpips": "needs LPIPS network weights (not shipped, never downloaded)",
-                "fid": "needs Inception weights (not shipped, never downloaded)",
-                "clip_score": "needs CLIP weights (not shipped, never downloaded)"}
+LEARNED = ("lpips", "fid", "clip")
+AGAINST = ("auto", "image", "video")
+NO_WEIGHTS = {"lpips": "needs the LPIPS networks: pass --metric-weights DIR with alex.pth and alexnet-owt-7be5be79.pth",
+              "fid": "needs the FID Inception: pass --metric-weights DIR with pt_inception-2015-12-05-6726825d.pth",
+              "clip": "needs OpenCLIP: pass --metric-weights DIR with open_clip_pytorch_model.bin (or --clip-weights)"}
 
 
 @dataclass
 class EvaluateConfig:
-    """pred / reference: video folders; mask / sdi_mask: mask folders or animation folders (None:
-    from a guidance/ folder when present); secondary_motion: compute the optical-flow figure."""
+    """pred: a clip or a dataset folder; reference: a video folder, an image file, a dataset of references, or
+    None (each clip's guidance/ref/image.png); against: auto (image file or image-only folder -> image, video
+    folder -> video), image or video; mask / sdi_mask: mask folders or animation folders (None: from
+    guidance/); secondary_motion: the optical-flow figure; metrics: the learned metrics to compute when their
+    networks are given; masked: also the character-masked LPIPS / CLIP; deep: device, dtype, batch size."""
 
     pred: str = ""
-    reference: str = ""
+    reference: str | None = None
+    against: str = "auto"
     mask: str | None = None
     sdi_mask: str | None = None
     secondary_motion: bool = True
+    metrics: tuple[str, ...] = LEARNED
+    masked: bool = True
+    deep: DeepConfig = field(default_factory=DeepConfig)
+
+    def validate(self) -> None:
+        if self.against not in AGAINST:
+            raise ConfigError(f"EvaluateConfig.against = {self.against!r}; choose one of {', '.join(AGAINST)}")
+        bad = [m for m in self.metrics if m not in LEARNED]
+        if bad:
+            raise ConfigError(f"EvaluateConfig.metrics has {bad}; choose among {', '.join(LEARNED)}")
+        self.deep.validate()
+
+
+# ------------------------------------------------------------------------------------------------ reading
+def is_video_folder(p: Path) -> bool:
+    return p.is_dir() and ((p / "frames").is_dir() or any(p.glob("*.png")))
 
 
 def frames_folder(folder: str | Path) -> Path:
@@ -57,6 +97,20 @@ def frames_folder(folder: str | Path) -> Path:
     raise InputError(f"'{p}' holds no PNG frames and no frames/ folder; give a frames folder or an animation folder")
 
 
+def frame_names(folder: str | Path) -> list[str]:
+    return sorted(p.name for p in frames_folder(folder).glob("*.png"))
+
+
+def _rgb(img: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8: grey repeated, RGBA composited on white."""
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    if img.shape[2] == 4:
+        a = img[..., 3:4].astype(np.float32) / 255.0
+        img = np.rint(img[..., :3] * a + 255.0 * (1.0 - a)).astype(np.uint8)
+    return img[..., :3]
+
+
 def read_video(folder: str | Path, names: list[str] | None = None) -> tuple[np.ndarray, list[str]]:
     """(F, H, W, 3) uint8 frames (RGBA composited on white) and their file names, sorted."""
     src = frames_folder(folder)
@@ -66,20 +120,14 @@ def read_video(folder: str | Path, names: list[str] | None = None) -> tuple[np.n
         path = src / n
         if not path.is_file():
             raise InputError(f"'{path}' is missing: the videos must have the same frame names")
-        img = read_image(path, what="video frame")
-        if img.ndim == 2:
-            img = np.repeat(img[..., None], 3, axis=2)
-        if img.shape[2] == 4:
-            a = img[..., 3:4].astype(np.float32) / 255.0
-            img = np.rint(img[..., :3] * a + 255.0 * (1.0 - a)).astype(np.uint8)
-        out.append(img)
+        out.append(_rgb(read_image(path, what="video frame")))
     shapes = {f.shape for f in out}
     if len(shapes) != 1:
         raise InputError(f"frames of '{src}' differ in size {sorted(shapes)}")
     return np.stack(out), list(names)
 
 
-def _mask_folder(given: str | None, sub: str, candidates: list[Path]) -> Path | None:
+def _mask_folder(given: str | None, sub: str, candidates: list[Path | None]) -> Path | None:
     if given is not None:
         p = Path(given)
         if (p / "guidance" / sub).is_dir():
@@ -88,7 +136,7 @@ def _mask_folder(given: str | None, sub: str, candidates: list[Path]) -> Path | 
             raise InputError(f"mask folder '{p}' does not exist")
         return p
     for c in candidates:
-        if (c / "guidance" / sub).is_dir():
+        if c is not None and (c / "guidance" / sub).is_dir():
             return c / "guidance" / sub
     return None
 
@@ -109,46 +157,314 @@ def read_masks(folder: Path, names: list[str], shape: tuple[int, int]) -> np.nda
     return np.stack(out)
 
 
-def evaluate(cfg: EvaluateConfig) -> dict[str, Any]:
-    """Compute the report (see the module docstring)."""
-    pred, names = read_video(cfg.pred)
-    ref_names = sorted(p.name for p in frames_folder(cfg.reference).glob("*.png"))
-    if ref_names != names:
-        raise InputError(f"prediction '{cfg.pred}' has {len(names)} frames, reference '{cfg.reference}' {len(ref_names)} "
-                         f"(or other names); evaluate videos of the same frames (first differing: "
-                         f"{next((a, b) for a, b in zip(names + [None], ref_names + [None]) if a != b)})")
-    ref, _ = read_video(cfg.reference, names)
-    if pred.shape != ref.shape:
-        raise InputError(f"prediction frames are {pred.shape[2]}x{pred.shape[1]}, reference {ref.shape[2]}x{ref.shape[1]}; "
-                         f"render both at one size (nothing is resampled)")
-    roots = [Path(cfg.reference), Path(cfg.pred)]
+def guidance_root(p: Path) -> Path | None:
+    """The animation folder whose ``guidance/`` belongs to clip folder ``p`` (itself or up to 2 levels up)."""
+    for c in (p, p.parent, p.parent.parent):
+        if (c / "guidance").is_dir():
+            return c
+    return None
+
+
+@dataclass
+class Clip:
+    name: str
+    path: Path
+    names: list[str]
+    root: Path | None  # the animation folder holding guidance/
+
+
+@dataclass
+class ImageRef:
+    path: Path
+    mask: Path | None
+
+
+def find_clips(run: str | Path) -> tuple[list[Clip], bool]:
+    """The clips of a run folder and whether it is a dataset (a folder of clip folders)."""
+    p = Path(run)
+    if not p.is_dir():
+        raise InputError(f"run folder '{p}' does not exist; give a clip (PNG frames or an animation folder) or a "
+                         "folder of clips")
+    if is_video_folder(p):
+        return [Clip(p.name, p, frame_names(p), guidance_root(p))], False
+    subs = sorted(d for d in p.iterdir() if is_video_folder(d))
+    if not subs:
+        raise InputError(f"'{p}' holds no PNG frames, no frames/ folder and no clip folders; give a clip or a "
+                         "folder of clips")
+    return [Clip(d.name, d, frame_names(d), guidance_root(d)) for d in subs], True
+
+
+def _own_ref_image(root: Path | None, where: str) -> ImageRef:
+    img = None if root is None else root / "guidance" / "ref" / "image.png"
+    if img is None or not img.is_file():
+        raise InputError(f"{where} has no guidance/ref/image.png to compare with; pass --reference IMAGE or a "
+                         "reference video folder")
+    mask = img.parent / "mask.png"
+    return ImageRef(img, mask if mask.is_file() else None)
+
+
+def resolve_reference(clip: Clip, reference: str | None, against: str, dataset: bool) -> ImageRef | Clip:
+    """The reference of one clip: an ImageRef (image mode) or a Clip (video mode); see the module docstring."""
+    if reference is None:
+        if against == "video":
+            raise InputError("--against video needs --reference VIDEO_DIR")
+        return _own_ref_image(clip.root, f"clip '{clip.path}'")
+    p = Path(reference)
+    per_clip = False
+    if dataset and p.is_dir() and not is_video_folder(p):
+        per_clip = True
+        if (p / f"{clip.name}.png").is_file():
+            p = p / f"{clip.name}.png"
+        elif (p / clip.name).is_dir():
+            p = p / clip.name
+        else:
+            raise InputError(f"reference folder '{reference}' has neither {clip.name}.png nor {clip.name}/ for clip "
+                             f"'{clip.path}'; a dataset's references are named after its clips")
+    if p.is_file():
+        if against == "video":
+            raise InputError(f"--against video needs a video folder, '{p}' is a file")
+        mask = p.parent / "mask.png" if p.name == "image.png" else None
+        return ImageRef(p, mask if mask is not None and mask.is_file() else None)
+    if not p.is_dir():
+        raise InputError(f"reference '{p}' does not exist; give an image, a video folder or a folder of references")
+    if against == "image" or (against == "auto" and not is_video_folder(p)):
+        return _own_ref_image(guidance_root(p), f"reference '{p}'")
+    if dataset and not per_clip:
+        raise InputError(f"one reference video '{p}' for a dataset of clips; give a folder with one reference per "
+                         "clip (REF/<clip>/ or REF/<clip>.png), or a reference image")
+    return Clip(p.name, p, frame_names(p), guidance_root(p))
+
+
+# ------------------------------------------------------------------------------------------------- figures
+def _nanmean(v) -> float:
+    a = np.asarray(v, dtype=np.float64)
+    a = a[np.isfinite(a)] if a.size else a
+    return float(a.mean()) if a.size else float("nan")
+
+
+def _mean_inf_aware(v) -> float:
+    """Mean of per-frame PSNRs ignoring NaN (frames with an empty mask); inf if a frame equals its reference."""
+    a = np.asarray(v, dtype=np.float64)
+    a = a[~np.isnan(a)]
+    return float(a.mean()) if a.size else float("nan")
+
+
+class _Learned:
+    """Per-clip learned figures, computed batch by batch (the networks see at most batch_size frames)."""
+
+    def __init__(self, deep, cfg: EvaluateConfig):
+        self.deep = deep
+        self.cfg = cfg
+        self.on = {m: deep is not None and deep.available[m] and m in cfg.metrics for m in LEARNED}
+
+    def run(self, pred: np.ndarray, pmask: np.ndarray | None, ref: np.ndarray, rmask: np.ndarray | None,
+            image_mode: bool) -> tuple[dict[str, list[float]], dict[str, np.ndarray]]:
+        """pred (F, H, W, 3); ref (F, H, W, 3) (video) or (1, h, w, 3) (image); masks bool or None.
+        Returns per-frame lists and the inception features {"pred": (F, D), "ref": (F or 1, D)}."""
+        per: dict[str, list[float]] = {}
+        feats: dict[str, list[np.ndarray]] = {"pred": [], "ref": []}
+        bs = self.cfg.deep.batch_size
+        masked = self.cfg.masked
+        ref_lp = ref
+        if image_mode and self.on["lpips"] and ref.shape[1:3] != pred.shape[1:3]:
+            import cv2  # LPIPS compares same-size images: the reference image is resampled to the frames' size
+
+            ref_lp = cv2.resize(ref[0], (pred.shape[2], pred.shape[1]), interpolation=cv2.INTER_AREA)[None]
+        if self.on["clip"]:
+            if image_mode:
+                e_ref = self.deep.clip(ref)
+                e_ref_m = self.deep.clip(ref, rmask) if masked and rmask is not None else None
+        if self.on["fid"] and image_mode:
+            feats["ref"].append(self.deep.inception(ref))
+        lp_mask_ref = None
+        if image_mode and rmask is not None and rmask.shape[1:] == pred.shape[1:3]:
+            lp_mask_ref = rmask
+        for a in range(0, len(pred), bs):
+            b = min(a + bs, len(pred))
+            p = pred[a:b]
+            r = np.repeat(ref_lp, b - a, axis=0) if image_mode else ref[a:b]
+            pm = None if pmask is None else pmask[a:b]
+            if self.on["lpips"]:
+                lm = pm
+                if image_mode and lp_mask_ref is not None:
+                    lm = lp_mask_ref if pm is None else (pm | lp_mask_ref)
+                elif not image_mode and rmask is not None:
+                    lm = rmask[a:b] if pm is None else (pm | rmask[a:b])
+                d, dm = self.deep.lpips(p, r, lm if masked else None)
+                per.setdefault("lpips", []).extend(map(float, d))
+                if dm is not None:
+                    per.setdefault("lpips_masked", []).extend(map(float, dm))
+            if self.on["clip"]:
+                e = self.deep.clip(p)
+                er = e_ref if image_mode else self.deep.clip(r)
+                per.setdefault("clip_similarity", []).extend(map(float, (e * er).sum(axis=1)))
+                rm = (np.repeat(rmask, b - a, axis=0) if image_mode else rmask[a:b]) if rmask is not None else None
+                if masked and pm is not None and rm is not None:
+                    em = self.deep.clip(p, pm)
+                    erm = e_ref_m if image_mode else self.deep.clip(r, rm)
+                    per.setdefault("clip_similarity_masked", []).extend(map(float, (em * erm).sum(axis=1)))
+            if self.on["fid"]:
+                feats["pred"].append(self.deep.inception(p))
+                if not image_mode:
+                    feats["ref"].append(self.deep.inception(r))
+        return per, {k: np.concatenate(v) for k, v in feats.items() if v}
+
+
+def _not_computed(deep, cfg: EvaluateConfig, image_mode: bool) -> dict[str, str]:
+    out = {}
+    for m in LEARNED:
+        if m not in cfg.metrics:
+            out[m] = "not asked for (--metrics)"
+        elif deep is None or not deep.available[m]:
+            out[m] = NO_WEIGHTS[m]
+    if image_mode:
+        out["psnr"] = out["ssim"] = "needs a reference video (frame-paired); against a reference image the poses differ"
+    return out
+
+
+def evaluate_clip(clip: Clip, ref: ImageRef | Clip, cfg: EvaluateConfig, deep=None) -> tuple[dict[str, Any], dict]:
+    """One clip's report and its FID features ({"pred": (F, D), "ref": (N, D)}, empty without the network)."""
+    image_mode = isinstance(ref, ImageRef)
+    pred, names = read_video(clip.path, clip.names)
+    shape = pred.shape[1:3]
+    if image_mode:
+        ref_img = _rgb(read_image(ref.path, what="reference image"))[None]
+        roots = [clip.root]
+    else:
+        if ref.names != names:
+            first = next((a, b) for a, b in zip(names + [None], ref.names + [None]) if a != b)
+            raise InputError(f"prediction '{clip.path}' has {len(names)} frames, reference '{ref.path}' "
+                             f"{len(ref.names)} (or other names); evaluate videos of the same frames (first "
+                             f"differing: {first})")
+        ref_img, _ = read_video(ref.path, names)
+        if ref_img.shape != pred.shape:
+            raise InputError(f"prediction frames are {pred.shape[2]}x{pred.shape[1]}, reference "
+                             f"{ref_img.shape[2]}x{ref_img.shape[1]}; render both at one size (nothing is resampled)")
+        roots = [ref.root, clip.root]
     mask_dir = _mask_folder(cfg.mask, "silhouette", roots)
     sdi_dir = _mask_folder(cfg.sdi_mask, "mask", roots)
-    shape = pred.shape[1:3]
     mask = read_masks(mask_dir, names, shape) if mask_dir is not None else None
     sdi = read_masks(sdi_dir, names, shape) if sdi_dir is not None else None
+    rmask = None
+    if image_mode and ref.mask is not None:
+        from rig2wave.io.files import read_mask
 
-    per_frame: dict[str, list[float]] = {"psnr": [], "ssim": []}
-    if mask is not None:
-        per_frame.update(psnr_masked=[], ssim_masked=[])
-    for f in range(len(names)):
-        per_frame["psnr"].append(M.psnr(pred[f], ref[f]))
-        per_frame["ssim"].append(M.ssim(pred[f], ref[f]))
+        rmask = read_mask(ref.mask, what="reference mask")[None]
+        if rmask.shape[1:] != ref_img.shape[1:3]:
+            raise InputError(f"reference mask '{ref.mask}' is {rmask.shape[2]}x{rmask.shape[1]}, the image "
+                             f"{ref_img.shape[2]}x{ref_img.shape[1]}")
+    elif not image_mode:
+        rmask = mask  # one silhouette per frame pair (the reference's, else the prediction's)
+
+    per_frame: dict[str, list[float]] = {}
+    if not image_mode:
+        per_frame.update(psnr=[], ssim=[])
         if mask is not None:
-            per_frame["psnr_masked"].append(M.psnr(pred[f], ref[f], mask[f]) if mask[f].any() else float("nan"))
-            per_frame["ssim_masked"].append(M.ssim(pred[f], ref[f], mask[f]) if mask[f].any() else float("nan"))
-    metrics: dict[str, Any] = {k: float(np.nanmean(v)) for k, v in per_frame.items()}
+            per_frame.update(psnr_masked=[], ssim_masked=[])
+        for f in range(len(names)):
+            per_frame["psnr"].append(M.psnr(pred[f], ref_img[f]))
+            per_frame["ssim"].append(M.ssim(pred[f], ref_img[f]))
+            if mask is not None:
+                per_frame["psnr_masked"].append(M.psnr(pred[f], ref_img[f], mask[f]) if mask[f].any() else float("nan"))
+                per_frame["ssim_masked"].append(M.ssim(pred[f], ref_img[f], mask[f]) if mask[f].any() else float("nan"))
+    learned = _Learned(deep, cfg)
+    per, feats = learned.run(pred, mask, ref_img, rmask, image_mode)
+    per_frame.update(per)
+    metrics: dict[str, Any] = {k: (_mean_inf_aware(v) if k.startswith("psnr") else _nanmean(v))
+                               for k, v in per_frame.items()}
+    if "pred" in feats:
+        from rig2wave.evaluation.fid import fid_from_features
+
+        metrics["fid"] = fid_from_features(feats["pred"], feats["ref"])
     if len(names) >= 2:
-        metrics["flicker_pred"] = M.flicker(pred, mask)
-        metrics["flicker_reference"] = M.flicker(ref, mask)
+        metrics["flicker_pred"] = M.flicker(pred, mask) if mask is None or (mask[1:] & mask[:-1]).any() \
+            else float("nan")
+        if not image_mode:
+            metrics["flicker_reference"] = M.flicker(ref_img, mask) if mask is None or (mask[1:] & mask[:-1]).any() \
+                else float("nan")
         if cfg.secondary_motion and sdi is not None and sdi[:-1].any():
-            for label, video in (("pred", pred), ("reference", ref)):
+            videos = (("pred", pred),) if image_mode else (("pred", pred), ("reference", ref_img))
+            for label, video in videos:
                 for k, v in M.secondary_motion(video, sdi, mask).items():
                     metrics[f"secondary_{k}_{label}"] = v
-    return {"format_version": FORMAT_VERSION, "pred": str(cfg.pred), "reference": str(cfg.reference),
-            "mask": None if mask_dir is None else str(mask_dir), "sdi_mask": None if sdi_dir is None else str(sdi_dir),
-            "num_frames": len(names), "size": [int(shape[1]), int(shape[0])], "metrics": metrics,
-            "per_frame": per_frame, "not_computed": NOT_COMPUTED}
+    report = {"format_version": FORMAT_VERSION, "pred": str(clip.path),
+              "reference": str(ref.path), "against": "image" if image_mode else "video",
+              "mask": None if mask_dir is None else str(mask_dir), "sdi_mask": None if sdi_dir is None else str(sdi_dir),
+              "reference_mask": str(ref.mask) if image_mode and ref.mask is not None else None,
+              "num_frames": len(names), "size": [int(shape[1]), int(shape[0])], "metrics": metrics,
+              "per_frame": per_frame, "not_computed": _not_computed(deep, cfg, image_mode)}
+    return report, feats
+
+
+def evaluate(cfg: EvaluateConfig, deep=None) -> dict[str, Any]:
+    """The report of one run (see the module docstring): a clip's report, or for a dataset the dataset-level
+    ``metrics`` (frame-weighted means; FID over all frames; flicker / secondary motion: means over clips) with
+    the per-clip reports under ``clips``. ``deep``: a ``DeepMetrics`` (None: learned metrics not computed)."""
+    cfg.validate()
+    clips, dataset = find_clips(cfg.pred)
+    reports, feats_all, refs_seen = [], {"pred": [], "ref": []}, {}
+    for clip in clips:
+        ref = resolve_reference(clip, cfg.reference, cfg.against, dataset)
+        rep, feats = evaluate_clip(clip, ref, cfg, deep)
+        reports.append(rep)
+        if "pred" in feats:
+            feats_all["pred"].append(feats["pred"])
+            key = str(Path(ref.path).resolve())
+            if isinstance(ref, ImageRef):
+                refs_seen.setdefault(key, feats["ref"])  # each distinct reference image once
+            else:
+                feats_all["ref"].append(feats["ref"])
+    if not dataset:
+        return json_safe(reports[0])
+    metrics: dict[str, Any] = {}
+    keys = [k for k in reports[0]["per_frame"]]
+    for k in keys:
+        vals = [v for r in reports for v in r["per_frame"].get(k, [])]
+        metrics[k] = _mean_inf_aware(vals) if k.startswith("psnr") else _nanmean(vals)
+    if feats_all["pred"]:
+        from rig2wave.evaluation.fid import fid_from_features
+
+        ref_feats = feats_all["ref"] or list(refs_seen.values())
+        metrics["fid"] = fid_from_features(np.concatenate(feats_all["pred"]), np.concatenate(ref_feats))
+    for k in sorted({k for r in reports for k in r["metrics"] if k.startswith(("flicker", "secondary"))}):
+        metrics[k] = _nanmean([r["metrics"][k] for r in reports if k in r["metrics"]])
+    out = {"format_version": FORMAT_VERSION, "pred": str(cfg.pred), "reference": cfg.reference,
+           "against": reports[0]["against"], "num_clips": len(reports),
+           "num_frames": int(sum(r["num_frames"] for r in reports)), "metrics": metrics,
+           "not_computed": reports[0]["not_computed"], "clips": reports}
+    return json_safe(out)
+
+
+# ------------------------------------------------------------------------------------------ strict JSON
+def json_safe(report: dict[str, Any]) -> dict[str, Any]:
+    """``report`` with every non-finite float replaced by None and listed in ``null_values`` (path -> what it
+    was, per-frame lists summarised), so ``json.dumps(..., allow_nan=False)`` accepts it."""
+    nulls: dict[str, str] = dict(report.get("null_values", {}))
+
+    def clean(obj, path):
+        if isinstance(obj, float) or isinstance(obj, np.floating):
+            if math.isfinite(obj):
+                return float(obj)
+            nulls[path] = "inf" if obj > 0 else ("-inf" if obj < 0 else "nan")
+            return None
+        if isinstance(obj, dict):
+            return {k: clean(v, f"{path}.{k}" if path else str(k)) for k, v in obj.items()}
+        if isinstance(obj, (list, tuple)):
+            if obj and all(isinstance(v, (float, np.floating)) for v in obj):
+                bad = [v for v in obj if not math.isfinite(v)]
+                if bad:
+                    n_inf = sum(1 for v in bad if v == float("inf"))
+                    nulls[path] = f"{len(bad)} of {len(obj)} values not finite ({n_inf} inf, {len(bad) - n_inf} nan)"
+                return [float(v) if math.isfinite(v) else None for v in obj]
+            return [clean(v, f"{path}[{i}]") for i, v in enumerate(obj)]
+        return obj
+
+    out = clean({k: v for k, v in report.items() if k != "null_values"}, "")
+    out["null_values"] = nulls
+    if nulls:
+        out["null_note"] = ("null = not finite: inf is the PSNR of identical frames, nan a mean over no pixels or "
+                            "frames (e.g. an empty mask)")
+    return out
 
 
 def format_table(report: dict[str, Any]) -> str:
@@ -156,19 +472,26 @@ def format_table(report: dict[str, Any]) -> str:
     m = report["metrics"]
     rows = []
     done = set()
+
+    def fmt(v):
+        return "null" if v is None else f"{v:.4f}"
+
     for k, v in m.items():
         if k in done:
             continue
         if k.endswith("_pred"):
             base = k[: -len("_pred")]
-            other = m.get(f"{base}_reference")
-            rows.append((base, f"{v:.4f}", "" if other is None else f"{other:.4f}"))
+            other = m.get(f"{base}_reference", "")
+            rows.append((base, fmt(v), "" if other == "" else fmt(other)))
             done |= {k, f"{base}_reference"}
         elif not k.endswith("_reference"):
-            rows.append((k, f"{v:.4f}", ""))
+            rows.append((k, fmt(v), ""))
             done.add(k)
-    w = max(len(r[0]) for r in rows)
-    lines = [f"{report['num_frames']} frames, {report['size'][0]}x{report['size'][1]}",
+    for k, why in report.get("not_computed", {}).items():
+        rows.append((k, "-", why))
+    w = max([len(r[0]) for r in rows] + [6])
+    size = f", {report['size'][0]}x{report['size'][1]}" if "size" in report else f", {report.get('num_clips')} clips"
+    lines = [f"{report['num_frames']} frames{size}, against the reference {report.get('against', 'video')}",
              f"{'metric':{w}s}  {'prediction':>12s}  {'reference':>12s}"]
     lines += [f"{a:{w}s}  {b:>12s}  {c:>12s}" for a, b, c in rows]
     return "\n".join(lines)

@@ -217,19 +217,24 @@ def load_metric_nets(weights_dir: str | Path | None, metrics: Iterable[str] = ("
 
 
 def tiny_metric_nets(seed: int = 0) -> MetricNets:
-    """Random tiny networks of the same classes (tests, demos), deterministic in ``seed``; BatchNorm running
-    statistics are randomised too, so every layer matters."""
+    """Random tiny networks of the same classes (tests, demos), deterministic in ``seed``. The tiny Inception's
+    BatchNorm statistics are calibrated on one seeded random batch (otherwise the activations of a default-
+    initialised 20-layer trunk shrink to ~1e-8 and every FID is ~0)."""
     with seeded_init(seed):
         lp = LPIPS(LPIPSConfig.tiny()).eval()
         for lin in lp.lins:  # the official heads are non-negative (clamped in training)
             with torch.no_grad():
                 lin.model[1].weight.abs_()
-        inc = FIDInceptionV3(InceptionConfig.tiny()).eval()
-        for m in inc.modules():
-            if isinstance(m, torch.nn.BatchNorm2d):
-                with torch.no_grad():
-                    m.running_mean.normal_(0, 0.1)
-                    m.running_var.uniform_(0.5, 1.5)
+        inc = FIDInceptionV3(InceptionConfig.tiny())
+        bns = [m for m in inc.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+        for m in bns:
+            m.reset_running_stats()
+            m.momentum = None  # cumulative average: the statistics of the calibration batch
+        with torch.no_grad():
+            inc.train()(torch.rand(8, 3, 64, 64))
+        for m in bns:
+            m.momentum = 0.1
+        inc.eval()
         clip = CLIPImageEncoder(CLIPConfig.tiny()).eval()
     return MetricNets(lp, inc, clip)
 
