@@ -8,11 +8,12 @@ Each subcommand lives in ``rig2wave.commands.<module>`` and exposes
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 
 from rig2wave import __version__
-from rig2wave.errors import Rig2WaveError
+from rig2wave.errors import Rig2WaveError, one_line
 
 #: name -> (module under rig2wave.commands, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -62,7 +63,14 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         return int(args._run(args) or 0)
     except Rig2WaveError as exc:
-        print(f"rig2wave: error: {exc}", file=sys.stderr)
+        print(f"rig2wave: error: {one_line(str(exc))}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # disk full, permissions, a vanished file: the environment, not a bug
+        name = f" '{exc.filename}'" if getattr(exc, "filename", None) else ""
+        what = exc.strerror or (exc.args[0] if exc.args else type(exc).__name__)
+        hint = "; free some disk space and run again" if exc.errno == errno.ENOSPC else "; check the path and run again"
+        print(f"rig2wave: error: {one_line(f'{type(exc).__name__}{name}: {what}', 400)}{hint} "
+              "(outputs are written atomically: earlier ones are intact)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("rig2wave: interrupted; outputs written so far are complete files", file=sys.stderr)

@@ -5,6 +5,21 @@ traceback."""
 from __future__ import annotations
 
 
+def shorten(value, limit: int = 80) -> str:
+    """``repr(value)`` cut to ``limit`` characters (messages never echo a whole hostile value)."""
+    try:
+        r = repr(value)
+    except Exception:  # noqa: BLE001 - a broken __repr__ must not hide the real error
+        r = f"<{type(value).__name__}>"
+    return r if len(r) <= limit else f"{r[:limit - 12]}... ({len(r)} chars)"
+
+
+def one_line(message: str, limit: int = 1000) -> str:
+    """A message on one line of at most ``limit`` characters (the CLI prints every error so)."""
+    s = " ".join(str(message).split())
+    return s if len(s) <= limit else f"{s[:limit - 40]}... (message cut, {len(s)} chars)"
+
+
 class Rig2WaveError(Exception):
     """A failure caused by the user's input or environment, with a message that says how to fix it."""
 

@@ -101,7 +101,7 @@ def test_char_cfg_errors(tmp_path, example, edit, match):
 def test_bad_yaml_and_missing_file(tmp_path, example):
     p = tmp_path / "bad.yaml"
     p.write_text("skeleton: [unclosed")
-    with pytest.raises(InputError, match="cannot be read as YAML"):
+    with pytest.raises(InputError, match="cannot be read as YAML at line 1"):
         read_char_cfg(p, example.mask.shape)
     with pytest.raises(InputError, match="does not exist"):
         read_char_cfg(tmp_path / "none.yaml", example.mask.shape)

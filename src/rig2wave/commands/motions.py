@@ -74,10 +74,13 @@ def run(args: argparse.Namespace) -> int:
             runtime.info(f"wrote {Path(args.preview) / p.name}")
         return 0
     if args.bvh:
-        for path in args.bvh:
-            s = load_source(path, cfg)
+        import dataclasses
+
+        for path in args.bvh:  # the header, hierarchy and first frames are enough: any length is inspected fast
+            s = load_source(path, dataclasses.replace(cfg, start=0, end=1, fps=None))
             m = s.meta
-            print(f"{path}: {s.num_frames} frames, {s.fps:g} fps, {s.duration_s:.2f} s, {len(s.names)} joints, "
+            n = m.get("frames_in_file", s.num_frames)
+            print(f"{path}: {n} frames, {s.fps:g} fps, {n / s.fps:.2f} s, {len(s.names)} joints, "
                   f"up axis {m['up_axis']}, {m['metres_per_unit']:.4g} m per unit, names '{m['mapping_profile']}'")
             for k, v in s.joint_map.items():
                 print(f"  {k:15s} <- {v}")

@@ -20,7 +20,7 @@ import numpy as np
 from rig2wave.drawing.ad_canonical import (AD_COPY, AD_JOINTS, AD_LIMB_CHILD, AD_TO_CANONICAL, ad_to_canonical,
                                            canonical_to_ad, nearest_inside, unit)
 from rig2wave.drawing.body_plan import normalize_skeleton
-from rig2wave.errors import InputError
+from rig2wave.errors import InputError, shorten
 
 #: Distance (px) within which a given joint outside the silhouette is snapped onto it.
 SNAP_PX = 6.0
@@ -72,29 +72,29 @@ def read_char_cfg_joints(path: str | Path, image_shape: tuple[int, ...], mask: n
     (their parts then follow the nearest bones through skinning). ``body_plan``: 'auto' (from the
     joints), 'biped' or 'quadruped'.
     """
-    import yaml
+    from rig2wave.config import read_yaml_file
 
     path = Path(path)
     fix = "see the AnimatedDrawings char_cfg.yaml format (width, height, skeleton: [{loc: [x, y], name, parent}])"
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"joints file '{path}' does not exist; check the --joints path") from None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise InputError(f"joints file '{path}' cannot be read as YAML ({exc}); {fix}") from None
+    if not path.exists():
+        raise InputError(f"joints file '{path}' does not exist; check the --joints path")
+    data = read_yaml_file(path, "joints file", InputError, fix)
     if not isinstance(data, dict) or not isinstance(data.get("skeleton"), list):
         raise InputError(f"joints file '{path}' has no 'skeleton' list; {fix}")
     H, W = int(image_shape[0]), int(image_shape[1])
     for key, size in (("width", W), ("height", H)):
         if key in data and data[key] != size:
-            raise InputError(f"joints file '{path}' is for an image with {key} {data[key]!r}, but the drawing "
+            raise InputError(f"joints file '{path}' is for an image with {key} {shorten(data[key])}, but the drawing "
                              f"is {W}x{H} pixels; give the char_cfg.yaml made for this drawing (or rescale "
                              f"its joints)")
     joints: dict[str, np.ndarray] = {}
     parents: dict[str, object] = {}
     for k, entry in enumerate(data["skeleton"]):
         if not isinstance(entry, dict) or "name" not in entry or "loc" not in entry:
-            raise InputError(f"joints file '{path}': skeleton entry {k} ({entry!r}) needs 'name' and 'loc'; {fix}")
+            raise InputError(f"joints file '{path}': skeleton entry {k} ({shorten(entry)}) needs 'name' and 'loc'; {fix}")
+        if not isinstance(entry["name"], (str, int)) or not isinstance(entry.get("parent"), (str, int, type(None))):
+            raise InputError(f"joints file '{path}': skeleton entry {k} has name {shorten(entry['name'])} and parent "
+                             f"{shorten(entry.get('parent'))}; both must be joint names (the root's parent null)")
         name = str(entry["name"])
         if "parent" not in entry:
             raise InputError(f"joints file '{path}': joint '{name}' has no 'parent' key; give its parent's "
@@ -105,7 +105,7 @@ def read_char_cfg_joints(path: str | Path, image_shape: tuple[int, ...], mask: n
         except (TypeError, ValueError):
             xy = np.zeros(0)
         if xy.shape != (2,) or not np.isfinite(xy).all():
-            raise InputError(f"joints file '{path}': joint '{name}' has loc {loc!r}; give two pixel numbers [x, y]")
+            raise InputError(f"joints file '{path}': joint '{name}' has loc {shorten(loc)}; give two pixel numbers [x, y]")
         if name in joints:
             raise InputError(f"joints file '{path}': joint '{name}' appears twice; keep one")
         joints[name] = xy

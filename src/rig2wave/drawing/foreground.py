@@ -36,6 +36,15 @@ def _quadratic_basis(h: int, w: int) -> np.ndarray:
     return np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)
 
 
+def _ramp_rows(coef: np.ndarray, H: int, W: int, r0: int, r1: int) -> np.ndarray:
+    """Rows r0:r1 of the ramp B = basis @ coef: (r1 - r0, W, 3) float32, evaluated separably (no
+    (H, W, 6) basis: 3.2 GB at 8192x8192)."""
+    c = coef.astype(np.float32)  # (6, 3): [1, x, y, x^2, xy, y^2]
+    x = ((np.arange(W, dtype=np.float32) + 0.5) / W - 0.5)[None, :, None]
+    y = ((np.arange(r0, r1, dtype=np.float32) + 0.5) / H - 0.5)[:, None, None]
+    return (c[0] + c[2] * y + c[5] * y * y) + x * (c[1] + c[4] * y) + c[3] * x * x
+
+
 def background_model(rgb: np.ndarray, iters: int = 4, step: int = 4) -> tuple[np.ndarray, float]:
     """Robust quadratic colour ramp of the paper.
 
@@ -43,7 +52,15 @@ def background_model(rgb: np.ndarray, iters: int = 4, step: int = 4) -> tuple[np
     (colour distance, 0..441) of the pixels taken as paper. The fit runs on a ``step``-times
     downsampled image.
     """
+    coef, sigma = _background_fit(rgb, iters, step)
     H, W = rgb.shape[:2]
+    return _ramp_rows(coef, H, W, 0, H), sigma
+
+
+def _background_fit(rgb: np.ndarray, iters: int = 4, step: int = 4) -> tuple[np.ndarray, float]:
+    """(6, 3) float64 coefficients of the ramp on the quadratic basis, and sigma (background_model)."""
+    H, W = rgb.shape[:2]
+    step = max(step, -(-max(H, W) // 1024))  # a smooth ramp: at most 1024 pixels a side are fitted
     small = cv2.resize(rgb, (max(W // step, 8), max(H // step, 8)), interpolation=cv2.INTER_AREA)
     h, w = small.shape[:2]
     A = _quadratic_basis(h, w).reshape(-1, 6)
@@ -59,16 +76,21 @@ def background_model(rgb: np.ndarray, iters: int = 4, step: int = 4) -> tuple[np
         r = np.linalg.norm(X - A @ coef, axis=1)
         sigma = float(1.4826 * np.median(r[sel]) + 1e-3)
         sel = r < max(3.0 * sigma, 6.0)
-    B = (_quadratic_basis(H, W) @ coef).astype(np.float32)
-    return B, sigma
+    return coef, sigma
 
 
 def segment_paper(rgb: np.ndarray, k_sigma: float = 4.0, min_contrast: float = 12.0,
                   close_px: int = 3, grow_px: int = 2) -> np.ndarray:
     """Foreground of a drawing on paper: (H, W, 3) uint8 -> (H, W) bool (see the module doc)."""
-    B, sigma = background_model(rgb)
-    dist = np.linalg.norm(rgb.astype(np.float32) - B, axis=2)
-    ink = (dist > max(k_sigma * sigma, min_contrast)).astype(np.uint8)
+    coef, sigma = _background_fit(rgb)
+    H, W = rgb.shape[:2]
+    thr2 = np.float32(max(k_sigma * sigma, min_contrast)) ** 2
+    ink = np.empty((H, W), np.uint8)
+    rows = max(1, (1 << 22) // max(W, 1))  # ~4 M pixels per chunk: memory bounded at any image size
+    for r0 in range(0, H, rows):
+        r1 = min(H, r0 + rows)
+        d = rgb[r0:r1].astype(np.float32) - _ramp_rows(coef, H, W, r0, r1)
+        ink[r0:r1] = np.einsum("ijc,ijc->ij", d, d) > thr2
     if close_px > 0:
         ink = cv2.morphologyEx(ink, cv2.MORPH_CLOSE, _disk(close_px))
     # flood fill from the border through paper: pad with a paper ring so the border is one region

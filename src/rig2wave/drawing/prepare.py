@@ -15,7 +15,7 @@ from rig2wave.drawing.body_plan import BODY_PLANS
 from rig2wave.drawing.char_cfg import EXTRA_JOINTS_MODES, SNAP_PX, read_char_cfg_joints
 from rig2wave.drawing.detect_joints import auto_joints
 from rig2wave.errors import ConfigError, InputError
-from rig2wave.io.files import read_image, read_mask
+from rig2wave.io.files import MAX_DRAWING_PIXELS, read_image, read_mask
 from rig2wave.runtime import Timings
 
 #: A hair or SDI mask with more than this fraction of its pixels off the silhouette is refused.
@@ -98,7 +98,7 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
     if not cfg.image:
         raise InputError("no drawing given; pass the drawing's image file")
     with t("drawing.read"):
-        raw = read_image(cfg.image, what="drawing")
+        raw = read_image(cfg.image, what="drawing", max_pixels=MAX_DRAWING_PIXELS)
         rgb, alpha = composite_on_white(raw)
         shape = rgb.shape[:2]
     with t("drawing.foreground"):

@@ -26,6 +26,11 @@ os.umask(_UMASK)
 
 #: Largest accepted image side in pixels; larger inputs are refused with a resize hint.
 MAX_IMAGE_SIDE = 8192
+#: Largest drawing area in pixels (build's work and memory grow with it: 4096x4096 takes ~28 CPU-s
+#: and 1.1 GB); larger drawings are refused from the file header, before any decoding.
+MAX_DRAWING_PIXELS = 4096 * 4096
+#: Smallest accepted image side in pixels.
+MIN_IMAGE_SIDE = 16
 
 
 @contextlib.contextmanager
@@ -287,11 +292,14 @@ def check_writable_dir(path: str | os.PathLike) -> Path:
     return path
 
 
-def read_image(path: str | os.PathLike, mode: str | None = None, what: str = "image") -> np.ndarray:
+def read_image(path: str | os.PathLike, mode: str | None = None, what: str = "image",
+               max_pixels: int | None = None) -> np.ndarray:
     """Read an image file into a uint8 array with clear errors.
 
     ``mode``: None keeps the file's channels (L -> (H, W), RGB -> (H, W, 3), RGBA -> (H, W, 4));
-    "L", "RGB" or "RGBA" converts. Refuses unreadable files and sides above MAX_IMAGE_SIDE.
+    "L", "RGB" or "RGBA" converts. 16-bit and float images are scaled to 0..255 (not clipped).
+    Refuses unreadable files, sides above MAX_IMAGE_SIDE or below MIN_IMAGE_SIDE, and areas above
+    ``max_pixels`` (checked from the header, before decoding).
     """
     from PIL import Image, UnidentifiedImageError
 
@@ -309,13 +317,21 @@ def read_image(path: str | os.PathLike, mode: str | None = None, what: str = "im
                     f"{what} '{path}' is {w}x{h} pixels, larger than the {MAX_IMAGE_SIDE}-pixel limit; "
                     f"resize it (e.g. to 1024 pixels on the long side) and try again"
                 )
-            if w < 16 or h < 16:
-                raise InputError(f"{what} '{path}' is only {w}x{h} pixels; give an image of at least 64x64")
+            if max_pixels is not None and w * h > max_pixels:
+                raise InputError(
+                    f"{what} '{path}' is {w}x{h} pixels ({w * h / 1e6:.0f} Mpixel), more than the "
+                    f"{max_pixels / 1e6:.1f} Mpixel limit (e.g. 4096x4096); resize it (1024-2048 pixels "
+                    f"on the long side is plenty) and try again")
+            if w < MIN_IMAGE_SIDE or h < MIN_IMAGE_SIDE:
+                raise InputError(f"{what} '{path}' is only {w}x{h} pixels; give an image of at least "
+                                 f"{MIN_IMAGE_SIDE}x{MIN_IMAGE_SIDE} (a drawing is best 512 pixels or more)")
             im.load()
+            if im.mode in ("I", "I;16", "I;16B", "I;16L", "I;16N", "F"):  # 16-bit / float: scale, do not clip
+                im = _to_8bit(im)
             if mode is None:
                 if im.mode in ("L", "RGB", "RGBA"):
                     out = im
-                elif im.mode in ("1", "I", "I;16", "F"):
+                elif im.mode == "1":
                     out = im.convert("L")
                 elif "A" in im.mode or (im.mode == "P" and "transparency" in im.info):
                     out = im.convert("RGBA")
@@ -330,6 +346,24 @@ def read_image(path: str | os.PathLike, mode: str | None = None, what: str = "im
         raise InputError(
             f"{what} '{path}' cannot be read as an image ({exc}); give a PNG or JPEG file"
         ) from None
+
+
+def _to_8bit(im):
+    """A 16-bit or float single-channel PIL image as mode "L", scaled by its range (16-bit: 0..65535
+    -> 0..255; float: 0..1 when the values lie there, else 0..255 clipped)."""
+    from PIL import Image
+
+    a = np.asarray(im)
+    if im.mode == "F":
+        a = a.astype(np.float64)
+        a = np.nan_to_num(a, nan=0.0, posinf=255.0, neginf=0.0)
+        scale = 255.0 if a.size and 0.0 <= a.min() and a.max() <= 1.0 else 1.0
+        return Image.fromarray(np.clip(np.round(a * scale), 0, 255).astype(np.uint8), "L")
+    a = a.astype(np.int64)
+    if im.mode == "I" and a.size and (a.min() < 0 or a.max() > 65535):  # 32-bit integers: their own range
+        lo, hi = int(a.min()), int(a.max())
+        return Image.fromarray(((a - lo) * 255 // max(hi - lo, 1)).astype(np.uint8), "L")
+    return Image.fromarray(((np.clip(a, 0, 65535) * 255 + 32767) // 65535).astype(np.uint8), "L")
 
 
 def read_mask(path: str | os.PathLike, what: str = "mask") -> np.ndarray:

@@ -52,19 +52,14 @@ def _yaml():
 
 
 def load_ad_yaml(path: str | Path, what: str) -> dict:
-    """A mapping from an AD YAML file, with tuple tags as lists (never ``yaml.unsafe_load``)."""
-    yaml, loader = _yaml()
+    """A mapping from an AD YAML file, with tuple tags as lists (config.read_yaml_file: safe, bounded,
+    anchors/aliases refused; never ``yaml.unsafe_load``)."""
+    from rig2wave.config import read_yaml_file
+
     path = Path(path)
-    try:
-        size = path.stat().st_size
-        if size > MAX_CONFIG_BYTES:
-            raise InputError(f"{what} '{path}' is {size} bytes; an AnimatedDrawings config is a few kB")
-        data = yaml.load(path.read_text(encoding="utf-8"), Loader=loader)  # noqa: S506 (a SafeLoader subclass)
-    except FileNotFoundError:
-        raise InputError(f"{what} '{path}' does not exist") from None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise InputError(f"{what} '{path}' cannot be read as YAML ({type(exc).__name__}: "
-                         f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+    if not path.exists():
+        raise InputError(f"{what} '{path}' does not exist")
+    data = read_yaml_file(path, what, InputError, "give an AnimatedDrawings YAML config")
     if not isinstance(data, dict):
         raise InputError(f"{what} '{path}' must be a YAML mapping")
     return data

@@ -125,23 +125,59 @@ class _Tokens:
         return v
 
 
-def parse_bvh(path: str | Path) -> BvhData:
-    """Read and validate a BVH file (hierarchy and motion) -> BvhData in file axes/units."""
+#: Hierarchy lines read before MOTION at most (a 2000-joint skeleton needs ~10,000).
+MAX_HIERARCHY_LINES = 200_000
+
+
+def _read_hierarchy(f, path: Path) -> tuple[list[str], bool]:
+    """The lines up to (excluding) the MOTION line, and whether a MOTION line was found; bounded."""
+    lines: list[str] = []
+    for raw in f:
+        line = raw.decode("utf-8", errors="replace")
+        if not lines:
+            line = line.lstrip("\ufeff")
+        if line.strip().upper().startswith("MOTION"):
+            return [l.rstrip("\r\n") for l in lines], True
+        lines.append(line)
+        if len(lines) > MAX_HIERARCHY_LINES:
+            raise InputError(f"BVH file '{path}': no MOTION section in the first {MAX_HIERARCHY_LINES} lines; "
+                             f"the file is not a BVH or its hierarchy is too large")
+    return [l.rstrip("\r\n") for l in lines], False
+
+
+def parse_bvh(path: str | Path, frames_wanted=None) -> BvhData:
+    """Read and validate a BVH file (hierarchy and motion) -> BvhData in file axes/units.
+
+    ``frames_wanted(declared, frame_time) -> int | None``: called once the MOTION header is read,
+    before any frame; it may raise (a clip refused from its header) or return how many leading
+    frames to read (None: all). Only those frames are read and checked: ``--end 10`` on a
+    100,000-frame file reads 10-odd lines. The hierarchy is parsed iteratively (any depth).
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        f = open(path, "rb")
     except OSError as exc:
         raise InputError(f"BVH file '{path}' cannot be read: {exc.strerror or exc}") from None
-    lines = text.lstrip("\ufeff").splitlines()
-    motion_line = next((n for n, l in enumerate(lines) if l.strip().upper().startswith("MOTION")), None)
-    tk = _Tokens(lines, str(path))
-    if not lines or not lines[0].strip().upper().startswith("HIERARCHY") and "HIERARCHY" not in text[:200]:
+    with f:
+        try:
+            return _parse(f, path, frames_wanted)
+        except OSError as exc:
+            raise InputError(f"BVH file '{path}' cannot be read: {exc.strerror or exc}") from None
+
+
+def _parse(f, path: Path, frames_wanted) -> BvhData:
+    lines, has_motion = _read_hierarchy(f, path)
+    first_line = next((l for l in lines if l.strip()), "")
+    if not first_line.strip().upper().startswith("HIERARCHY") and "HIERARCHY" not in "".join(lines)[:200]:
         raise InputError(f"BVH file '{path}' does not start with HIERARCHY; is it a BVH file?")
-    if motion_line is None:
+    if not has_motion:
         raise InputError(f"BVH file '{path}' has no MOTION section; the file is truncated or malformed")
+    motion_line = len(lines)
+    tk = _Tokens(lines, str(path))
     tk.fill(motion_line)
 
     names: list[str] = []
+    seen: set[str] = set()
     parents: list[int] = []
     offsets: list[list[float]] = []
     channels: list[list[str]] = []
@@ -162,10 +198,14 @@ def parse_bvh(path: str | Path) -> BvhData:
             raise tk.error(f"{keyword} without a name", line)
         return name
 
-    def read_joint(name: str, parent: int, line: int, is_end: bool) -> None:
+    open_joints: list[tuple[int, str, bool]] = []  # the joints whose block is open: (index, name, End Site)
+
+    def open_joint(name: str, parent: int, line: int, is_end: bool) -> None:
+        """Read a joint's header (name, '{', OFFSET, CHANNELS) and open its block."""
         j = len(names)
-        if name in names:
+        if name in seen:
             raise tk.error(f"joint name '{name}' appears twice; joint names must be unique", line)
+        seen.add(name)
         names.append(name)
         parents.append(parent)
         end_site.append(is_end)
@@ -193,22 +233,24 @@ def parse_bvh(path: str | Path) -> BvhData:
                     raise tk.error(f"joint '{name}' lists channel '{c}' twice", cl)
                 chans.append(c)
             channels.append(chans)
-        while True:
-            t, ln = tk.next(f"the block of joint '{name}'")
-            if t == "}":
-                return
-            if is_end:
-                raise tk.error(f"unexpected '{t}' inside the End Site of '{names[parent]}'", ln)
-            if t == "JOINT":
-                read_joint(joint_name(ln, "JOINT"), j, ln, False)
-            elif t == "End":
-                tk.expect("Site", "'End Site'")
-                read_joint(f"{name}_End", j, ln, True)
-            else:
-                raise tk.error(f"unexpected '{t}' in the block of joint '{name}' "
-                               f"(expected JOINT, End Site or '}}')", ln)
+        open_joints.append((j, name, is_end))
 
-    read_joint(joint_name(line, "ROOT"), -1, line, False)
+    open_joint(joint_name(line, "ROOT"), -1, line, False)
+    while open_joints:  # one loop over the tokens, no recursion: any depth of hierarchy
+        j, name, is_end = open_joints[-1]
+        t, ln = tk.next(f"the block of joint '{name}'")
+        if t == "}":
+            open_joints.pop()
+        elif is_end:
+            raise tk.error(f"unexpected '{t}' inside the End Site of '{names[parents[j]]}'", ln)
+        elif t == "JOINT":
+            open_joint(joint_name(ln, "JOINT"), j, ln, False)
+        elif t == "End":
+            tk.expect("Site", "'End Site'")
+            open_joint(f"{name}_End", j, ln, True)
+        else:
+            raise tk.error(f"unexpected '{t}' in the block of joint '{name}' "
+                           f"(expected JOINT, End Site or '}}')", ln)
     if tk.peek() == "ROOT":
         raise tk.error("the file has several ROOT joints; rig2wave reads one skeleton per BVH file. "
                        "Split the file, or export a single skeleton")
@@ -218,7 +260,7 @@ def parse_bvh(path: str | Path) -> BvhData:
     # ---------------------------------------------------------------- motion section
     n_ch = sum(len(c) for c in channels)
     mline = motion_line + 1
-    header = lines[motion_line + 1: motion_line + 3]
+    header = [raw.decode("utf-8", errors="replace") for _, raw in zip(range(2), f)]
     if len(header) < 2:
         raise InputError(f"BVH file '{path}', line {mline}: MOTION must be followed by 'Frames: N' and "
                          f"'Frame Time: T'; the file is truncated")
@@ -246,15 +288,27 @@ def parse_bvh(path: str | Path) -> BvhData:
     if not np.isfinite(frame_time) or not 1e-3 <= frame_time <= 10.0:
         raise InputError(f"BVH file '{path}', line {mline + 2}: Frame Time {time_line[2]} s is not a valid "
                          f"frame duration (expected e.g. 0.0333333 for 30 fps)")
-    first = motion_line + 3
-    data_idx = [n for n in range(first, len(lines)) if lines[n].strip()]
-    if len(data_idx) < declared:
-        raise InputError(f"BVH file '{path}': declares {declared} frames but holds only {len(data_idx)} "
+    keep = None if frames_wanted is None else frames_wanted(declared, frame_time)
+    keep = declared if keep is None else max(1, min(int(keep), declared))
+    data_idx: list[int] = []  # 0-based line numbers of the frames read
+    rows: list[list[str]] = []
+    n = motion_line + 2
+    for raw in f:
+        n += 1
+        r = raw.split()
+        if not r:
+            continue
+        if len(rows) == keep:
+            if keep < declared:
+                break  # the frames beyond the ones used are not read
+            raise InputError(f"BVH file '{path}', line {n + 1}: more frame lines than the "
+                             f"{declared} declared on line {mline + 1}; fix the 'Frames:' count")
+        data_idx.append(n)
+        rows.append([v.decode("utf-8", errors="replace") for v in r])
+    if len(rows) < keep:
+        raise InputError(f"BVH file '{path}': declares {declared} frames but holds only {len(rows)} "
                          f"frame lines; the file is truncated")
-    if len(data_idx) > declared:
-        raise InputError(f"BVH file '{path}', line {data_idx[declared] + 1}: more frame lines than the "
-                         f"{declared} declared on line {mline + 1}; fix the 'Frames:' count")
-    rows = [lines[n].split() for n in data_idx]
+    in_file, declared = declared, keep
     for n, r in zip(data_idx, rows):
         if len(r) != n_ch:
             raise InputError(f"BVH file '{path}', line {n + 1}: {len(r)} values but the hierarchy declares "
@@ -270,7 +324,7 @@ def parse_bvh(path: str | Path) -> BvhData:
                     raise InputError(f"BVH file '{path}', line {n + 1}: '{v}' is not a number") from None
         raise
     data = BvhData(names, np.array(parents, np.int32), np.array(offsets, np.float64), channels,
-                   np.array(end_site, bool), frames, frame_time, str(path))
+                   np.array(end_site, bool), frames, frame_time, str(path), {"frames_in_file": in_file})
     _check_values(data, data_idx)
     return data
 

@@ -172,7 +172,29 @@ def _seen_text(seen: dict[str, tuple]) -> str:
 
 def read_settings(cfg: MotionConfig) -> dict[str, Any]:
     """The MotionConfig fields that decide how a BVH file is read (see ``retarget``)."""
-    return {"mapping": cfg.mapping, "up_axis": cfg.up_axis, "unit": cfg.unit}
+    return {"mapping": cfg.mapping, "up_axis": cfg.up_axis, "unit": cfg.unit,
+            "frames": [cfg.start, cfg.end, cfg.fps, cfg.max_frames]}
+
+
+def frames_wanted(cfg: MotionConfig, path: str | Path):
+    """For parse_bvh: from the MOTION header alone, refuse a clip whose output (cfg.fps, [start, end))
+    exceeds cfg.max_frames, and read only the source frames that output needs."""
+    import math
+
+    def wanted(declared: int, frame_time: float) -> int | None:
+        src_fps = _snap_fps(frame_time)
+        fps = float(cfg.fps or src_fps)
+        n_out = int(math.floor((declared - 1) * fps / src_fps + 1e-9)) + 1  # retarget's _count_output_frames
+        end = n_out if cfg.end is None else min(cfg.end, n_out)
+        if end - cfg.start > cfg.max_frames:
+            raise InputError(f"motion '{path}' has {end - cfg.start} frames at {fps:g} fps ({declared} in the "
+                             f"file), more than the limit of {cfg.max_frames}; pick a part with --start/--end "
+                             f"(output frames), e.g. --start 0 --end {cfg.max_frames}")
+        if cfg.end is None:
+            return None
+        return int(math.ceil((end - 1) * src_fps / fps)) + 2  # the last output frame interpolates two
+
+    return wanted
 
 
 def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None) -> SourceMotion:
@@ -181,7 +203,7 @@ def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None) -> Source
     from rig2wave.motion.mapping import load_mapping_file, map_joints
 
     cfg = cfg or MotionConfig()
-    data = parse_bvh(path)
+    data = parse_bvh(path, frames_wanted(cfg, path))
     R, T = data.local_transforms()
     rest_file = np.zeros_like(data.offsets)
     for j, p in enumerate(data.parents):
@@ -231,6 +253,7 @@ def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None) -> Source
             "up_seen": {k: v[0] for k, v in seen.items()},
             "metres_per_unit": unit,
             "mapping_profile": profile, "fps_in_file": data.fps,
+            "frames_in_file": data.meta.get("frames_in_file", data.num_frames), "frames_read": data.num_frames,
             "rotation_orders": {n: "".join(c[0] for c in ch if c.endswith("rotation"))
                                 for n, ch in zip(data.names, data.channels)}}
     return SourceMotion(list(data.names), data.parents, (data.offsets @ B.T) * unit, Rw, Tw,
@@ -255,6 +278,8 @@ def source_from_ad_motion(path: str | Path, cfg: MotionConfig | None = None) -> 
                          f"filepath, start_frame_idx, end_frame_idx, up, scale); give that or a .bvh file")
     ad = read_motion_config(path)
     read_cfg = cfg if cfg.up_axis != "auto" else dc_replace(cfg, up_axis=ad.up)
+    # the output window applies after the AD cut: read the file's frames up to the cut's end
+    read_cfg = dc_replace(read_cfg, start=0, end=ad.end, fps=None, max_frames=10_000_000)
     src = source_from_bvh(ad.bvh, read_cfg)
     if ad.start >= src.num_frames:
         raise InputError(f"motion config '{path}': start_frame_idx {ad.start} is past the end of '{ad.bvh}' "
