@@ -190,3 +190,20 @@ def read_retarget_config(path: str | Path, data: dict | None = None) -> AdRetarg
         if parent in ("root", "hip") or (parent and parent != "torso"):
             out.setdefault(_AD_CANONICAL[parent], a)
     return AdRetarget(out, front, ignored)
+
+
+def front_legs_mode(mapping: str | Path | None) -> str | None:
+    """'same_side' / 'diagonal' when ``mapping`` is an AD retarget config that drives a quadruped's front
+    legs (``*_f`` joints), else None."""
+    if not mapping:
+        return None
+    try:
+        data = load_ad_yaml(mapping, "mapping file")
+    except InputError:
+        return None
+    if not is_retarget_config(data):
+        return None
+    front = read_retarget_config(mapping, data).front_legs
+    if not front:
+        return None
+    return "same_side" if all(a == b for a, b in front.items()) else "diagonal"

@@ -35,6 +35,11 @@ class MotionConfig:
       while both are below these (exit at ``contact_hysteresis`` times them) for at least
       ``contact_min_frames`` frames; corrections blend in/out over ``contact_blend_frames``.
     max_frames: refuse longer outputs (trim with start/end).
+    body_plan: the character's, "auto" (a spine closer to horizontal than vertical is a quadruped's),
+      "biped" or "quadruped". A quadruped's trunk only turns about the vertical with the source's hips (its
+      spine stays horizontal) and it walks where it faces; its front legs (its arm chains) follow the source's legs.
+    front_legs: which source leg drives a quadruped's front leg: "diagonal" (the opposite one, a trot) or
+      "same_side" (as AnimatedDrawings' four_legs retarget config).
     """
 
     fps: float | None = None
@@ -51,6 +56,8 @@ class MotionConfig:
     contact_min_frames: int = 3
     contact_blend_frames: int = 3
     max_frames: int = 10_000
+    body_plan: str = "auto"
+    front_legs: str = "diagonal"
 
     def validate(self) -> "MotionConfig":
         w = "motion"
@@ -77,4 +84,8 @@ class MotionConfig:
         check_range(w, "contact_min_frames", self.contact_min_frames, 1, 1000)
         check_range(w, "contact_blend_frames", self.contact_blend_frames, 0, 1000)
         check_range(w, "max_frames", self.max_frames, 1, 10_000_000)
+        if self.body_plan not in ("auto", "biped", "quadruped"):
+            raise ConfigError(f"motion.body_plan = {self.body_plan!r}; use 'auto', 'biped' or 'quadruped'")
+        if self.front_legs not in ("diagonal", "same_side"):
+            raise ConfigError(f"motion.front_legs = {self.front_legs!r}; use 'diagonal' or 'same_side'")
         return self

@@ -39,6 +39,46 @@ BONE_CHILD = {"spine": "chest", "neck": "head", "head": "head_top",
 FRAME_JOINTS = {"hips": (("spine", "chest", "neck", "head"), ("left_up_leg", "right_up_leg")),
                 "chest": (("neck", "head"), ("left_arm", "right_arm"))}
 SIDES = ("left", "right")
+#: trunk joints of a quadruped (turned only about the vertical, with the source's hips; never stood up)
+TRUNK = ("hips", "spine", "chest", "neck", "head")
+#: (hip, knee, ankle) of the legs foot cleanup pins; a quadruped's front legs are its arm chains
+LEG_CHAINS = (("up_leg", "leg", "foot"),)
+ARM_AS_LEG = (("arm", "forearm", "hand"),)
+
+
+def body_plan(Q: np.ndarray, tj: dict[str, int], declared: str = "auto") -> tuple[str, float]:
+    """('biped' | 'quadruped', facing) of a rest skeleton Q (J, 3): a quadruped's spine (hips -> chest)
+    runs closer to horizontal than vertical; facing is +1 when its chest is towards +X, else -1."""
+    d = Q[tj["chest"]] - Q[tj["hips"]]
+    facing = 1.0 if d[0] >= 0 else -1.0
+    if declared != "auto":
+        return declared, facing
+    return ("quadruped" if abs(d[0]) > abs(d[1]) else "biped"), facing
+
+
+def _front_legs_from_legs(sj: dict[str, int], front_legs: str) -> dict[str, int]:
+    """Source joints for a quadruped's front legs (its arm chains): the source's legs, the opposite one
+    ('diagonal', a trot) or the same side ('same_side', as AnimatedDrawings' four_legs config)."""
+    out = {k: v for k, v in sj.items() if not k.endswith(("_shoulder", "_arm", "_forearm", "_hand"))}
+    for side in SIDES:
+        src_side = side if front_legs == "same_side" else ("left" if side == "right" else "right")
+        for arm, leg in (("arm", "up_leg"), ("forearm", "leg"), ("hand", "foot")):
+            if f"{src_side}_{leg}" in sj:
+                out[f"{side}_{arm}"] = sj[f"{src_side}_{leg}"]
+    return out
+
+
+def _trunk_turn(name: str, P: np.ndarray, sj: dict[str, int], yaw: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) turn about +Y of the source's hips (or chest) lateral vector away from its facing after
+    ``yaw``: a quadruped's trunk turns where the source turns, but never leans or rolls with it (the
+    spine stays horizontal, as AnimatedDrawings' four_legs keeps it)."""
+    _, (lft, rgt) = FRAME_JOINTS[name]
+    if lft not in sj or rgt not in sj:
+        return np.broadcast_to(np.eye(3), (len(P), 3, 3)).copy()
+    lat = P[:, sj[lft]] - P[:, sj[rgt]]
+    ref = yaw @ np.array([1.0, 0.0, 0.0])
+    theta = np.arctan2(lat[:, 2], lat[:, 0]) - np.arctan2(ref[2], ref[0])
+    return rot.axis_rotation("Y", -theta)
 
 
 def _count_output_frames(source: SourceMotion, fps: float) -> int:
@@ -111,14 +151,22 @@ def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None 
     if needed:
         raise InputError(f"retarget: the character's skeleton lacks the joints {needed}")
     sj = {k: src.index(v) for k, v in src.joint_map.items()}
+    Q = skeleton.rest_positions.astype(np.float64)
+    plan, facing = body_plan(Q, tj, cfg.body_plan)
 
     W, P = src.fk()
     Prest = src.rest_positions()
     yaw = heading_rotation(P[0], sj) if cfg.heading == "first_frame" else np.eye(3)
+    if plan == "quadruped":  # the source walks where the animal faces (+X or -X in the drawing)
+        yaw = rot.axis_rotation("Y", facing * np.pi / 2) @ yaw
     W = yaw @ W
     P = P @ yaw.T
+    sj_body = dict(sj)  # the source's own joints, for its trunk frames
+    if plan == "quadruped":
+        from rig2wave.motion.ad_config import front_legs_mode
 
-    Q = skeleton.rest_positions.astype(np.float64)
+        sj = _front_legs_from_legs(sj, front_legs_mode(cfg.mapping) or cfg.front_legs)
+
     J = len(names)
     G = np.empty((F, J, 3, 3))
     O = np.empty((J, 3, 3))
@@ -134,6 +182,12 @@ def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None 
         O_parent = O[p] if p >= 0 else np.eye(3)
         G_parent = G[:, p] if p >= 0 else np.broadcast_to(np.eye(3), (F, 3, 3))
         kind = "follow"
+        if plan == "quadruped" and name in TRUNK:
+            # a horizontal body turns where the source turns; it never leans or is stood up like the source
+            G[:, j] = _trunk_turn(name, P, sj_body, yaw) if name == "hips" else G_parent
+            O[j] = np.eye(3)
+            kinds[name] = "trunk" if name == "hips" else "follow"
+            continue
         if name in FRAME_JOINTS and name in sj:
             ups, (lft, rgt) = FRAME_JOINTS[name]
             up = next((u for u in ups if mapped(u) and np.linalg.norm(Q[tj[u]] - Q[j]) > 1e-3 * scale_len
@@ -171,22 +225,27 @@ def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None 
         L[:, j] = G[:, j] if p < 0 else np.swapaxes(G[:, p], -1, -2) @ G[:, j]
 
     # ------------------------------------------------------------------ root translation
-    s = _leg_length(Q, tj) / _leg_length(Prest, sj)
+    s = _leg_length(Q, tj) / _leg_length(Prest, sj_body)
     hips_src = P[:, sj["hips"]]
     root = Q[tj["hips"]] + s * (hips_src - hips_src[0])  # horizontal: displacement from frame 0
     root[:, 1] = s * hips_src[:, 1]  # vertical: grounded below
+    if plan == "quadruped":  # the body keeps its own height: only the source's bob moves it
+        root[:, 1] = Q[tj["hips"], 1] + s * (hips_src[:, 1] - np.percentile(hips_src[:, 1], 90))
     offsets = skeleton.offsets().astype(np.float64)
-    feet = [tj["left_foot"], tj["right_foot"]]
+    feet = [tj["left_foot"], tj["right_foot"]] + ([tj["left_hand"], tj["right_hand"]] if plan == "quadruped" else [])
     _, Pt = target_fk(skeleton.parents, offsets, L, root)
     clearance = Pt[:, feet, 1] - Q[feet, 1]
     ground = float(np.percentile(clearance.min(axis=1), 2))
     root[:, 1] -= ground
 
-    meta = {"source": src.meta.get("source", ""), "joint_map": dict(src.joint_map), "scale": s,
+    meta = {"source": src.meta.get("source", ""), "joint_map": dict(src.joint_map), "scale": s, "body_plan": plan,
             "heading_yaw_rad": float(np.arctan2(yaw[0, 2], yaw[0, 0])), "fps": src.fps, "kinds": kinds,
             "source_meta": {k: v for k, v in src.meta.items() if k != "rotation_orders"}}
     if cfg.foot_cleanup:
-        L, root, meta["contacts"], meta["root_lift_frames"] = _foot_cleanup(skeleton, tj, offsets, L, root, src.fps, cfg)
+        chains = LEG_CHAINS + (ARM_AS_LEG if plan == "quadruped" else ())
+        pole = np.array([facing, 0.0, 0.0]) if plan == "quadruped" else np.array([0.0, 0.0, 1.0])
+        L, root, meta["contacts"], meta["root_lift_frames"] = _foot_cleanup(skeleton, tj, offsets, L, root, src.fps,
+                                                                            cfg, chains, pole)
     L = _drive_extra_limbs(names, skeleton.parents, tj, sj, Q, L, kinds)
     return Motion(L.astype(np.float32), root.astype(np.float32), float(src.fps), meta)
 
@@ -243,8 +302,13 @@ def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _foot_cleanup(skeleton: Skeleton, tj: dict[str, int], offsets: np.ndarray, L: np.ndarray, root: np.ndarray,
-                  fps: float, cfg: MotionConfig):
-    """Pin planted ankles (Kovar et al. 2002 style) and keep ankles above their rest height."""
+                  fps: float, cfg: MotionConfig, chains=None, pole_dir=None):
+    """Pin planted ankles (Kovar et al. 2002 style) and keep ankles above their rest height.
+
+    chains: (hip, knee, ankle) joint-name suffixes of the legs (default LEG_CHAINS; a quadruped adds its
+    front legs); pole_dir: (3,) the way knees bend in the rest pose (default +Z, forwards)."""
+    chains = chains or LEG_CHAINS
+    pole_dir = np.array([0.0, 0.0, 1.0]) if pole_dir is None else np.asarray(pole_dir, np.float64)
     F = len(L)
     L = L.copy()
     root = root.copy()
@@ -252,8 +316,8 @@ def _foot_cleanup(skeleton: Skeleton, tj: dict[str, int], offsets: np.ndarray, L
     Q = skeleton.rest_positions.astype(np.float64)
     Gw, Pt = target_fk(parents, offsets, L, root)
     contacts = {}
-    for side in SIDES:
-        ul, lg, ft = tj[f"{side}_up_leg"], tj[f"{side}_leg"], tj[f"{side}_foot"]
+    for side, (c_ul, c_lg, c_ft) in ((side, c) for c in chains for side in SIDES):
+        ul, lg, ft = tj[f"{side}_{c_ul}"], tj[f"{side}_{c_lg}"], tj[f"{side}_{c_ft}"]
         rest_y = Q[ft, 1]
         A = Pt[:, ft]
         planted = detect_contacts(A, rest_y, fps, cfg)
@@ -273,12 +337,12 @@ def _foot_cleanup(skeleton: Skeleton, tj: dict[str, int], offsets: np.ndarray, L
             target[lo:hi][upd] = (1 - w[upd, None]) * A[lo:hi][upd] + w[upd, None] * anchor
             weight[lo:hi] = np.maximum(weight[lo:hi], w)
         target[:, 1] = np.maximum(target[:, 1], rest_y)
-        contacts[side] = [[int(a), int(b)] for a, b in segs]
+        contacts[side if c_ft == "foot" else f"{side}_{c_ft}"] = [[int(a), int(b)] for a, b in segs]
         todo = np.nonzero(np.linalg.norm(target - A, axis=-1) > 1e-7)[0]
         if len(todo) == 0:
             continue
         H, K = Pt[todo, ul], Pt[todo, lg]
-        pole = Gw[todo, ul] @ np.array([0.0, 0.0, 1.0])  # knees bend forward
+        pole = Gw[todo, ul] @ pole_dir  # knees bend forward
         K2, A2 = two_bone_ik(H, K, A[todo], target[todo], pole)
         G_ul, G_lg, G_ft = Gw[todo, ul], Gw[todo, lg], Gw[todo, ft]
         S1 = rot.swing(K - H, K2 - H)
@@ -292,7 +356,7 @@ def _foot_cleanup(skeleton: Skeleton, tj: dict[str, int], offsets: np.ndarray, L
         L[todo, ft] = np.swapaxes(G_lg2, -1, -2) @ G_ft  # the foot keeps its world orientation
     # last resort: lift the root where a leg could not reach above the ground
     _, Pt = target_fk(parents, offsets, L, root)
-    feet = [tj["left_foot"], tj["right_foot"]]
+    feet = [tj[f"{side}_{c[2]}"] for c in chains for side in SIDES]
     deficit = np.maximum(Q[feet, 1] - Pt[:, feet, 1], 0.0).max(axis=1)
     lift = deficit > 1e-6
     root[:, 1] += deficit
