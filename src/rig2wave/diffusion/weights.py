@@ -91,7 +91,7 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
         try:
             obj = _torch_load(path)
         except Exception as exc:  # noqa: BLE001
-            if "Unsupported global" in str(exc):
+            if "Unsupported global" in str(exc) or "Weights only load failed" in str(exc):
                 raise WeightsError(
                     f"weights file '{path}' was refused: it holds Python objects other than tensors, and "
                     "untrusted pickles are only read with weights_only=True. Use the official checkpoint, or "
@@ -317,9 +317,13 @@ def save_pretrained(models: Models, out_dir: str | Path) -> Path:
 def _load_pretrained(root: Path, device, dtype, vae_dtype, clip_dtype) -> Models:
     cfg_path = root / CONFIG_NAME
     try:
-        meta = json.loads(cfg_path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise WeightsError(f"'{cfg_path}' cannot be read as JSON ({exc}); re-create the folder with save_pretrained") from None
+        meta = json.loads(cfg_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        raise WeightsError(f"'{cfg_path}' cannot be read as JSON ({type(exc).__name__}: {str(exc)[:120]}); "
+                           "re-create the folder with save_pretrained") from None
+    if not isinstance(meta, dict):
+        raise WeightsError(f"'{cfg_path}' must hold a JSON object (format_version, v_theta, u_theta, vae, clip); "
+                           "re-create the folder with save_pretrained")
     version = meta.get("format_version")
     if version != FORMAT_VERSION:
         raise WeightsError(f"'{cfg_path}' has format_version {version!r}; this rig2wave reads {FORMAT_VERSION}. "
@@ -327,6 +331,10 @@ def _load_pretrained(root: Path, device, dtype, vae_dtype, clip_dtype) -> Models
     missing = [n for n in PRETRAINED_FILES.values() if not (root / n).is_file()]
     if missing:
         raise WeightsError(f"rig2wave weights folder '{root}' lacks {missing}; re-create it with save_pretrained")
+    bad = [k for k in ("v_theta", "u_theta", "vae", "clip") if k in meta and not isinstance(meta[k], dict)]
+    if bad:
+        raise WeightsError(f"'{cfg_path}': {', '.join(bad)} must be a mapping of the model's config (found "
+                           f"{', '.join(type(meta[k]).__name__ for k in bad)}); re-create the folder with save_pretrained")
     try:
         cfgs = {"v_theta": from_dict(UNetConfig, meta["v_theta"], f"{cfg_path}:v_theta"),
                 "u_theta": from_dict(UNetConfig, meta["u_theta"], f"{cfg_path}:u_theta"),

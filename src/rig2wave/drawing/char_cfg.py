@@ -124,6 +124,12 @@ def read_char_cfg_joints(path: str | Path, image_shape: tuple[int, ...], mask: n
             f"{', '.join(extra)}; remove them, or set drawing.extra_joints to 'extend' (rig them as extra "
             f"limbs) or 'ignore' (they then move with the nearest body bones)")
     _check_loops(parents, path)
+    bones = [np.linalg.norm(joints[n] - joints[p]) for n, p in parents.items() if p is not None]
+    if bones and sum(b < 1.0 for b in bones) > len(bones) / 2:  # a collapsed rig: every bone of zero length
+        c = np.mean(list(joints.values()), axis=0)
+        raise InputError(f"joints file '{path}': {sum(b < 1.0 for b in bones)} of its {len(bones)} bones are shorter "
+                         f"than a pixel (joints piled up near ({c[0]:.0f}, {c[1]:.0f})); place each joint on the "
+                         f"body in the drawing")
     for name, xy in joints.items():
         if not (-0.5 <= xy[0] <= W - 0.5 and -0.5 <= xy[1] <= H - 0.5):
             raise InputError(f"joints file '{path}': joint '{name}' at ({xy[0]:g}, {xy[1]:g}) lies outside the "

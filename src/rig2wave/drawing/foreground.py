@@ -107,6 +107,14 @@ def _disk(r: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
 
 
+def separate_figures(mask: np.ndarray, min_share: float = 0.25) -> list[int]:
+    """Pixel areas of the 8-connected components of a (H, W) bool mask that hold at least ``min_share``
+    of the largest one's area, largest first: more than one means the mask holds several figures."""
+    n, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    areas = sorted((int(a) for a in stats[1:, cv2.CC_STAT_AREA]), reverse=True)
+    return [a for a in areas if a >= min_share * areas[0]] if areas else []
+
+
 def largest_component(mask: np.ndarray) -> np.ndarray:
     """The largest 8-connected component of a (H, W) bool mask (the mask itself if empty)."""
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
@@ -145,8 +153,13 @@ def check_mask(mask: np.ndarray, shape: tuple[int, int], what: str, path: str | 
             f"give a mask of the same size as the drawing")
     n = int(mask.sum())
     if n < MIN_FOREGROUND_PIXELS:
-        raise InputError(f"{src} is empty ({n} pixels selected); white (255) must mark the region, "
-                         f"black (0) the rest")
+        if path:
+            hint = "white (255) must mark the region, black (0) the rest"
+        elif "alpha" in what:
+            hint = "the character must be opaque (alpha 255) on a transparent background"
+        else:
+            hint = "nothing in the drawing stands out from the paper (is it blank, or drawn very faintly?)"
+        raise InputError(f"{src} is empty ({n} pixels selected); {hint}")
     if not allow_full and n > MAX_FOREGROUND_FRACTION * mask.size:
         raise InputError(f"{src} selects {100.0 * n / mask.size:.1f}% of the image, i.e. everything; "
                          f"white (255) must mark only the character, black (0) the background "

@@ -10,13 +10,13 @@ import numpy as np
 from rig2wave.config import check_range
 from rig2wave.domain import Drawing
 from rig2wave.drawing.contours import detect_contours, line_style, remove_contours
-from rig2wave.drawing.foreground import check_mask, composite_on_white, segment_paper
+from rig2wave.drawing.foreground import check_mask, composite_on_white, segment_paper, separate_figures
 from rig2wave.drawing.body_plan import BODY_PLANS
 from rig2wave.drawing.char_cfg import EXTRA_JOINTS_MODES, SNAP_PX, read_char_cfg_joints
 from rig2wave.drawing.detect_joints import auto_joints
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import MAX_DRAWING_PIXELS, read_image, read_mask
-from rig2wave.runtime import Timings
+from rig2wave.runtime import Timings, info
 
 #: A hair or SDI mask with more than this fraction of its pixels off the silhouette is refused.
 MAX_OFF_SILHOUETTE = 0.2
@@ -115,6 +115,11 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
             except InputError as exc:
                 raise InputError(f"{exc}. Give the character's mask with --mask (255 = character)") from None
             source = "segmentation"
+        figures = separate_figures(mask)
+        if len(figures) > 1:  # two characters side by side would be rigged as one spread skeleton
+            info(f"warning: the foreground ({source}) of drawing '{cfg.image}' holds {len(figures)} separate figures "
+                 f"({', '.join(str(a) for a in figures[:4])} pixels); they are rigged as ONE character. Give one "
+                 f"character per drawing, or a --mask of one of them")
         paper = rgb.copy()  # the drawing on its own background: strokes are measured against it
         rgb[~mask] = 255
         hair_front = _optional_mask(cfg.hair_front, "hair_front mask", shape, cfg.image, mask)

@@ -49,6 +49,7 @@ class CameraConfig:
         check_range("camera", "fov_deg", self.fov_deg, 1.0, 120.0)
         check_range("camera", "elevation_deg", self.elevation_deg, -80.0, 80.0)
         check_range("camera", "margin", self.margin, 1.0, 3.0)
+        check_range("camera", "orbit_deg", self.orbit_deg, -36000.0, 36000.0)  # 1e308 was a math domain error
 
 
 def extreme_points(points, num_frames: int, chunk: int = 64) -> np.ndarray:
