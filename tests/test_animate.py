@@ -414,3 +414,23 @@ def test_cli_refuses_build_options_for_a_character_folder_and_unknown_motions_ea
     err = capsys.readouterr().err
     assert "unknown motion 'dancee'" in err and "build" not in err
     assert not any((tmp_path / n).exists() for n in "abc")
+
+
+def test_cli_exports_bvh_and_mixamo_bone_names(tmp_path):
+    """animate --export-bvh FILE --bone-names mixamo: the GLB's joints and the BVH carry Mixamo names."""
+    from rig2wave.cli import main
+    from rig2wave.io.gltf import import_glb
+    from rig2wave.motion.bvh import parse_bvh
+
+    c = boxes_character()
+    from rig2wave.build import save_character
+
+    save_character(c, tmp_path / "c")
+    out, bvh = tmp_path / "a", tmp_path / "m.bvh"
+    args = ["animate", str(tmp_path / "c"), "--motion", "wave", "--end", "4", "--size", "64x48", "--format", "png",
+            "--no-guidance", "--export-bvh", str(bvh), "--bone-names", "mixamo", "--quiet", "--out", str(out)]
+    assert main(args) == 0
+    assert import_glb(out / "character.glb").names[0] == "mixamorig:Hips"
+    d = parse_bvh(bvh)
+    assert d.names[0] == "mixamorig:Hips" and d.num_frames == 4
+    assert main([*args[:-1], str(tmp_path / "b")]) == 2  # the BVH exists now: never replaced

@@ -58,7 +58,9 @@ class AnimateConfig:
     skinning: "lbs" | "dqs"; formats: subset of mp4, gif, png (png = the frames/ folder);
     transparent: RGBA frames in png/gif (mp4 is composited on white); guidance: write guidance/;
     glb: also write the animated character.glb (rig2wave.io.gltf); cull_back_faces: skip
-    back-facing triangles in the rasterizer (exact for the build's closed meshes, about 2x faster)."""
+    back-facing triangles in the rasterizer (exact for the build's closed meshes, about 2x faster);
+    bone_names: joint names in the GLB and the exported BVH, "rig2wave" or "mixamo" (Mixamo / Unity
+    Humanoid auto-mappers recognise them); export_bvh: also write the retargeted motion to this BVH file."""
 
     size: str = "512x512"
     fps: float | None = None
@@ -73,6 +75,8 @@ class AnimateConfig:
     write_guidance: bool = True
     glb: bool = True
     cull_back_faces: bool = True
+    bone_names: str = "rig2wave"
+    export_bvh: str | None = None
 
     def validate(self) -> None:
         self.resolution()
@@ -83,6 +87,10 @@ class AnimateConfig:
         bad = [f for f in self.formats if f not in VIDEO_FORMATS]
         if bad:
             raise ConfigError(f"animate.formats: unknown {bad}; choose from {sorted(VIDEO_FORMATS)}")
+        from rig2wave.io.bone_names import BONE_NAME_STYLES
+
+        if self.bone_names not in BONE_NAME_STYLES:
+            raise ConfigError(f"animate.bone_names = {self.bone_names!r}; use one of {', '.join(BONE_NAME_STYLES)}")
         if not self.formats and not self.write_guidance:
             raise ConfigError("nothing to write: --format is empty and the guidance is off; give --format "
                               "mp4, gif and/or png, or drop --no-guidance")
@@ -212,10 +220,10 @@ def _save_character(character: Character, source_dir: Path | None, dest: Path) -
     return "saved"
 
 
-def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path) -> str:
+def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path, bone_names: str = "rig2wave") -> str:
     from rig2wave.io.gltf import export_glb
 
-    export_glb(character, path, world_transforms=world, fps=fps)
+    export_glb(character, path, world_transforms=world, fps=fps, bone_names=bone_names)
     return path.name
 
 
@@ -243,6 +251,10 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
     sealed = [] if character_dir is None else [character_dir]
     check_out_dir(out_dir, protect, sealed=sealed)  # before any work: inputs and foreign files are never replaced
     check_writable_dir(out_dir.parent)
+    if cfg.export_bvh:
+        from rig2wave.motion.export import check_export_path
+
+        check_export_path(cfg.export_bvh, protect)
     W, H = cfg.resolution()
 
     with timings("motion"):
@@ -343,13 +355,17 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
         glb = "off"
         if cfg.glb:
             with timings("glb"):
-                glb = _export_glb(character, world, m.fps, stage / "character.glb")
+                glb = _export_glb(character, world, m.fps, stage / "character.glb", cfg.bone_names)
         record = run_record("animate", to_dict(cfg), timings, num_frames=F, fps=m.fps,
                             motion=m.meta, character=char_status, glb=glb, camera=camera.to_dict(),
                             dynamics=dyn_report, **(record or {}))
         if extra is not None:
             extra(stage)
         write_json(stage / "run.json", record)
+    if cfg.export_bvh:
+        from rig2wave.motion.export import export_motion_bvh
+
+        export_motion_bvh(cfg.export_bvh, character.skeleton, m, cfg.bone_names)
     info(f"animation written to {out_dir} ({F} frames, {timings.total():.1f} s)")
     return out_dir
 

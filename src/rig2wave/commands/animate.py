@@ -41,6 +41,10 @@ def add_animate_arguments(parser: argparse.ArgumentParser, motion_default: str |
                    help="frames without the re-drawn contour lines (the plain coarse render)")
     g.add_argument("--no-guidance", action="store_true", help="skip the guidance/ sequences")
     g.add_argument("--no-glb", action="store_true", help="skip the animated character.glb")
+    g.add_argument("--export-bvh", metavar="FILE", default=None,
+                   help="also write the retargeted motion as a BVH file (Blender and bvh parsers read it)")
+    g.add_argument("--bone-names", choices=["rig2wave", "mixamo"], default=None,
+                   help="joint names in the GLB and BVH: rig2wave (default) or mixamo (Mixamo / Unity Humanoid)")
     g.add_argument("--config", metavar="YAML", help="AnimateConfig YAML; command-line options override it")
     add_motion_arguments(parser.add_argument_group("motion source (BVH reading and retargeting)"))
 
@@ -75,6 +79,10 @@ def config_from_args(args: argparse.Namespace):
         cfg.style.enabled = False
     if args.no_glb:
         cfg.glb = False
+    if args.export_bvh is not None:
+        cfg.export_bvh = args.export_bvh
+    if args.bone_names is not None:
+        cfg.bone_names = args.bone_names
     if args.projection is not None:
         cfg.camera.projection = args.projection
     if args.orbit is not None:

@@ -118,9 +118,12 @@ class _Blob:
 
 
 def export_glb(character: Character, path: str | Path, world_transforms: np.ndarray | None = None,
-               fps: float = 30.0) -> Path:
+               fps: float = 30.0, bone_names: str = "rig2wave") -> Path:
     """Write ``character`` as a skinned GLB at ``path`` (atomically); animated when
-    ``world_transforms`` (F, J, 4, 4) float, metres, are given, sampled at ``fps``."""
+    ``world_transforms`` (F, J, 4, 4) float, metres, are given, sampled at ``fps``. ``bone_names``:
+    "rig2wave" (canonical joint names) or "mixamo" (rig2wave.io.bone_names)."""
+    from rig2wave.io.bone_names import bone_names as _bone_names
+
     import pygltflib as g
     from PIL import Image
 
@@ -163,7 +166,7 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
     gl.meshes = [g.Mesh(name="character", primitives=[g.Primitive(attributes=attrs, indices=indices, material=0)])]
 
     offsets = skel.offsets()
-    for j, name in enumerate(skel.names):
+    for j, name in enumerate(_bone_names(skel.names, bone_names)):
         gl.nodes.append(g.Node(name=name, translation=offsets[j].astype(float).tolist(), children=skel.children(j)))
     gl.nodes.append(g.Node(name="character_mesh", mesh=0, skin=0))
     ibm = np.tile(np.eye(4, dtype=np.float32), (J, 1, 1))
