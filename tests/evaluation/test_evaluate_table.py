@@ -150,3 +150,26 @@ def test_markdown_and_chart_mark_missing_values():
     assert "| a | 0.1000 | – |" in md and "| b\\|c | 0.3000 | 12.50 |" in md and "CLIP" not in md
     img = bar_chart(rows)
     assert img.shape[1] == 2 * 300 and img.dtype == np.uint8
+
+
+def test_reference_resolution_and_one_line_errors(tmp_path, deep, capsys):
+    anim = _animation(tmp_path / "anim")
+    big = tmp_path / "big.png"  # a reference image of another size: resampled for LPIPS only
+    write_image(big, np.repeat(np.repeat(_character()[0], 2, axis=0), 2, axis=1))
+    rep = evaluate(EvaluateConfig(pred=str(anim), reference=str(big)), deep)
+    assert rep["reference_resized_for_lpips"] and rep["reference_mask"] is None and rep["metrics"]["lpips"] > 0
+    refs = tmp_path / "refs"  # a dataset's references named after its clips
+    write_image(refs / "a.png", _character(0)[0])
+    ds = tmp_path / "ds"
+    _animation(ds / "a")
+    assert evaluate(EvaluateConfig(pred=str(ds), reference=str(refs)), deep)["clips"][0]["reference"].endswith("a.png")
+    bare = tmp_path / "bare"
+    write_image(bare / "0000.png", _character()[0])
+    for argv, msg in ((["evaluate", str(bare)], "no guidance/ref/image.png"),
+                      (["evaluate", str(ds), "--reference", str(anim)], "one reference video"),
+                      (["evaluate", str(anim), str(bare), "--label", "x"], "1 --label value(s) for 2 run(s)"),
+                      (["evaluate", str(anim), "--metrics", "lpips,psnr"], "unknown ['psnr']"),
+                      (["evaluate", str(anim), "--metric-weights", str(tmp_path / "none")], "is not a folder")):
+        assert main(argv + ["--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert msg in err and err.count("\n") == 1, err

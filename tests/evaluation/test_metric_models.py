@@ -293,3 +293,20 @@ def test_batch_size_and_bf16_give_the_same_figures(nets):
     assert np.allclose(lb, b, rtol=0.1) and half.lpips(f, f)[0].max() == 0.0
     for got, want in ((half.clip(f), one.clip(f)), (half.inception(f), one.inception(f))):
         assert np.linalg.norm(got - want) <= 0.05 * np.linalg.norm(want)  # bf16: ~3 significant digits
+
+
+def test_another_openclip_vit_loads_by_path_with_its_config_read_from_the_file(tmp_path):
+    cfg = CLIPConfig(embed_dim=24, image_size=32, patch_size=8, vision_width=128, vision_layers=2, vision_heads=2,
+                     text_width=64, text_layers=1, text_heads=1, context_length=8, vocab_size=40, sot_id=38, eot_id=39)
+    with torch.random.fork_rng():
+        torch.manual_seed(3)
+        model = OpenCLIP(cfg)
+    from safetensors.torch import save_file
+
+    save_file({k: v.contiguous() for k, v in model.state_dict().items()}, str(tmp_path / "other.safetensors"))
+    enc = load_clip_image(tmp_path / "other.safetensors")
+    assert enc.cfg == cfg  # widths, depths, heads (width / 64), patch, image size, vocabulary read from shapes
+    x = torch.from_numpy(np.random.default_rng(0).integers(0, 256, (2, 3, 40, 50), dtype=np.uint8))
+    with torch.no_grad():
+        want = model.visual(enc.preprocess(x))
+    assert torch.allclose(enc(x), want / want.norm(dim=-1, keepdim=True), atol=1e-6)

@@ -86,6 +86,15 @@ class DeepMetrics:
                 net.reset_constants()
                 net.to(self.device)
 
+    def describe(self) -> dict[str, object]:
+        """What the report records about the networks: device, dtype, batch size and which are loaded."""
+        return {"device": str(self.device), "dtype": self.cfg.dtype, "batch_size": self.cfg.batch_size,
+                "lpips": None if self.lpips_net is None else "AlexNet LPIPS v0.1",
+                "fid": None if self.inception_net is None else "pt_inception-2015-12-05 pool3",
+                "clip": None if self.clip_net is None else
+                f"OpenCLIP ViT width {self.clip_net.cfg.vision_width} x {self.clip_net.cfg.vision_layers}, "
+                f"patch {self.clip_net.cfg.patch_size}, {self.clip_net.cfg.image_size} px"}
+
     @property
     def available(self) -> dict[str, bool]:
         return {"lpips": self.lpips_net is not None, "fid": self.inception_net is not None,
@@ -122,10 +131,12 @@ class DeepMetrics:
             with self.torch.inference_mode():
                 return self.clip_net(self._chw(frames)).cpu().numpy()
         out = np.full((len(frames), self.clip_net.cfg.embed_dim), np.nan, np.float32)
-        for i, (img, m) in enumerate(zip(frames, mask)):  # crops differ in size: one at a time
-            if m.any():
-                with self.torch.inference_mode():
-                    out[i] = self.clip_net(self._chw(square_crop(img, m)[None])).cpu().numpy()[0]
+        keep = [i for i, m in enumerate(mask) if m.any()]
+        if keep:
+            with self.torch.inference_mode():  # crops differ in size: preprocessed one by one, embedded together
+                x = self.torch.cat([self.clip_net.preprocess(self._chw(square_crop(frames[i], mask[i])[None]))
+                                    for i in keep])
+                out[keep] = self.clip_net.embed(x).cpu().numpy()
         return out
 
     def inception(self, frames: np.ndarray) -> np.ndarray:

@@ -211,12 +211,14 @@ def resolve_reference(clip: Clip, reference: str | None, against: str, dataset: 
         return _own_ref_image(clip.root, f"clip '{clip.path}'")
     p = Path(reference)
     per_clip = False
-    if dataset and p.is_dir() and not is_video_folder(p):
+    if dataset and p.is_dir():  # per-clip references first: a folder of <clip>.png images also looks like frames
         per_clip = True
         if (p / f"{clip.name}.png").is_file():
             p = p / f"{clip.name}.png"
         elif (p / clip.name).is_dir():
             p = p / clip.name
+        elif is_video_folder(p):
+            per_clip = False
         else:
             raise InputError(f"reference folder '{reference}' has neither {clip.name}.png nor {clip.name}/ for clip "
                              f"'{clip.path}'; a dataset's references are named after its clips")
@@ -256,6 +258,7 @@ class _Learned:
         self.deep = deep
         self.cfg = cfg
         self.on = {m: deep is not None and deep.available[m] and m in cfg.metrics for m in LEARNED}
+        self.resized = False  # the reference image was resampled to the frames' size for LPIPS
 
     def run(self, pred: np.ndarray, pmask: np.ndarray | None, ref: np.ndarray, rmask: np.ndarray | None,
             image_mode: bool) -> tuple[dict[str, list[float]], dict[str, np.ndarray]]:
@@ -270,6 +273,7 @@ class _Learned:
             import cv2  # LPIPS compares same-size images: the reference image is resampled to the frames' size
 
             ref_lp = cv2.resize(ref[0], (pred.shape[2], pred.shape[1]), interpolation=cv2.INTER_AREA)[None]
+            self.resized = True
         if self.on["clip"]:
             if image_mode:
                 e_ref = self.deep.clip(ref)
@@ -391,6 +395,7 @@ def evaluate_clip(clip: Clip, ref: ImageRef | Clip, cfg: EvaluateConfig, deep=No
               "reference": str(ref.path), "against": "image" if image_mode else "video",
               "mask": None if mask_dir is None else str(mask_dir), "sdi_mask": None if sdi_dir is None else str(sdi_dir),
               "reference_mask": str(ref.mask) if image_mode and ref.mask is not None else None,
+              "reference_resized_for_lpips": learned.resized,
               "num_frames": len(names), "size": [int(shape[1]), int(shape[0])], "metrics": metrics,
               "per_frame": per_frame, "not_computed": _not_computed(deep, cfg, image_mode)}
     return report, feats
@@ -400,7 +405,10 @@ def evaluate(cfg: EvaluateConfig, deep=None) -> dict[str, Any]:
     """The report of one run (see the module docstring): a clip's report, or for a dataset the dataset-level
     ``metrics`` (frame-weighted means; FID over all frames; flicker / secondary motion: means over clips) with
     the per-clip reports under ``clips``. ``deep``: a ``DeepMetrics`` (None: learned metrics not computed)."""
+    import time
+
     cfg.validate()
+    t0, c0 = time.perf_counter(), time.process_time()
     clips, dataset = find_clips(cfg.pred)
     reports, feats_all, refs_seen = [], {"pred": [], "ref": []}, {}
     for clip in clips:
@@ -414,8 +422,10 @@ def evaluate(cfg: EvaluateConfig, deep=None) -> dict[str, Any]:
                 refs_seen.setdefault(key, feats["ref"])  # each distinct reference image once
             else:
                 feats_all["ref"].append(feats["ref"])
+    extra = {"networks": None if deep is None else deep.describe(),
+             "seconds": {"wall": round(time.perf_counter() - t0, 3), "cpu": round(time.process_time() - c0, 3)}}
     if not dataset:
-        return json_safe(reports[0])
+        return json_safe({**reports[0], **extra})
     metrics: dict[str, Any] = {}
     keys = [k for k in reports[0]["per_frame"]]
     for k in keys:
@@ -431,7 +441,7 @@ def evaluate(cfg: EvaluateConfig, deep=None) -> dict[str, Any]:
     out = {"format_version": FORMAT_VERSION, "pred": str(cfg.pred), "reference": cfg.reference,
            "against": reports[0]["against"], "num_clips": len(reports),
            "num_frames": int(sum(r["num_frames"] for r in reports)), "metrics": metrics,
-           "not_computed": reports[0]["not_computed"], "clips": reports}
+           "not_computed": reports[0]["not_computed"], **extra, "clips": reports}
     return json_safe(out)
 
 

@@ -62,10 +62,14 @@ class CLIPImageEncoder(nn.Module):
         x = resize_shorter_crop(images.float(), self.cfg.image_size) / 255.0
         return ((x - self.mean) / self.std).to(self.dtype)
 
+    def embed(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 3, S, S) preprocessed input -> (B, embed_dim) float32, L2-normalised."""
+        e = self.visual(x).float()
+        return e / e.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) uint8 RGB -> (B, embed_dim) float32, L2-normalised."""
-        e = self.visual(self.preprocess(images)).float()
-        return e / e.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+        return self.embed(self.preprocess(images))
 
 
 __all__ = ["CLIPImageEncoder", "resize_shorter_crop"]
