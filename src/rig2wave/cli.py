@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "dataset": ("dataset", "build a domain-adaptation dataset"),
     "train": ("train", "fine-tune the video model"),
     "evaluate": ("evaluate", "compute metrics on animations"),
+    "ui": ("ui", "the local web app: drawing -> fixes -> motion -> animation in one page ([ui] extra)"),
     "env": ("env", "print versions and available backends"),
 }
 

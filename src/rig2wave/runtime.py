@@ -8,7 +8,7 @@ import importlib.metadata
 import platform
 import sys
 import time
-from typing import Any, Iterable, Iterator, TypeVar
+from typing import Any, Callable, Iterable, Iterator, TypeVar
 
 import numpy as np
 
@@ -47,9 +47,41 @@ def _quiet(quiet: bool | None) -> bool:
     return QUIET if ctx is None else ctx
 
 
+#: A callback ``(desc, n, total)`` told of every step of :func:`progress` in this context (the web app's
+#: live progress); set by :func:`observe`.
+_OBSERVER: contextvars.ContextVar[Callable[[str, int, int | None], None] | None] = contextvars.ContextVar(
+    "rig2wave_observer", default=None)
+
+
+@contextlib.contextmanager
+def observe(callback: Callable[[str, int, int | None], None]) -> Iterator[None]:
+    """Within the block, every :func:`progress` loop calls ``callback(desc, n_done, total)`` before each step
+    and once at its end (independent of the bars and of --quiet)."""
+    token = _OBSERVER.set(callback)
+    try:
+        yield
+    finally:
+        _OBSERVER.reset(token)
+
+
+def _observed(it: Iterable[T], desc: str, total: int | None, cb) -> Iterator[T]:
+    if total is None and hasattr(it, "__len__"):
+        total = len(it)  # type: ignore[arg-type]
+    n = 0
+    for x in it:
+        cb(desc, n, total)
+        yield x
+        n += 1
+    cb(desc, n, total)
+
+
 def progress(it: Iterable[T], desc: str, total: int | None = None, quiet: bool | None = None) -> Iterable[T]:
     """tqdm progress over ``it`` on stderr: drawn only when stderr is a terminal (so logs and pipes get no
-    bars) unless :func:`output` says otherwise; silenced by --quiet."""
+    bars) unless :func:`output` says otherwise; silenced by --quiet. An :func:`observe` callback is told
+    of every step either way."""
+    cb = _OBSERVER.get()
+    if cb is not None:
+        it = _observed(it, desc, total, cb)
     if _quiet(quiet):
         return it
     bars = _OUTPUT.get()[0]

@@ -1,0 +1,175 @@
+"""The web app driven in a real headless Chromium (Debian's /usr/bin/chromium through Playwright; no browser
+is downloaded): a bad upload shows its message, the bundled example is taken, one joint dragged, a hair
+stroke painted, a short clip animated; the video element plays and every download is a valid file.
+Screenshots of the page go to tmp (and to docs/figures/ with RIG2WAVE_UI_FIGURES=1, for the README).
+Skips, with the reason, only when playwright, the [ui] extra or a chromium binary is missing."""
+
+import io
+import os
+import shutil
+import threading
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("starlette", reason="the [ui] extra is not installed (pip install -e '.[ui]')")
+pytest.importorskip("uvicorn", reason="the [ui] extra is not installed (pip install -e '.[ui]')")
+sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e '.[ui-test]')")
+
+from rig2wave.ui.app import bound_port, make_server  # noqa: E402
+
+CHROMIUM = next((p for p in (os.environ.get("RIG2WAVE_CHROMIUM"), shutil.which("chromium"), "/usr/bin/chromium",
+                             shutil.which("chromium-browser")) if p and Path(p).is_file()), None)
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no chromium binary (Debian: apt-get install chromium)")
+
+#: Flags that keep chromium off the (closed) network.
+FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage"]
+FIGURES = Path(__file__).resolve().parents[2] / "docs" / "figures"
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    srv, store = make_server("127.0.0.1", 0, work_root=str(tmp_path_factory.mktemp("ui-work")))
+    t = threading.Thread(target=srv.run, daemon=True)
+    t.start()
+    for _ in range(200):
+        if srv.started:
+            break
+        time.sleep(0.05)
+    assert srv.started
+    yield f"http://127.0.0.1:{bound_port(srv)}", store
+    srv.should_exit = True
+    t.join(10)
+    store.close()
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+        yield b
+        b.close()
+
+
+def _shot(page, tmp, name):
+    path = tmp / f"{name}.png"
+    page.screenshot(path=str(path), full_page=True)
+    if os.environ.get("RIG2WAVE_UI_FIGURES") == "1":
+        FIGURES.mkdir(parents=True, exist_ok=True)
+        shutil.copy(path, FIGURES / f"{name}.png")
+    return path
+
+
+def _canvas_point(page, x, y):
+    """Client coordinates of drawing pixel (x, y) on the editor canvas."""
+    box = page.locator("#editor").bounding_box()
+    W = page.evaluate("app.W")
+    H = page.evaluate("app.H")
+    return box["x"] + x * box["width"] / W, box["y"] + y * box["height"] / H, box["width"] / W
+
+
+def test_the_page_end_to_end(server, browser, tmp_path):
+    url, store = server
+    # bypass_csp: playwright evaluates its waits as strings, which the page's CSP (no eval) forbids
+    ctx = browser.new_context(viewport={"width": 1280, "height": 1000}, accept_downloads=True, bypass_csp=True)
+    page = ctx.new_page()
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    outside = []
+    page.on("request", lambda r: None if r.url.startswith(url) or r.url.startswith("data:") or r.url.startswith("blob:")
+            else outside.append(r.url))
+    page.goto(url)
+
+    # a text file renamed .png: a message in the page, no stack trace
+    bad = tmp_path / "notes.png"
+    bad.write_text("this is not a drawing\n")
+    page.set_input_files("#upload", str(bad))
+    msg = page.locator("#message")
+    msg.wait_for(state="visible")
+    page.wait_for_function("document.getElementById('message').textContent.length > 0")
+    text = msg.text_content()
+    assert "not a readable image" in text and "Traceback" not in text and "File \"" not in text
+
+    # the bundled example
+    page.click("#example")
+    page.wait_for_function("document.getElementById('message').textContent.includes('example is ready')",
+                           timeout=60_000)
+    assert page.evaluate("app.W") == 512 and page.is_visible("#editor")
+
+    # drag one joint (the right elbow) by (+24, +12) drawing pixels
+    x0, y0 = page.evaluate("app.joints.right_elbow")
+    cx, cy, s = _canvas_point(page, x0, y0)
+    page.mouse.move(cx, cy)
+    page.mouse.down()
+    page.mouse.move(cx + 12 * s, cy + 6 * s, steps=3)
+    page.mouse.move(cx + 24 * s, cy + 12 * s, steps=3)
+    page.mouse.up()
+    x1, y1 = page.evaluate("app.joints.right_elbow")
+    assert abs(x1 - (x0 + 24)) < 1.5 and abs(y1 - (y0 + 12)) < 1.5
+
+    # one hair stroke over the hair on the character's left (image right)
+    page.select_option("#tool", "hair_front+")
+    hx, hy, _ = _canvas_point(page, 330, 150)
+    page.mouse.move(hx, hy)
+    page.mouse.down()
+    page.mouse.move(hx, hy + 40 * s, steps=5)
+    page.mouse.up()
+    assert page.evaluate("app.dirty.hair_front") is True
+    _shot(page, tmp_path, "ui_editor")
+
+    # a short clip
+    page.select_option("#size", "128")
+    page.fill("#frames", "10")
+    page.select_option("#motion", "wave")
+    page.click("#animate")
+    page.wait_for_function("document.getElementById('message').textContent.includes('animation ready')",
+                           timeout=150_000)
+    assert page.evaluate("document.getElementById('message').className") == "message ok"
+    page.wait_for_function("(() => { const v = document.getElementById('video');"
+                           " return v.readyState >= 2 && v.videoWidth === 128 && v.currentTime > 0; })()",
+                           timeout=20_000)
+    assert page.evaluate("!document.getElementById('video').paused")
+    assert page.is_visible("#turntable")
+    page.fill("#turn", "2")
+    page.dispatch_event("#turn", "input")
+    assert page.evaluate("app.turn") == 2
+    _shot(page, tmp_path, "ui_animation")
+
+    # the character was built with the moved joint and the painted hair
+    ws = next(iter(store._sessions.values()))
+    import yaml
+
+    cfg = yaml.safe_load((ws.folder / "char_cfg.yaml").read_text())
+    elbow = next(j["loc"] for j in cfg["skeleton"] if j["name"] == "right_elbow")
+    assert abs(elbow[0] - x1) <= 1 and abs(elbow[1] - y1) <= 1
+    from PIL import Image
+
+    hair = Image.open(ws.folder / "hair_front.png")
+    assert hair.getpixel((330, 170)) == 255
+
+    # downloads: real clicks for one, the same session's requests for the rest
+    with page.expect_download() as dl:
+        page.click(".downloads a[data-name='video.gif']")
+    gif = Path(dl.value.path()).read_bytes()
+    assert gif[:6] == b"GIF89a" and 2 <= Image.open(io.BytesIO(gif)).n_frames <= 10  # equal frames may merge
+    files = {n: page.request.get(url + page.get_attribute(f".downloads a[data-name='{n}']", "href")).body()
+             for n in ("video.mp4", "character.glb", "guidance.zip", "character.zip")}
+    assert files["video.mp4"][4:8] == b"ftyp"
+    assert files["character.glb"][:4] == b"glTF"
+    with zipfile.ZipFile(io.BytesIO(files["guidance.zip"])) as z:
+        names = z.namelist()
+        assert "guidance/meta.json" in names and "guidance/coarse/0009.png" in names and z.testzip() is None
+    with zipfile.ZipFile(io.BytesIO(files["character.zip"])) as z:
+        assert {"character/character.json", "character/character.glb"} <= set(z.namelist()) and z.testzip() is None
+
+    assert errors == [] and outside == []
+
+    # a second browser session cannot see the first one's files
+    other = browser.new_context()
+    r = other.request.get(f"{url}/api/download/video.mp4")
+    assert r.status == 400 and "animate first" in r.json()["error"]
+    other.close()
+    ctx.close()
