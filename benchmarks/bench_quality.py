@@ -104,7 +104,10 @@ def thickness(ch) -> dict[str, float]:
     xs = np.nonzero(body[min(max(y, 0), d.mask.shape[0] - 1)])[0]
     runs = np.split(xs, np.nonzero(np.diff(xs) > 1)[0] + 1)
     run = next((r for r in runs if len(r) and r[0] <= x <= r[-1]), max(runs, key=len))
-    half = 0.5 * (run[-1] - run[0] + 1) * mpp
+    # within the shoulders (arms held out at chest height are not torso)
+    sx = sorted(float(ch.framing.to_pixels(joint(ch, k)[None])[0, 0]) for k in ("right_arm", "left_arm"))
+    lo, hi = max(run[0], sx[0]), min(run[-1], sx[1])
+    half = 0.5 * (hi - lo + 1) * mpp if hi > lo else 0.5 * (run[-1] - run[0] + 1) * mpp
     out["torso"] = Q.depth_width(v, hips, chest, frac=1.0, half_len=0.02, radius=1.02 * half)
     h0, h1 = joint(ch, "head"), joint(ch, "head_top")
     out["head"] = Q.depth_width(v, h0, h1, frac=0.5, half_len=0.02, radius=0.6 * float(np.linalg.norm(h1 - h0)))
@@ -173,14 +176,14 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
 
         face = draw_head(d.mask, d.joints2d) & ~d.hair_front
         skin_rgb = Q.median_colour(d.image_nc, face, 2)
-    white_ref = Q.near_white_fraction(d.image, cv2.erode(d.mask.astype(np.uint8), np.ones((5, 5))) > 0)
+    white_ref = Q.near_white_fraction(d.image, cv2.erode(d.mask.astype(np.uint8), np.ones((3, 3))) > 0)
     tiles, whites = [], []
     with Rasterizer(S, S) as raster:
         raster.set_character(ch)
         views = render_views(raster, ch, rest, cam, [0, 1, 2], style)
         for (img, alpha), t in zip(views, ("front", "side 90", "back 180")):
             tiles.append(label(img, t))
-            whites.append(Q.near_white_fraction(img, cv2.erode(alpha.astype(np.uint8), np.ones((5, 5))) > 0))
+            whites.append(Q.near_white_fraction(img, cv2.erode(alpha.astype(np.uint8), np.ones((3, 3))) > 0))
         if hair_rgb is not None:
             others = [skin_rgb] if np.isfinite(skin_rgb).all() else []
             row["hair_front"] = Q.colour_coverage(views[0][0], head_region(ch, cam, 0, views[0][1]), hair_rgb, others)
@@ -216,7 +219,7 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
                 hard = [F // 4, F // 2]
             check = sorted(set(range(0, F, max(1, F // 8))) | set(hard))
             for f, (img, alpha) in zip(check, render_views(raster, ch, dyn, mcam, check, style)):
-                whites.append(Q.near_white_fraction(img, cv2.erode(alpha.astype(np.uint8), np.ones((5, 5))) > 0))
+                whites.append(Q.near_white_fraction(img, cv2.erode(alpha.astype(np.uint8), np.ones((3, 3))) > 0))
                 if f in hard:
                     tiles.append(label(img, f"{mname} f{f}"))
         row["stretch"], row["pen_mm"] = stretch, pen * 1000.0
@@ -229,11 +232,11 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
     return row
 
 
-def fmt(v) -> str:
+def fmt(v, digits: int = 2) -> str:
     if v is None:
         return "-"
     if isinstance(v, float):
-        return f"{v:.2f}"
+        return f"{v:.{digits}f}"
     return str(v)
 
 
@@ -241,7 +244,7 @@ def table(rows: list[dict]) -> str:
     head = "| drawing | " + " | ".join(COLUMNS) + " |"
     lines = [head, "|" + "---|" * (len(COLUMNS) + 1)]
     for r in rows:
-        lines.append(f"| {r['name']} | " + " | ".join(fmt(r.get(c)) for c in COLUMNS) + " |")
+        lines.append(f"| {r['name']} | " + " | ".join(fmt(r.get(c), 3 if c == "white" else 2) for c in COLUMNS) + " |")
     return "\n".join(lines)
 
 

@@ -89,17 +89,14 @@ def bbox(mask: np.ndarray) -> list[int] | None:
 
 def derived_textures(image_nc: np.ndarray, drawing: Drawing, pad_px: int) -> tuple[np.ndarray, np.ndarray]:
     """The build's front and back textures (H, W, 3) uint8 derived from an I_nc (the rules of
-    rig2wave.reconstruct.single_view: padded I_nc in front, back_texture's heuristics behind)."""
+    rig2wave.reconstruct.texture.surface_textures, as rig2wave.reconstruct.single_view uses them)."""
     from rig2wave.reconstruct.hlm import back_hair_mask
-    from rig2wave.reconstruct.texture import back_texture, pad_texture
+    from rig2wave.reconstruct.texture import surface_textures
 
     mask = np.asarray(drawing.mask, bool)
     hair = None if drawing.hair_front is None else np.asarray(drawing.hair_front, bool)
     hair_back = back_hair_mask(hair) if hair is not None and hair.any() else None
-    front = pad_texture(image_nc, mask, pad_px)
-    back = pad_texture(back_texture(image_nc, mask, hair, hair_back, drawing.joints2d,
-                                    float(drawing.line_width_px)), mask, pad_px)
-    return front, back
+    return surface_textures(image_nc, mask, hair, hair_back, drawing.joints2d, float(drawing.line_width_px), pad_px)
 
 
 def edge_length_px(character: Character, q: float = 95.0) -> float:

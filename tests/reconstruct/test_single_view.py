@@ -82,7 +82,8 @@ def test_shared_characters_closed_and_silhouette_matches(shared_data, name):
     assert assert_closed_components(rec.mesh) >= 1
     assert iou(front_silhouette(rec.mesh, rec.framing), mask) >= 0.97
     assert rec.texture_front.shape == image.shape and rec.texture_front.dtype == np.uint8
-    assert np.array_equal(rec.texture_front[mask], image[mask])
+    paper = (image >= 200).all(axis=-1)  # paper inside the mask's rim is completed (texture.complete_rim)
+    assert np.array_equal(rec.texture_front[mask & ~paper], image[mask & ~paper])
 
 
 def test_limb_cross_section_is_round():

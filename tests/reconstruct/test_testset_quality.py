@@ -59,3 +59,32 @@ def test_back_of_the_head_is_hair(tmp_path, name):
     # and no untextured white anywhere inside the character, in any view
     for img, alpha in views:
         assert Q.near_white_fraction(img, alpha) < 0.01
+
+
+def _torso_depth_width(ch):
+    """depth / width of the body layer at chest height, width between the shoulders (as the bench)."""
+    v = ch.mesh.vertices[ch.mesh.part == 0]
+    chest, hips = _joint(ch, "chest"), _joint(ch, "hips")
+    half = 0.5 * abs(_joint(ch, "left_arm")[0] - _joint(ch, "right_arm")[0])
+    return Q.depth_width(v, hips, chest, frac=1.0, half_len=0.02, radius=1.02 * half)
+
+
+@pytest.mark.parametrize("name", ["long_dress", "bob_dress_thick"])
+def test_torso_is_round_from_the_side(tmp_path, name):
+    assert _torso_depth_width(_build(tmp_path, name)) >= 0.5
+
+
+@pytest.mark.parametrize("name", ["char1", "char3"])
+def test_shared_character_torso_is_round_from_the_side(name):
+    """char3 was 0.44 with the old thickness cap (0.1 of the height), char1 0.54."""
+    from shared_paths import AD_EXAMPLES
+
+    from rig2wave.build import BuildConfig, build_character
+    from rig2wave.drawing import DrawingConfig
+
+    d = AD_EXAMPLES / "characters" / name
+    if not d.is_dir():
+        pytest.skip("needs ../shared")
+    ch = build_character(BuildConfig(drawing=DrawingConfig(image=str(d / "texture.png"), mask=str(d / "mask.png"),
+                                                           joints=str(d / "char_cfg.yaml"))))
+    assert _torso_depth_width(ch) >= 0.5

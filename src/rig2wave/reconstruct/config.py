@@ -21,8 +21,9 @@ class ReconstructConfig:
     #: Multiplies the round half-thickness (1 = circular cross-sections, a disc -> a sphere).
     depth_scale: float = 0.85
     #: Soft cap on the half-thickness, t <- cap * tanh(t / cap), as a fraction of the height
-    #: (stops wide torsos and skirts from ballooning); 0 disables the cap.
-    thickness_cap: float = 0.1
+    #: (stops wide torsos and skirts from ballooning); 0 disables the cap. 0.18 keeps torsos round
+    #: from the side (depth / width at the chest 0.63-0.78 on char1-3 and the example; 0.1 gave 0.44-0.63).
+    thickness_cap: float = 0.18
     #: Gaussian smoothing of the thickness map (voxels); removes creases where balls meet.
     smooth_sigma_vox: float = 1.0
     #: Hair Layering Modeling: thickness of the hair shell over the body (fraction of height).

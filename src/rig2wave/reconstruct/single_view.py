@@ -26,7 +26,7 @@ from rig2wave.reconstruct import hlm
 from rig2wave.reconstruct.config import ReconstructConfig
 from rig2wave.reconstruct.fields import Grid, ball_union_half_thickness, grid_around, shape_thickness, signed_distance
 from rig2wave.reconstruct.surface import extract_surface, orient_outward
-from rig2wave.reconstruct.texture import back_project_sdi, back_texture, pad_texture
+from rig2wave.reconstruct.texture import back_project_sdi, surface_textures
 
 #: Hair pixels outside the foreground tolerated (anti-aliasing) before the hair mask is refused.
 _HAIR_OUTSIDE_TOLERANCE = 0.05
@@ -215,10 +215,8 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
 
     t3 = time.perf_counter()
     image_nc = np.asarray(drawing.image_nc)[..., :3]
-    texture_front = pad_texture(image_nc, mask, cfg.texture_pad_px)
-    texture_back = pad_texture(back_texture(image_nc, mask, hair, hair_back, drawing.joints2d,
-                                            float(drawing.line_width_px)),
-                               mask, cfg.texture_pad_px)
+    texture_front, texture_back = surface_textures(image_nc, mask, hair, hair_back, drawing.joints2d,
+                                                   float(drawing.line_width_px), cfg.texture_pad_px)
     sdi = back_project_sdi(mesh.vertices, mesh.vertex_normals(), framing,
                            None if drawing.sdi_front is None else np.asarray(drawing.sdi_front, bool),
                            None if drawing.sdi_back is None else np.asarray(drawing.sdi_back, bool),

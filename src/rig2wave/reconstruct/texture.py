@@ -102,32 +102,150 @@ def hair_fill(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray, hair_
     return out
 
 
+def wipe_dark_features(front: np.ndarray, mask: np.ndarray, joints2d: dict[str, np.ndarray]) -> np.ndarray:
+    """(H, W, 3) uint8 ``front`` with its small dark features inside ``mask`` (eyes, mouth, brows,
+    buttons, belly lines: pixels ``_DARK_FEATURE_DELTA`` darker than their local median, taken over
+    a quarter of the head's size, grown by 2 px) repainted from the nearest other foreground pixel
+    (blurred, sigma 2 px), so only the parts' own colours remain and nothing is blended with the
+    paper outside the silhouette. Dark regions larger than the median window (black trousers) are
+    kept."""
+    out = np.array(front[..., :3], np.uint8, copy=True)
+    mask = np.asarray(mask, bool)
+    head = head_region(mask, joints2d)
+    gray = cv2.cvtColor(out, cv2.COLOR_RGB2GRAY)
+    k = max(3, (int(np.sqrt(head.sum()) * 0.25) // 2) * 2 + 1)
+    local = cv2.medianBlur(gray, min(k, 255)).astype(np.float32)
+    features = mask & (gray.astype(np.float32) < local - _DARK_FEATURE_DELTA)
+    if not features.any():
+        return out
+    features = (cv2.dilate(features.astype(np.uint8), disk(2)) > 0) & mask
+    keep = mask & ~features
+    if keep.sum() < 16:
+        return out
+    _, (iy, ix) = ndimage.distance_transform_edt(~keep, return_indices=True)
+    filled = cv2.GaussianBlur(out[iy, ix], (0, 0), 2.0)
+    out[features] = filled[features]
+    return out
+
+
+#: Rim texels whose every channel is at least this are paper, not paint (0..255).
+_PAPER_LEVEL = 200
+
+
+def complete_rim(image: np.ndarray, mask: np.ndarray, band_px: float) -> np.ndarray:
+    """(H, W, 3) uint8 ``image`` whose paper-coloured foreground pixels (every channel >=
+    ``_PAPER_LEVEL``) within ``band_px`` of the silhouette take the colour of the nearest pixel
+    farther inside; every other pixel is unchanged.
+
+    Masks drawn a little wider than the drawing's outline (AnimatedDrawings' are) and outlines
+    inpainted from the paper leave white texels on the silhouette band; the mesh's rim (and
+    everything seen edge-on, e.g. from the side) samples exactly those, so without this it shows
+    white streaks. Unchanged when the interior is empty."""
+    out = np.array(image[..., :3], np.uint8, copy=True)
+    m = np.asarray(mask, bool)
+    if band_px <= 0 or not m.any():
+        return out
+    inside = cv2.distanceTransform(np.pad(m, 1).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    core = inside > band_px
+    if core.sum() < 16:
+        return out
+    rim = m & ~core & (out >= _PAPER_LEVEL).all(axis=-1)
+    if not rim.any():
+        return out
+    _, (iy, ix) = ndimage.distance_transform_edt(~core, return_indices=True)
+    out[rim] = out[iy[rim], ix[rim]]
+    return out
+
+
+def _segment_distance_map(shape: tuple[int, int], a, b) -> np.ndarray:
+    """(H, W) float32 distance (px) of every pixel to the segment a -> b (pixel (x, y))."""
+    H, W = shape
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    a, b = np.asarray(a, np.float32), np.asarray(b, np.float32)
+    ab = b - a
+    t = np.clip(((xx - a[0]) * ab[0] + (yy - a[1]) * ab[1]) / max(float(ab @ ab), 1e-6), 0.0, 1.0)
+    return np.hypot(xx - (a[0] + t * ab[0]), yy - (a[1] + t * ab[1]))
+
+
+_TORSO_CORNERS = ("right_arm", "left_arm", "left_up_leg", "right_up_leg")
+_ARM_CHAINS = (("right_arm", "right_forearm", "right_hand"), ("left_arm", "left_forearm", "left_hand"))
+
+
+def arms_over_torso(mask: np.ndarray, joints2d: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(arms, torso): (H, W) bool pixels of arms drawn over the torso, and the torso's own pixels.
+
+    The torso is the quadrilateral of the shoulders and hips (canonical ``*_arm`` / ``*_up_leg``
+    joints) inside the mask; an arm is every pixel within 1.3 arm half-widths of its bones (the
+    half-width is the inscribed radius of the silhouette at the upper arm's middle, when that lies
+    outside the torso, else 1/40 of the silhouette's height). Both empty without those joints."""
+    m = np.asarray(mask, bool)
+    empty = np.zeros(m.shape, bool)
+    if not all(k in joints2d for k in _TORSO_CORNERS + _ARM_CHAINS[0] + _ARM_CHAINS[1]):
+        return empty, empty
+    quad = np.zeros(m.shape, np.uint8)
+    cv2.fillPoly(quad, [np.round(np.stack([joints2d[k] for k in _TORSO_CORNERS])).astype(np.int32)], 1)
+    torso = (quad > 0) & m
+    D = cv2.distanceTransform(np.pad(m, 1).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    rows = np.nonzero(m.any(axis=1))[0]
+    arms = np.zeros(m.shape, bool)
+    for chain in _ARM_CHAINS:
+        p = [np.asarray(joints2d[k], np.float64) for k in chain]
+        mid = np.round(0.5 * (p[0] + p[1])).astype(int)
+        y, x = np.clip(mid[1], 0, m.shape[0] - 1), np.clip(mid[0], 0, m.shape[1] - 1)
+        r = float(D[y, x]) if not torso[y, x] and D[y, x] > 0 else (rows.max() - rows.min() + 1) / 40.0
+        for a, b in zip(p[:-1], p[1:]):
+            arms |= _segment_distance_map(m.shape, a, b) <= 1.3 * r
+    arms &= torso
+    return arms, torso & ~arms
+
+
+def torso_behind_arms(image: np.ndarray, mask: np.ndarray, joints2d: dict[str, np.ndarray]) -> np.ndarray:
+    """(H, W, 3) uint8 ``image`` with the arms drawn over the torso (:func:`arms_over_torso`)
+    repainted from the torso's own nearest pixels (blurred, sigma 2 px): the back of a torso
+    whose front is crossed by arms shows the torso, not a copy of the arms."""
+    out = np.array(image[..., :3], np.uint8, copy=True)
+    arms, torso = arms_over_torso(mask, joints2d)
+    if not arms.any() or torso.sum() < 16:
+        return out
+    _, (iy, ix) = ndimage.distance_transform_edt(~torso, return_indices=True)
+    filled = cv2.GaussianBlur(out[iy, ix], (0, 0), 2.0)
+    out[arms] = filled[arms]
+    return out
+
+
 def back_texture(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
                  hair_back: np.ndarray | None, joints2d: dict[str, np.ndarray],
                  line_width_px: float = 2.0) -> np.ndarray:
     """(H, W, 3) uint8 back texture, indexed with the front's (x, y) (not mirrored).
 
-    Heuristics: (1) with hair, S_back^hair together with the back of the head
-    (:func:`back_of_head`) takes hair colour (:func:`hair_fill`), so the back of the head carries
-    hair and never the face; (2) without hair, small dark features (eyes, mouth, brows) inside
-    the head region are inpainted from their surroundings; (3) elsewhere the back repeats
-    the front (clothes continue round the body).
+    Heuristics: (1) the back of the body shows the parts' own colours: the front's small dark
+    features (face, buttons, interior lines left in I_nc) are wiped (:func:`wipe_dark_features`),
+    so no face or smile appears behind, and arms drawn across the torso are replaced by the
+    torso's colours (:func:`torso_behind_arms`); (2) with hair, S_back^hair together with the back of the
+    head (:func:`back_of_head`) takes hair colour (:func:`hair_fill`, HLM), so the back of the head
+    carries hair; (3) elsewhere the back repeats the front's colours (clothes continue round the body).
     """
+    mask = np.asarray(mask, bool)
+    plain = torso_behind_arms(wipe_dark_features(front, mask, joints2d), mask, joints2d)
     if hair_front is not None and hair_front.any():
+        hair_front = np.asarray(hair_front, bool)
+        plain[hair_front] = np.asarray(front)[..., :3][hair_front]  # hair keeps its strands
         back = np.asarray(hair_back, bool) if hair_back is not None else np.zeros(mask.shape, bool)
-        back = back | back_of_head(mask.shape, joints2d, np.asarray(hair_front, bool), np.asarray(mask, bool))
-        return hair_fill(front, mask, hair_front, back, line_width_px)
-    bgr = np.ascontiguousarray(front[..., ::-1])
-    radius = 5
-    head = head_region(mask, joints2d)
-    lum = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(np.float32)
-    k = max(3, (int(np.sqrt(head.sum()) * 0.25) // 2) * 2 + 1)
-    local = cv2.medianBlur(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), min(k, 255)).astype(np.float32)
-    features = head & (lum < local - _DARK_FEATURE_DELTA)
-    if features.any():
-        features = cv2.dilate(features.astype(np.uint8), disk(2)) > 0
-        bgr = cv2.inpaint(bgr, (features & mask).astype(np.uint8), radius, cv2.INPAINT_TELEA)
-    return np.ascontiguousarray(bgr[..., ::-1])
+        back = back | back_of_head(mask.shape, joints2d, hair_front, mask)
+        return hair_fill(plain, mask, hair_front, back, line_width_px)
+    return plain
+
+
+def surface_textures(image_nc: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
+                     hair_back: np.ndarray | None, joints2d: dict[str, np.ndarray], line_width_px: float,
+                     pad_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """The character's (front, back) textures, (H, W, 3) uint8 each, from I_nc: paper-white texels
+    of the outline band completed (:func:`complete_rim`, line width + 2 px), the back from
+    :func:`back_texture`, both padded past the silhouette (:func:`pad_texture`)."""
+    mask = np.asarray(mask, bool)
+    front = complete_rim(image_nc, mask, float(line_width_px) + 2.0)
+    back = back_texture(front, mask, hair_front, hair_back, joints2d, line_width_px)
+    return pad_texture(front, mask, pad_px), pad_texture(back, mask, pad_px)
 
 
 def dilate_outside(sdi: np.ndarray, mask: np.ndarray, radius: int) -> np.ndarray:
