@@ -10,7 +10,7 @@ def test_testset_covers_the_issue():
     assert len(SPECS) >= 12
     assert {s.hair for s in SPECS} >= set(HAIR_STYLES) - {"none"}
     assert {s.outfit for s in SPECS} == set(OUTFITS)
-    assert {s.arms for s in SPECS} >= {"apose", "raised", "crossed", "hidden"}
+    assert {s.arms for s in SPECS} >= {"apose", "raised", "up", "crossed", "hidden"}
     assert any(s.paper for s in SPECS) and any(s.pencil for s in SPECS)
     widths = [s.line_px for s in SPECS]
     assert min(widths) <= 2 and max(widths) >= 5 and len({s.line_rgb for s in SPECS}) >= 5

@@ -34,7 +34,7 @@ from rig2wave.assets.make_example import SIZE, _ellipse, _limb, _poly
 
 HAIR_STYLES = ("none", "long", "short", "bob", "pigtails", "bun", "ponytail")
 OUTFITS = ("dress", "skirt", "trousers", "cape", "stick")
-ARM_POSES = ("apose", "raised", "both_raised", "crossed", "hidden")
+ARM_POSES = ("apose", "raised", "up", "both_raised", "crossed", "hidden")
 #: Hair styles whose hair covers the back of the head down to (at least) the neck.
 LONG_HAIR = ("long", "bob", "pigtails")
 
@@ -63,7 +63,7 @@ class Spec:
         return self.hair in LONG_HAIR
 
 
-#: The default test set: 14 characters.
+#: The default test set: 15 characters.
 SPECS: tuple[Spec, ...] = (
     Spec("long_dress", "long", "dress", "apose", 3.0, (38, 30, 48)),
     Spec("short_trousers", "short", "trousers", "apose", 1.5, (10, 10, 10)),
@@ -74,6 +74,7 @@ SPECS: tuple[Spec, ...] = (
     Spec("long_cape_hidden", "long", "cape", "hidden", 3.0, (60, 30, 30)),
     Spec("stick_apose", "none", "stick", "apose", 7.0, (15, 15, 15)),
     Spec("stick_raised", "none", "stick", "raised", 7.0, (30, 30, 120), paper=True),
+    Spec("stick_arm_up", "none", "stick", "up", 6.0, (120, 20, 20)),
     Spec("long_trousers_raised", "long", "trousers", "both_raised", 2.5, (80, 80, 80), pencil=True),
     Spec("short_cape_crossed", "short", "cape", "crossed", 2.5, (120, 40, 30)),
     Spec("long_dress_hidden", "long", "dress", "hidden", 3.5, (50, 35, 25), paper=True, pencil=True),
@@ -124,6 +125,8 @@ def _joints(spec: Spec, L: dict[str, float]) -> dict[str, tuple[float, float]]:
         pose = spec.arms
         if pose == "both_raised" or (pose == "raised" and side == "right"):
             e, h = (sw + 40, -52), (sw + 58, -124)
+        elif pose == "up" and side == "right":  # straight up beside the head, the hand above it
+            e, h = (sw + 22, -78), (sw + 30, -196)
         elif pose == "crossed":
             e, h = (sw + 16, 72), (-32, 54)
         elif pose == "hidden":
