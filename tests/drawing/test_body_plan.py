@@ -132,3 +132,16 @@ def test_built_rig_skins_no_vertex_to_virtual_joints(tmp_path):
     used = np.unique(ch.skin_joints[ch.skin_weights > 0])
     assert len(virtual) == 8 and not set(virtual) & set(used.tolist())
     assert {"hips", "chest", "head", "left_leg"} <= {ch.skeleton.names[j] for j in used}
+
+
+def test_automatic_joints_refuse_an_animal_and_offer_joints(tmp_path):
+    from rig2wave.drawing import DrawingConfig, prepare_drawing
+    from rig2wave.drawing.body_plan import silhouette_plan
+
+    assert silhouette_plan(bp.drawing("quadruped")[1]) == ("quadruped", 4)
+    assert [silhouette_plan(bp.drawing(p)[1])[0] for p in ("six_arms", "no_arms", "tail")] == ["biped"] * 3
+    p = bp.write_character("quadruped", tmp_path / "q")
+    with pytest.raises(InputError, match="looks like a four-legged animal .* give its joints with --joints"):
+        prepare_drawing(DrawingConfig(image=str(p["image"]), mask=str(p["mask"])))
+    d = prepare_drawing(DrawingConfig(image=str(p["image"]), mask=str(p["mask"]), joints=str(p["joints"])))
+    assert d.meta["body_plan"] == "quadruped"

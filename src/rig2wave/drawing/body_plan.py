@@ -231,3 +231,22 @@ def _virtual_limbs(joints: dict[str, np.ndarray], parents: dict[str, str | None]
                 parents[n] = AD_JOINTS[n]
                 added.append(n)
     return added
+
+
+#: A silhouette standing on four or more separate feet, or on three and this much wider than tall, is an animal's.
+WIDE_BODY = 1.15
+
+
+def silhouette_plan(mask: np.ndarray) -> tuple[str, int]:
+    """('quadruped' | 'biped', feet on the ground) of an (H, W) bool silhouette: a body standing on four
+    or more separate feet (runs of the row 4% of its height above its lowest row, each wider than 1% of
+    its width), or on three and wider than tall (WIDE_BODY), is read as a four-legged animal."""
+    ys, xs = np.nonzero(mask)
+    if len(ys) == 0:
+        return "biped", 0
+    h, w = int(ys.max() - ys.min() + 1), int(xs.max() - xs.min() + 1)
+    row = mask[int(ys.max() - 0.04 * h), xs.min(): xs.max() + 1].astype(np.int8)
+    edges = np.diff(np.concatenate([[0], row, [0]]))
+    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    feet = int(((ends - starts) >= max(1.0, 0.01 * w)).sum())
+    return ("quadruped" if feet >= 4 or (feet == 3 and w > WIDE_BODY * h) else "biped"), feet

@@ -11,7 +11,7 @@ from rig2wave.config import check_range
 from rig2wave.domain import Drawing
 from rig2wave.drawing.contours import detect_contours, line_style, remove_contours
 from rig2wave.drawing.foreground import check_mask, composite_on_white, segment_paper, separate_figures
-from rig2wave.drawing.body_plan import BODY_PLANS
+from rig2wave.drawing.body_plan import BODY_PLANS, silhouette_plan
 from rig2wave.drawing.char_cfg import EXTRA_JOINTS_MODES, SNAP_PX, read_char_cfg_joints
 from rig2wave.drawing.detect_joints import auto_joints
 from rig2wave.errors import ConfigError, InputError
@@ -132,6 +132,14 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
                                           extra_joints=cfg.extra_joints, image=rgb, body_plan=cfg.body_plan)
             joints, joints_meta = layout.joints, layout.meta()
         else:
+            plan, feet = silhouette_plan(mask)
+            if plan != "biped" or cfg.body_plan == "quadruped":
+                raise InputError(
+                    f"drawing '{cfg.image}' looks like a four-legged animal ({feet} feet on the ground, wider than "
+                    f"tall); automatic joints place only a humanoid skeleton, so give its joints with --joints "
+                    f"char_cfg.yaml (AnimatedDrawings format: root at the hips, torso at the shoulders, neck at the "
+                    f"head's centre, legs right_hip_f/right_knee_f/right_foot_f (front) and right_hip_b/... "
+                    f"(hind), the same for left)")
             try:
                 joints = auto_joints(mask, rgb, hair=hair_front)
                 joints_meta = {}
