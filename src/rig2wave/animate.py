@@ -60,7 +60,9 @@ class AnimateConfig:
     glb: also write the animated character.glb (rig2wave.io.gltf); cull_back_faces: skip
     back-facing triangles in the rasterizer (exact for the build's closed meshes, about 2x faster);
     bone_names: joint names in the GLB and the exported BVH, "rig2wave" or "mixamo" (Mixamo / Unity
-    Humanoid auto-mappers recognise them); export_bvh: also write the retargeted motion to this BVH file."""
+    Humanoid auto-mappers recognise them); export_bvh: also write the retargeted motion to this BVH file;
+    simplify: draw a simplified copy of the mesh sized to the character's height on screen
+    (rig2wave.render.decimate; frames within the golden-frame tolerances, about 1.5x faster)."""
 
     size: str = "512x512"
     fps: float | None = None
@@ -77,6 +79,7 @@ class AnimateConfig:
     cull_back_faces: bool = True
     bone_names: str = "rig2wave"
     export_bvh: str | None = None
+    simplify: bool = True
 
     def validate(self) -> None:
         self.resolution()
@@ -134,6 +137,28 @@ def deform(character: Character, motion: Motion, cfg: AnimateConfig,
     """World transforms (F, J, 4, 4) and deformed vertices (F, V, 3) float32 metres, after the
     secondary-dynamics hook; ``report`` receives the dynamics summary and its secondary-motion
     figure in metres (rig2wave.dynamics.metrics, inside the SDI mask, else the dynamic regions)."""
+    world, skinned, dynamic = _skin_and_simulate(character, motion, cfg, report)
+    return world, (skinned if dynamic is None else dynamic)
+
+
+def dynamics_offsets(character: Character, motion: Motion, cfg: AnimateConfig,
+                     report: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the GPU skinning path uploads: world transforms (F, J, 4, 4), the indices (n,) of the
+    vertices the secondary dynamics moved and their displacements from plain skinning (F, n, 3) float32
+    metres (n = 0 with dynamics off or no dynamic region); ``report`` as in :func:`deform`."""
+    world, skinned, dynamic = _skin_and_simulate(character, motion, cfg, report)
+    if dynamic is None:
+        return world, np.zeros(0, np.int64), np.zeros((len(world), 0, 3), np.float32)
+    moved = np.zeros(character.mesh.num_vertices, bool)
+    for i in range(0, len(skinned), 64):  # frame chunks: no (F, V, 3) temporary
+        moved |= (dynamic[i:i + 64] != skinned[i:i + 64]).any(axis=(0, 2))
+    idx = np.flatnonzero(moved)
+    return world, idx, (dynamic[:, idx] - skinned[:, idx]).astype(np.float32)
+
+
+def _skin_and_simulate(character: Character, motion: Motion, cfg: AnimateConfig,
+                       report: dict | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """world (F, J, 4, 4), plain-skinned vertices (F, V, 3) and, with dynamics, the simulated ones (else None)."""
     world = forward_kinematics(character.skeleton, motion)
     S = skinning_transforms(character.skeleton, world)
     skinned = SKINNING[cfg.skinning](character.mesh.vertices, character.skin_joints, character.skin_weights, S)
@@ -152,16 +177,17 @@ def deform(character: Character, motion: Motion, cfg: AnimateConfig,
             sm["leak_max_m"] = max((float(np.abs(res.vertices[i:i + 64, outside] - skinned[i:i + 64, outside]).max())
                                     for i in range(0, len(skinned), 64)), default=0.0) if outside.any() else 0.0
             report.update(res.report, secondary_motion_m={k.replace("_px", "_m"): v for k, v in sm.items()})
-        skinned = res.vertices
-    return world, skinned
+        if res.vertices is not skinned:
+            return world, skinned, res.vertices
+    return world, skinned, None
 
 
 def gpu_skinning(character: Character, cfg: AnimateConfig) -> bool:
-    """Skin in the rasterizer's vertex shader (no (F, V, 3) array on the CPU) when nothing needs the
-    deformed vertices: dynamics off and a skeleton within the GPU path's joint limit."""
+    """Skin in the rasterizer's vertex shader when the skeleton is within the GPU path's joint limit;
+    the secondary dynamics' displacements are then uploaded per frame (:func:`dynamics_offsets`)."""
     from rig2wave.render.raster import MAX_GPU_JOINTS
 
-    return cfg.dynamics.mode == "off" and character.skeleton.num_joints <= MAX_GPU_JOINTS
+    return character.skeleton.num_joints <= MAX_GPU_JOINTS
 
 
 def clip_points(character: Character, S: np.ndarray, cfg: AnimateConfig, max_vertices: int = 4096) -> np.ndarray:
@@ -171,6 +197,17 @@ def clip_points(character: Character, S: np.ndarray, cfg: AnimateConfig, max_ver
     sel = slice(None, None, stride)
     return SKINNING[cfg.skinning](character.mesh.vertices[sel], character.skin_joints[sel],
                                   character.skin_weights[sel], S)
+
+
+def _render_faces(character: Character, px_per_m: float, cfg: AnimateConfig) -> int | None:
+    """Face budget of the rasterizer's simplified render mesh (rig2wave.render.decimate) for the
+    character's rest height on screen; None (the build mesh itself) when ``cfg.simplify`` is off."""
+    from rig2wave.render.decimate import face_budget
+
+    if not cfg.simplify:
+        return None
+    v = character.mesh.vertices
+    return face_budget(float(v[:, 1].max() - v[:, 1].min()) * px_per_m) if len(v) else None
 
 
 # ------------------------------------------------------------------------------------------ output
@@ -190,7 +227,7 @@ def _write_reference(stage: Path, raster, character: Character, camera: Camera, 
     in the animation's camera framing (the rest pose rendered with the drawing as front texture)."""
     ref = stage / "guidance" / "ref"
     ref.mkdir(parents=True)
-    rest = character.mesh.vertices
+    rest = character.mesh.vertices if raster.render_mesh is None else raster.render_mesh.vertices
     d = character.drawing
     images = {"image.png": None, "image_nc.png": None}
     if d is not None:
@@ -265,8 +302,13 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                           f"--format (mp4 and png stream to disk) or trim the clip with --start/--end")
     dyn_report: dict = {"mode": cfg.dynamics.mode}
     with timings("skinning"):
-        if gpu_skinning(character, cfg):
+        offsets = None
+        if gpu_skinning(character, cfg) and cfg.dynamics.mode == "off":
             world = forward_kinematics(character.skeleton, m)
+            S = skinning_transforms(character.skeleton, world)
+            verts = None
+        elif gpu_skinning(character, cfg):
+            world, moved, offsets = dynamics_offsets(character, m, cfg, dyn_report)
             S = skinning_transforms(character.skeleton, world)
             verts = None
         else:
@@ -287,7 +329,9 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
             char_status = _save_character(character, None if character_dir is None else Path(character_dir),
                                           stage / "character")
         with timings("render"), Rasterizer(W, H, cull_back_faces=cfg.cull_back_faces) as raster:
-            raster.set_character(character, attr=mask_weight)
+            raster.set_character(character, attr=mask_weight, max_faces=_render_faces(character, px_per_m, cfg))
+            rm = raster.render_mesh
+            frame_offsets = np.zeros((character.mesh.num_vertices, 3), np.float32)
             pool = PngPool()
             videos = [VideoWriter(stage / VIDEO_FORMATS[f], m.fps) for f in cfg.formats]
             try:
@@ -326,6 +370,9 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                     try:
                         for f in progress(range(F), "rendering", total=F):
                             if verts is None:
+                                if offsets is not None and offsets.shape[1]:
+                                    frame_offsets[moved] = offsets[f]
+                                    raster.set_offsets(rm.carry(frame_offsets))
                                 b = raster.render_skinned(S[f], camera, f, cfg.skinning, buffers_needed,
                                                           cfg.guidance.background)
                             else:

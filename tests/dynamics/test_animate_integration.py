@@ -70,3 +70,20 @@ def test_contours_only_in_frames_not_in_guidance(tmp_path):
     plain = read_image(outs[False] / "frames" / "0003.png")
     assert not np.array_equal(styled, plain)
     assert np.array_equal(plain[..., :3], read_image(outs[False] / "guidance" / "coarse" / "0003.png")[..., :3])
+
+
+def test_dynamics_offsets_rebuild_the_simulated_vertices():
+    """The GPU path's data (moved vertices and their displacements) + plain skinning = deform's vertices."""
+    from rig2wave.animate import dynamics_offsets
+
+    ch = synth.character()
+    m = synth.motion(ch.skeleton, "sway", 0.4, 30)
+    _, verts = deform(ch, m, small_cfg("auto"))
+    world, idx, off = dynamics_offsets(ch, m, small_cfg("auto"))
+    S = skinning_transforms(ch.skeleton, world)
+    plain = lbs(ch.mesh.vertices, ch.skin_joints, ch.skin_weights, S)
+    assert 0 < len(idx) < ch.mesh.num_vertices and off.shape == (len(m.rotations), len(idx), 3)
+    plain[:, idx] += off
+    np.testing.assert_allclose(plain, verts, atol=1e-6)
+    _, idx_off, off_off = dynamics_offsets(ch, m, small_cfg("off"))
+    assert len(idx_off) == 0 and off_off.shape[1] == 0

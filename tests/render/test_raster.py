@@ -145,3 +145,21 @@ def test_shader_variants_agree():
                 assert set(out) == set(buffers)
                 for k in buffers:
                     np.testing.assert_array_equal(out[k], full[k], err_msg=k)
+
+
+def test_offsets_are_added_after_gpu_skinning():
+    c = boxes_character()
+    cam = Camera.fit(48, 48, c.mesh.vertices)
+    S = np.tile(np.eye(4, dtype=np.float32), (c.skeleton.num_joints, 1, 1))
+    d = np.zeros((c.mesh.num_vertices, 3), np.float32)
+    d[c.mesh.part == 1] = [0.05, -0.1, 0.02]  # move the "hair" plate only
+    with Rasterizer(48, 48) as r:
+        r.set_character(c)
+        want = r.render(c.mesh.vertices + d, cam, 0, ("alpha", "depth"))
+        r.set_offsets(d)
+        got = r.render_skinned(S, cam, 0, "lbs", ("alpha", "depth"))
+        r.set_offsets(None)
+        plain = r.render_skinned(S, cam, 0, "lbs", ("alpha",))
+    assert (got["alpha"] != want["alpha"]).mean() < 0.005 and (plain["alpha"] != want["alpha"]).any()
+    both = got["alpha"] & want["alpha"]
+    np.testing.assert_allclose(got["depth"][both], want["depth"][both], atol=1e-4)

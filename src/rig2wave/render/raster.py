@@ -37,8 +37,11 @@ MAX_GPU_JOINTS = 64
 #: Vertex positions: given per frame, or skinned in the vertex shader (LBS / DQS).
 MODES = {"given": 0, "lbs": 1, "dqs": 2}
 
-# One source, specialised per (MODE, TARGETS) with #defines, so each draw runs only the work its
-# buffers need (llvmpipe's cost grows with every varying and fragment output).
+# One source, specialised per (MODE, GEOM, NORMAL, LINE, FACE) with #defines, so each draw runs only the
+# work its buffers need. llvmpipe's cost grows with every varying and, steeply, with a third render
+# target (about 3x the fragment cost of two at 500x500), so everything but the face id is packed
+# into two targets: RGBA8 (colour, alpha = coverage code of the line buffer) and RGBA32UI (depth and
+# attr as float bits, the face normal as 3 x snorm16, part + 1 in the last 16 bits).
 _VERT = """
 uniform mat4 u_view;
 uniform mat4 u_proj;
@@ -57,9 +60,10 @@ in float in_part;
 in float in_attr;
 in ivec4 in_joints;           // influences sorted by decreasing weight
 in vec4 in_weights;
+in vec3 in_offset;            // per-frame displacement added after skinning (secondary dynamics)
 out vec2 v_px;                // Framing.to_pixels(rest position)
 out float v_side;             // rest normal z: front texture where >= 0
-#if TARGETS >= 2
+#if GEOM
 out vec3 v_cam;
 flat out float v_part;
 out float v_attr;
@@ -68,7 +72,7 @@ vec3 skinned() {
 #if MODE == 1
     mat4 M = in_weights.x * u_S[in_joints.x] + in_weights.y * u_S[in_joints.y]
            + in_weights.z * u_S[in_joints.z] + in_weights.w * u_S[in_joints.w];
-    return (M * vec4(in_rest, 1.0)).xyz;
+    return (M * vec4(in_rest, 1.0)).xyz + in_offset;
 #elif MODE == 2
     vec4 r0 = u_qr[in_joints.x];
     vec4 br = vec4(0.0), bd = vec4(0.0);
@@ -82,7 +86,7 @@ vec3 skinned() {
     br /= n;
     bd /= n;
     vec3 t = 2.0 * (br.x * bd.yzw - bd.x * br.yzw + cross(br.yzw, bd.yzw));
-    return in_rest + 2.0 * cross(br.yzw, cross(br.yzw, in_rest) + br.x * in_rest) + t;
+    return in_rest + 2.0 * cross(br.yzw, cross(br.yzw, in_rest) + br.x * in_rest) + t + in_offset;
 #else
     return in_pos;
 #endif
@@ -91,7 +95,7 @@ void main() {
     vec4 cam = u_view * vec4(skinned(), 1.0);
     v_px = vec2(in_rest.x / u_metres_per_px + u_origin_px.x, u_origin_px.y - in_rest.y / u_metres_per_px);
     v_side = in_rest_normal.z;
-#if TARGETS >= 2
+#if GEOM
     v_cam = cam.xyz;
     v_part = in_part;
     v_attr = in_attr;
@@ -103,38 +107,48 @@ void main() {
 _FRAG = """
 uniform sampler2D u_atlas;    // front | back texture side by side, (2W, H)
 uniform vec2 u_tex_size;      // (W, H) of one texture
-#if TARGETS >= 3
+#if LINE
 uniform sampler2D u_lines;    // line coverage (R), front side, (W, H)
 #endif
 in vec2 v_px;
 in float v_side;
-#if TARGETS >= 2
+#if GEOM
 in vec3 v_cam;
 flat in float v_part;
 in float v_attr;
 #endif
-layout(location = 0) out vec4 out_color;
-#if TARGETS >= 2
-layout(location = 1) out vec4 out_ids;     // depth, attr, part, face id
+layout(location = 0) out vec4 out_color;   // rgb, alpha = (1 + 254 line) / 255 (0 = background)
+#if GEOM
+layout(location = 1) out uvec4 out_geom;   // depth bits, attr bits, snorm16 (nx, ny), snorm16 nz | part + 1
 #endif
-#if TARGETS >= 3
-layout(location = 2) out vec4 out_normal;  // camera normal xyz, line coverage
+#if FACE
+layout(location = 2) out vec4 out_face;    // face id
 #endif
+uint snorm16(float x) {
+    return uint(int(round(clamp(x, -1.0, 1.0) * 32767.0))) & 0xFFFFu;
+}
 void main() {
     // clamp to the texel centres of one half (= CLAMP_TO_EDGE per texture, no bleeding across halves)
     vec2 px = clamp(v_px, vec2(0.0), u_tex_size - 1.0);
-#if TARGETS >= 3
+    float code = 1.0;
+#if LINE
     float line = texture(u_lines, (px + 0.5) / u_tex_size).r;  // outside the branch: implicit LOD
+    code += 254.0 * line * smoothstep(0.1, 0.35, v_side);
 #endif
     px.x += v_side >= 0.0 ? 0.0 : u_tex_size.x;
-    out_color = vec4(texture(u_atlas, (px + 0.5) / vec2(2.0 * u_tex_size.x, u_tex_size.y)).rgb, 1.0);
-#if TARGETS >= 2
-    out_ids = vec4(-v_cam.z, v_attr, v_part, float(gl_PrimitiveID));
-#endif
-#if TARGETS >= 3
+    out_color = vec4(texture(u_atlas, (px + 0.5) / vec2(2.0 * u_tex_size.x, u_tex_size.y)).rgb, code / 255.0);
+#if GEOM
+    vec3 n = vec3(0.0);
+#if NORMAL
     // exact face normal of the drawn triangle (v_cam is planar over it); outward by the CCW winding
-    vec3 n = normalize(cross(dFdx(v_cam), dFdy(v_cam)));
-    out_normal = vec4(gl_FrontFacing ? n : -n, line * smoothstep(0.1, 0.35, v_side));
+    n = normalize(cross(dFdx(v_cam), dFdy(v_cam)));
+    n = gl_FrontFacing ? n : -n;
+#endif
+    out_geom = uvec4(floatBitsToUint(-v_cam.z), floatBitsToUint(v_attr), snorm16(n.x) | (snorm16(n.y) << 16),
+                     snorm16(n.z) | (uint(int(v_part) + 1) << 16));
+#endif
+#if FACE
+    out_face = vec4(float(gl_PrimitiveID));
 #endif
 }
 """
@@ -148,10 +162,13 @@ def _moderngl():
     return moderngl
 
 
-def _targets_for(buffers) -> int:
-    """How many render targets a set of buffers needs (1 colour+alpha, 2 +ids/depth, 3 +normal)."""
+def _variant_for(buffers) -> tuple[int, int, int, int]:
+    """(GEOM, NORMAL, LINE, FACE) shader switches for a set of buffers: GEOM = the packed second target
+    (depth, attr, normal, part), NORMAL = the face normal in it, LINE = the line texture sampled into
+    the colour target's alpha, FACE = a third target with the face id (tests; the slow path)."""
     b = set(buffers)
-    return 3 if {"normal", "line"} & b else 2 if {"depth", "attr", "part", "face_id"} & b else 1
+    face = int("face_id" in b)
+    return int(face or bool({"depth", "attr", "normal", "part"} & b)), int("normal" in b), int("line" in b), face
 
 
 class Rasterizer:
@@ -181,30 +198,31 @@ class Rasterizer:
         self.cull_back_faces = bool(cull_back_faces)
         ctx = self.ctx
         size = (self.width, self.height)
-        self._targets = [ctx.texture(size, 4, dtype="f1"), ctx.texture(size, 4, dtype="f4"),
-                         ctx.texture(size, 4, dtype="f4")]
+        # colour + line code, packed geometry (never cleared: read under the colour target's alpha), face id
+        self._targets = [ctx.texture(size, 4, dtype="f1"), ctx.texture(size, 4, dtype="u4"),
+                         ctx.texture(size, 1, dtype="f4")]
         self._depth = ctx.depth_renderbuffer(size)
         # Framebuffers with the first 1, 2 or 3 targets: a draw writes (and reads back) only what is asked.
         self._fbos = {n: ctx.framebuffer(color_attachments=self._targets[:n], depth_attachment=self._depth)
                       for n in (1, 2, 3)}
-        # Single-target framebuffers to clear the id and normal targets to their background values
-        # (depth +inf, attr 0, part -1, face -1; normal 0), so a read needs no per-pixel masking.
-        self._clear_fbos = [ctx.framebuffer(color_attachments=[t]) for t in self._targets[1:]]
-        self._programs: dict[tuple[int, int], object] = {}
-        self._vaos: dict[tuple[int, int], object] = {}
+        self._clear_face = ctx.framebuffer(color_attachments=[self._targets[2]])  # face id -1 on the background
+        self._programs: dict[tuple, object] = {}
+        self._vaos: dict[tuple, object] = {}
         self._buffers: list = []
         self._atlas = None
         self._lines = None
         self._framing = None
+        self.render_mesh = None  # set_character's (possibly simplified) copy of the character's mesh
         self.num_vertices = 0
         self.num_joints = 0
 
     # ------------------------------------------------------------------ setup
-    def _program(self, mode: int, targets: int):
-        key = (mode, targets)
+    def _program(self, mode: int, variant: tuple[int, int, int, int]):
+        key = (mode, variant)
         if key not in self._vaos:
             if key not in self._programs:
-                head = f"#version 330\n#define MODE {mode}\n#define TARGETS {targets}\n"
+                head = (f"#version 330\n#define MODE {mode}\n" +
+                        "".join(f"#define {n} {v}\n" for n, v in zip(("GEOM", "NORMAL", "LINE", "FACE"), variant)))
                 self._programs[key] = self.ctx.program(vertex_shader=head + _VERT % {"J": MAX_GPU_JOINTS},
                                                        fragment_shader=head + _FRAG)
             prog = self._programs[key]
@@ -212,7 +230,8 @@ class Rasterizer:
                 prog, [(self._vbo_dyn, "3f", "in_pos"),
                        (self._vbo_static, "3f 3f 1f", "in_rest", "in_rest_normal", "in_part"),
                        (self._vbo_attr, "1f", "in_attr"),
-                       (self._vbo_skin, "4i 4f", "in_joints", "in_weights")],
+                       (self._vbo_skin, "4i 4f", "in_joints", "in_weights"),
+                       (self._vbo_offset, "3f", "in_offset")],
                 index_buffer=self._ibo, index_element_size=4, skip_errors=True)  # unused inputs are optimised out
         return self._programs[key], self._vaos[key]
 
@@ -228,6 +247,7 @@ class Rasterizer:
         for b in self._buffers:
             b.release()
         self._vaos = {}
+        self.render_mesh = None
         self.num_vertices = V
         static = np.concatenate([np.asarray(rest_vertices, np.float32), np.asarray(rest_normals, np.float32),
                                  part[:, None]], 1)
@@ -236,7 +256,8 @@ class Rasterizer:
         self._vbo_attr = ctx.buffer(np.ascontiguousarray(attr, np.float32).tobytes())
         self._ibo = ctx.buffer(np.ascontiguousarray(faces, np.int32).tobytes())
         self._vbo_skin = ctx.buffer(reserve=V * 32)  # zeros until set_skin
-        self._buffers = [self._vbo_dyn, self._vbo_static, self._vbo_attr, self._ibo, self._vbo_skin]
+        self._vbo_offset = ctx.buffer(np.zeros(V * 3, np.float32).tobytes())  # zeros until set_offsets
+        self._buffers = [self._vbo_dyn, self._vbo_static, self._vbo_attr, self._ibo, self._vbo_skin, self._vbo_offset]
         self.num_joints = 0
 
     def set_skin(self, skin_joints: np.ndarray, skin_weights: np.ndarray, num_joints: int) -> None:
@@ -254,6 +275,14 @@ class Rasterizer:
         data[:, 4:] = w.view(np.int32)
         self._vbo_skin.write(data.tobytes())
         self.num_joints = int(num_joints)
+
+    def set_offsets(self, offsets: np.ndarray | None) -> None:
+        """Per-vertex displacements (V, 3) metres added after GPU skinning (:meth:`render_skinned`),
+        e.g. the secondary dynamics' offsets; None: zeros."""
+        if offsets is None:
+            self._vbo_offset.clear()
+        else:
+            self._vbo_offset.write(np.ascontiguousarray(offsets, np.float32).tobytes())
 
     def set_attr(self, attr: np.ndarray) -> None:
         """Replace the per-vertex scalar attribute (V,)."""
@@ -284,27 +313,41 @@ class Rasterizer:
         self._lines.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
         self._lines.repeat_x = self._lines.repeat_y = False
 
-    def set_character(self, character, attr: np.ndarray | None = None) -> None:
+    def set_character(self, character, attr: np.ndarray | None = None, max_faces: int | None = None) -> None:
         """Mesh, rest normals, parts, textures of a domain.Character; attr defaults to sdi_weight;
-        the line texture is the drawing's interior lines (rig2wave.drawing.contours.interior_lines)."""
+        the line texture is the drawing's interior lines (rig2wave.drawing.contours.interior_lines).
+        ``max_faces``: draw a simplified copy of the mesh with about that many faces
+        (rig2wave.render.decimate; ``self.render_mesh``); None: the mesh itself. :meth:`render` then
+        takes the character's own (V, 3) vertices and carries them to the render mesh."""
         from rig2wave.drawing.contours import interior_lines
+        from rig2wave.render.decimate import simplify
         mesh = character.mesh
         if attr is None:
             attr = character.sdi_weight
-        self.set_mesh(mesh.faces, mesh.vertices, mesh.vertex_normals(), mesh.part, attr)
+        if attr is None:
+            attr = np.zeros(mesh.num_vertices, np.float32)
+        rm = simplify(mesh.vertices, mesh.faces, mesh.vertex_normals(), mesh.part, attr, character.skin_joints,
+                      character.skin_weights, character.skeleton.num_joints,
+                      len(mesh.faces) if max_faces is None else max_faces)
+        self.set_mesh(rm.faces, rm.vertices, rm.normals, rm.part, rm.attr)
+        self.render_mesh = rm
         self.set_textures(character.texture_front, character.texture_back, character.framing)
         d = character.drawing
         ok = d is not None and d.contour_mask is not None and d.mask.shape == character.texture_front.shape[:2]
         self.set_lines(interior_lines(d) if ok else None)
         if character.skeleton.num_joints <= MAX_GPU_JOINTS:
-            self.set_skin(character.skin_joints, character.skin_weights, character.skeleton.num_joints)
+            self.set_skin(rm.skin_joints, rm.skin_weights, character.skeleton.num_joints)
 
     # ------------------------------------------------------------------ drawing
     def render(self, vertices: np.ndarray, camera: Camera, frame: int = 0,
                buffers: tuple[str, ...] = BUFFERS, background=(255, 255, 255)) -> dict[str, np.ndarray]:
-        """Draw one frame. vertices (V, 3) deformed world positions (metres) -> dict of buffers."""
+        """Draw one frame. vertices (V, 3) deformed world positions (metres) -> dict of buffers; with a
+        simplified render mesh (set_character's max_faces), the character's own vertices."""
         if not self._buffers:
             raise RuntimeError("Rasterizer.render: call set_mesh/set_character first")
+        rm = self.render_mesh
+        if rm is not None and rm.simplified and len(vertices) == len(rm.groups):
+            vertices = rm.carry(vertices)
         self._vbo_dyn.write(np.ascontiguousarray(vertices, np.float32).tobytes())
         return self._draw(MODES["given"], None, camera, frame, buffers, background)
 
@@ -327,8 +370,8 @@ class Rasterizer:
             raise ValueError(f"unknown buffers {sorted(unknown)}; valid: {BUFFERS}")
         if self._atlas is None:
             raise RuntimeError("Rasterizer: call set_textures/set_character first")
-        targets = _targets_for(buffers)
-        prog, vao = self._program(mode, targets)
+        variant = _variant_for(buffers)
+        prog, vao = self._program(mode, variant)
         if mode == MODES["lbs"]:
             pad = np.zeros((MAX_GPU_JOINTS, 4, 4), np.float32)
             pad[: len(S)] = S
@@ -343,7 +386,8 @@ class Rasterizer:
         prog["u_tex_size"].value = tex_size
         prog["u_atlas"].value = 0
         self._atlas.use(0)
-        if targets >= 3:
+        geom, _, line, face = variant
+        if line:
             if self._lines is None:
                 self.set_lines(None)
             prog["u_lines"].value = 1
@@ -351,6 +395,7 @@ class Rasterizer:
         prog["u_view"].write(camera.view_matrix(frame).T.astype("f4").tobytes())
         prog["u_proj"].write(camera.projection_matrix().T.astype("f4").tobytes())
         ctx = self.ctx
+        targets = 3 if face else 2 if geom else 1
         fbo = self._fbos[targets]
         ctx.enable(ctx.DEPTH_TEST)
         if self.cull_back_faces:
@@ -360,42 +405,43 @@ class Rasterizer:
             ctx.disable(ctx.CULL_FACE)
         bg = [float(c) / 255.0 for c in background]
         self._fbos[1].clear(bg[0], bg[1], bg[2], 0.0, depth=1.0)  # colour target: background, alpha 0
-        if targets >= 2:
-            self._clear_fbos[0].clear(float("inf"), 0.0, -1.0, -1.0)
-        if targets >= 3:
-            self._clear_fbos[1].clear(0.0, 0.0, 0.0, 0.0)
+        if face:
+            self._clear_face.clear(-1.0)
         fbo.use()
         ctx.viewport = (0, 0, self.width, self.height)
         vao.render(self._triangles)
-        return self._read(fbo, buffers)
+        return self._read(fbo, buffers, targets)
 
-    def _read_target(self, fbo, i: int, dtype: str) -> np.ndarray:
-        raw = fbo.read(components=4, attachment=i, dtype=dtype)
-        arr = np.frombuffer(raw, dtype=np.uint8 if dtype == "f1" else np.float32)
-        return arr.reshape(self.height, self.width, 4)[::-1]
+    def _read_target(self, fbo, i: int, components: int, dtype: str) -> np.ndarray:
+        raw = fbo.read(components=components, attachment=i, dtype=dtype)
+        arr = np.frombuffer(raw, dtype={"f1": np.uint8, "u4": np.uint32, "f4": np.float32}[dtype])
+        return arr.reshape(self.height, self.width, components)[::-1]
 
-    def _read(self, fbo, buffers) -> dict[str, np.ndarray]:
-        # the targets were cleared to the background values, so every buffer is a plain copy
+    def _read(self, fbo, buffers, targets: int) -> dict[str, np.ndarray]:
+        # the packed target is not cleared: its background pixels are set from the colour target's alpha
         out: dict[str, np.ndarray] = {}
-        c = self._read_target(fbo, 0, "f1")
+        c = self._read_target(fbo, 0, 4, "f1")
         if "color" in buffers:
             out["color"] = np.ascontiguousarray(c[..., :3])
+        fg = c[..., 3] > 0
         if "alpha" in buffers:
-            out["alpha"] = c[..., 3] > 0
-        if {"depth", "attr", "part", "face_id"} & set(buffers):
-            ids = self._read_target(fbo, 1, "f4")
-            for name, k in (("depth", 0), ("attr", 1)):
-                if name in buffers:
-                    out[name] = np.ascontiguousarray(ids[..., k])
-            for name, k, dtype in (("part", 2, np.int16), ("face_id", 3, np.int32)):
-                if name in buffers:
-                    out[name] = np.rint(ids[..., k]).astype(dtype)
-        if {"normal", "line"} & set(buffers):
-            nl = self._read_target(fbo, 2, "f4")
+            out["alpha"] = fg
+        if "line" in buffers:  # alpha = 1 + 254 * line on the character
+            out["line"] = np.where(fg, (c[..., 3].astype(np.float32) - 1.0) * np.float32(1.0 / 254.0), np.float32(0.0))
+        if targets >= 2 and {"depth", "attr", "normal", "part"} & set(buffers):
+            g = np.ascontiguousarray(self._read_target(fbo, 1, 4, "u4"))
+            if "depth" in buffers:
+                out["depth"] = np.where(fg, g[..., 0].view(np.float32), np.float32(np.inf))
+            if "attr" in buffers:
+                out["attr"] = np.where(fg, g[..., 1].view(np.float32), np.float32(0.0))
+            s16 = g[..., 2:].view(np.int16)  # (H, W, 4): nx, ny, nz (snorm16), part + 1 (uint16)
             if "normal" in buffers:
-                out["normal"] = np.ascontiguousarray(nl[..., :3])
-            if "line" in buffers:
-                out["line"] = np.ascontiguousarray(nl[..., 3])
+                n = np.maximum(s16[..., :3].astype(np.float32) * np.float32(1.0 / 32767.0), np.float32(-1.0))
+                out["normal"] = np.where(fg[..., None], n, np.float32(0.0))
+            if "part" in buffers:
+                out["part"] = np.where(fg, s16[..., 3].view(np.uint16).astype(np.int32) - 1, -1).astype(np.int16)
+        if targets >= 3 and "face_id" in buffers:
+            out["face_id"] = np.rint(self._read_target(fbo, 2, 1, "f4")[..., 0]).astype(np.int32)
         return out
 
     def release(self) -> None:

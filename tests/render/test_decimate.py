@@ -1,0 +1,78 @@
+"""The simplified render mesh: within the budget, on the surface, attributes carried exactly where they
+are constant, deterministic, and drawn with the same silhouette."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from rig2wave.render.camera import Camera
+from rig2wave.render.decimate import face_budget, simplify
+from rig2wave.render.raster import Rasterizer
+
+pytest.importorskip("fast_simplification")
+
+
+def _two_spheres():
+    """Two unit-radius icospheres (5120 faces each) at x = -1.5 and +1.5: parts 0 and 1, bound to
+    joints 0 and 1, attr 0.25 and 0.75."""
+    s = trimesh.creation.icosphere(subdivisions=4)
+    v = np.concatenate([s.vertices + [-1.5, 0, 0], s.vertices + [1.5, 0, 0]]).astype(np.float32)
+    f = np.concatenate([s.faces, s.faces + len(s.vertices)]).astype(np.int32)
+    n = np.concatenate([s.vertex_normals, s.vertex_normals]).astype(np.float32)
+    side = np.repeat([0, 1], len(s.vertices))
+    joints = np.stack([side, 1 - side], 1).astype(np.int32)
+    weights = np.stack([np.ones(len(v)), np.zeros(len(v))], 1).astype(np.float32)
+    return v, f, n, side.astype(np.float32), 0.25 + 0.5 * side.astype(np.float32), joints, weights
+
+
+def test_within_budget_is_the_mesh_itself():
+    v, f, n, part, attr, j, w = _two_spheres()
+    rm = simplify(v, f, n, part, attr, j, w, 2, max_faces=len(f))
+    assert not rm.simplified and np.array_equal(rm.faces, f) and np.array_equal(rm.vertices, v)
+    assert rm.carry(v) is not None and np.array_equal(rm.carry(v), v)
+    assert face_budget(10) == 4000 and face_budget(500) == 8000
+
+
+def test_simplified_mesh_keeps_surface_and_attributes():
+    v, f, n, part, attr, j, w = _two_spheres()
+    rm = simplify(v, f, n, part, attr, j, w, 2, max_faces=1000)
+    assert rm.simplified and 900 <= len(rm.faces) <= 1000 and rm.faces.max() < rm.num_vertices
+    centre = np.where(rm.part[:, None] == 0, [-1.5, 0, 0], [1.5, 0, 0])
+    r = np.linalg.norm(rm.vertices - centre, axis=1)
+    assert np.abs(r - 1).max() < 0.02  # on the sphere
+    np.testing.assert_allclose(np.linalg.norm(rm.normals, axis=1), 1, atol=1e-5)
+    assert (np.sum(rm.normals * (rm.vertices - centre), 1) > 0.95).all()  # outward
+    # constant per sphere: carried (to float rounding), and no group mixes the two parts
+    assert set(np.unique(rm.part)) == {0.0, 1.0}
+    np.testing.assert_allclose(rm.attr, 0.25 + 0.5 * rm.part, atol=1e-6)
+    np.testing.assert_array_equal(rm.skin_joints[:, 0], rm.part)
+    np.testing.assert_allclose(rm.skin_weights.sum(1), 1, atol=1e-6)
+    assert np.array_equal(part[rm.groups == 0], np.full((rm.groups == 0).sum(), rm.part[0]))
+    # per-frame data: the mean over each group; of a field linear in position, the group centroid
+    x = np.stack([v, 2 * v]).astype(np.float32)  # (2, V, 3)
+    c = rm.carry(x)
+    assert c.shape == (2, rm.num_vertices, 3)
+    np.testing.assert_allclose(c[1], 2 * c[0], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(c[0], rm.vertices, atol=0.1)
+    again = simplify(v, f, n, part, attr, j, w, 2, max_faces=1000)  # deterministic
+    assert np.array_equal(again.faces, rm.faces) and np.array_equal(again.vertices, rm.vertices)
+
+
+def test_simplified_silhouette_matches():
+    from rig2wave.domain import Framing
+
+    v, f, n, part, attr, j, w = _two_spheres()
+    rm = simplify(v, f, n, part, attr, j, w, 2, max_faces=1500)
+    cam = Camera.fit(96, 64, v)
+    tex = np.full((8, 8, 3), 128, np.uint8)
+    out = []
+    with Rasterizer(96, 64, cull_back_faces=True) as r:
+        r.set_textures(tex, tex, Framing((8, 8), (4.0, 4.0), 1.0))
+        for m in ((f, v, n, part, attr), (rm.faces, rm.vertices, rm.normals, rm.part, rm.attr)):
+            r.set_mesh(*m)
+            out.append(r.render(m[1], cam, 0, ("alpha", "part", "attr")))
+    a, b = out[0]["alpha"], out[1]["alpha"]
+    assert (a != b).sum() <= 0.01 * a.sum()
+    both = a & b
+    np.testing.assert_array_equal(out[0]["part"][both], out[1]["part"][both])
+    np.testing.assert_allclose(out[0]["attr"][both], out[1]["attr"][both], atol=1e-6)
