@@ -100,7 +100,7 @@ def test_compare_detects_a_changed_frame(frames):
 if __name__ == "__main__" and "--update" in sys.argv:
     import tempfile
 
-    from rig2wave.render.png import write_png
+    from rig2wave.io.png import write_png
 
     GOLDEN.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
