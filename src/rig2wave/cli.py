@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "build": ("build", "turn one drawing into a rigged, layered 3D character"),
     "animate": ("animate", "animate a drawing or character with a motion; write guidance and video"),
     "edit": ("edit", "propagate an edit of the reference drawing to every frame of an animation"),
+    "scene": ("scene", "render an AnimatedDrawings scene config (several characters, a background) as one video"),
     "demo": ("demo", "run the bundled example end to end"),
     "motions": ("motions", "list the built-in motions"),
     "refine": ("refine", "refine an animation with the diffusion stage (SDI)"),
