@@ -173,3 +173,14 @@ def test_reference_resolution_and_one_line_errors(tmp_path, deep, capsys):
         assert main(argv + ["--quiet"]) == 2
         err = capsys.readouterr().err
         assert msg in err and err.count("\n") == 1, err
+
+
+def test_reading_a_clip_in_chunks_gives_the_same_figures(tmp_path, deep):
+    """Long videos are read chunk_frames at a time; pairs across chunk borders count once, as in one piece."""
+    ref = _animation(tmp_path / "ref")
+    pred = _animation(tmp_path / "pred", noise=12)
+    whole = evaluate(EvaluateConfig(pred=str(pred), reference=str(ref)), deep)["metrics"]
+    chunked = evaluate(EvaluateConfig(pred=str(pred), reference=str(ref), chunk_frames=3), deep)["metrics"]
+    assert whole.keys() == chunked.keys() and "secondary_relative_px_reference" in whole and "fid" in whole
+    for k in whole:
+        assert chunked[k] == pytest.approx(whole[k], rel=1e-5, abs=1e-9), k

@@ -66,22 +66,36 @@ def ssim(pred: np.ndarray, ref: np.ndarray, mask: np.ndarray | None = None) -> f
     return float(smap[_check_mask(mask, pred.shape[:2])].mean())
 
 
-def flicker(video: np.ndarray, masks: np.ndarray | None = None) -> float:
-    """Mean |x_{f+1} - x_f| (0-255 units) over the pixels inside the mask on both frames, averaged
-    over the F - 1 frame pairs of a (F, H, W, C) video; masks (F, H, W) or None (every pixel)."""
-    v = _as_float(video)
+def flicker_terms(video: np.ndarray, masks: np.ndarray | None = None) -> tuple[float, int]:
+    """(sum, count) of the per-pixel |x_{f+1} - x_f| (mean over channels, 0-255 units) over the pixels
+    inside the mask on both frames, for the F - 1 pairs of a (F, H, W, C) video: chunks of a long video
+    (each overlapping the previous by one frame) add up exactly. One pair in memory at a time."""
+    v = np.asarray(video)
     if v.shape[0] < 2:
         raise InputError("flicker needs a video of at least 2 frames")
-    diffs = np.abs(v[1:] - v[:-1]).mean(axis=-1)  # (F-1, H, W)
-    if masks is None:
-        return float(diffs.mean())
-    m = np.asarray(masks, bool)
-    if m.shape != v.shape[:3]:
-        raise InputError(f"masks have shape {m.shape}, the video {v.shape[:3]}")
-    both = m[1:] & m[:-1]
-    if not both.any():
+    m = None
+    if masks is not None:
+        m = np.asarray(masks, bool)
+        if m.shape != v.shape[:3]:
+            raise InputError(f"masks have shape {m.shape}, the video {v.shape[:3]}")
+    total, count = 0.0, 0
+    for f in range(v.shape[0] - 1):
+        d = np.abs(v[f + 1].astype(np.float32) - v[f].astype(np.float32)).mean(axis=-1)  # (H, W)
+        if m is None:
+            total, count = total + float(d.sum(dtype=np.float64)), count + d.size
+        else:
+            both = m[f + 1] & m[f]
+            total, count = total + float(d[both].sum(dtype=np.float64)), count + int(both.sum())
+    return total, count
+
+
+def flicker(video: np.ndarray, masks: np.ndarray | None = None) -> float:
+    """Mean |x_{f+1} - x_f| (0-255 units) over the pixels inside the mask on both frames, over the F - 1
+    frame pairs of a (F, H, W, C) video; masks (F, H, W) or None (every pixel)."""
+    total, count = flicker_terms(video, masks)
+    if count == 0:
         raise InputError("the masks never overlap on consecutive frames; flicker has no pixels to measure")
-    return float(diffs[both].mean())
+    return total / count
 
 
 def _gray(img: np.ndarray) -> np.ndarray:
@@ -99,39 +113,69 @@ def optical_flow(video: np.ndarray) -> np.ndarray:
     return np.stack([dis.calc(a, b, None) for a, b in zip(g[:-1], g[1:])])
 
 
-def secondary_motion(video: np.ndarray, sdi: np.ndarray, silhouette: np.ndarray | None = None) -> dict[str, float]:
-    """Secondary-motion figures of a (F, H, W, 3) uint8 video from optical flow inside the SDI mask
-    (F, H, W) bool: ``flow_px`` mean |flow| (px / frame) on SDI pixels; with ``silhouette`` (F, H, W),
-    ``relative_px`` mean |flow - mean body flow| on SDI pixels, where the body is silhouette minus SDI
-    (the part moved rigidly by the skeleton), and ``body_flow_px`` the body's own mean |flow|."""
+def secondary_motion_terms(video: np.ndarray, sdi: np.ndarray, silhouette: np.ndarray | None = None
+                           ) -> dict[str, np.ndarray]:
+    """Per frame pair f -> f+1 of a (F, H, W, 3) uint8 video (flow on frame f's pixels): ``flow_sum`` /
+    ``count`` (sum of |flow| and number of SDI pixels), and with ``silhouette`` ``relative`` (mean
+    |flow - mean body flow| on SDI pixels) and ``body`` (the body's mean |flow|), NaN where undefined.
+    Chunks of a long video overlapping by one frame concatenate exactly; ``secondary_motion`` reduces them."""
     v = np.asarray(video)
     if v.shape[0] < 2:
         raise InputError("secondary motion needs a video of at least 2 frames")
     sdi = np.asarray(sdi, bool)
     if sdi.shape != v.shape[:3]:
         raise InputError(f"SDI masks have shape {sdi.shape}, the video {v.shape[:3]}")
-    if not sdi[:-1].any():
-        raise InputError("the SDI masks are empty; secondary motion is measured inside the SDI region")
-    flow = optical_flow(v)  # (F-1, H, W, 2), from frame f to f+1, on frame f's pixels
-    region = sdi[:-1]
-    mag = np.linalg.norm(flow, axis=-1)
-    out = {"flow_px": float(mag[region].mean())}
+    sil = None
     if silhouette is not None:
         sil = np.asarray(silhouette, bool)
         if sil.shape != sdi.shape:
             raise InputError(f"silhouettes have shape {sil.shape}, the SDI masks {sdi.shape}")
-        body = sil[:-1] & ~sdi[:-1]
-        rel, body_mag = [], []
-        for f in range(flow.shape[0]):
-            if not region[f].any():
-                continue
-            mean_body = flow[f][body[f]].mean(axis=0) if body[f].any() else np.zeros(2)
-            rel.append(np.linalg.norm(flow[f][region[f]] - mean_body, axis=-1).mean())
-            if body[f].any():
-                body_mag.append(mag[f][body[f]].mean())
-        out["relative_px"] = float(np.mean(rel))
-        out["body_flow_px"] = float(np.mean(body_mag)) if body_mag else float("nan")
+    import cv2
+
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+    n = v.shape[0] - 1
+    out = {"flow_sum": np.zeros(n), "count": np.zeros(n, np.int64), "relative": np.full(n, np.nan),
+           "body": np.full(n, np.nan)}
+    prev = _gray(v[0])
+    for f in range(n):  # one flow field in memory at a time
+        nxt = _gray(v[f + 1])
+        region = sdi[f]
+        if region.any():  # frames without SDI pixels add nothing to any figure
+            flow = dis.calc(prev, nxt, None)  # (H, W, 2) px, from frame f to f+1
+            mag = np.linalg.norm(flow, axis=-1)
+            out["flow_sum"][f], out["count"][f] = float(mag[region].sum(dtype=np.float64)), int(region.sum())
+            if sil is not None:
+                body = sil[f] & ~region
+                mean_body = flow[body].mean(axis=0) if body.any() else np.zeros(2)
+                out["relative"][f] = np.linalg.norm(flow[region] - mean_body, axis=-1).mean()
+                if body.any():
+                    out["body"][f] = mag[body].mean()
+        prev = nxt
     return out
 
 
-__all__ = ["psnr", "ssim", "flicker", "optical_flow", "secondary_motion"]
+def reduce_secondary_motion(terms: dict[str, np.ndarray], with_silhouette: bool) -> dict[str, float]:
+    """The figures of ``secondary_motion`` from (concatenated) ``secondary_motion_terms``."""
+    if terms["count"].sum() == 0:
+        raise InputError("the SDI masks are empty; secondary motion is measured inside the SDI region")
+    out = {"flow_px": float(terms["flow_sum"].sum() / terms["count"].sum())}
+    if with_silhouette:
+        rel, body = terms["relative"], terms["body"]
+        out["relative_px"] = float(np.nanmean(rel))
+        out["body_flow_px"] = float(np.nanmean(body)) if np.isfinite(body).any() else float("nan")
+    return out
+
+
+def secondary_motion(video: np.ndarray, sdi: np.ndarray, silhouette: np.ndarray | None = None) -> dict[str, float]:
+    """Secondary-motion figures of a (F, H, W, 3) uint8 video from optical flow inside the SDI mask
+    (F, H, W) bool: ``flow_px`` mean |flow| (px / frame) on SDI pixels; with ``silhouette`` (F, H, W),
+    ``relative_px`` mean |flow - mean body flow| on SDI pixels, where the body is silhouette minus SDI
+    (the part moved rigidly by the skeleton), and ``body_flow_px`` the body's own mean |flow|."""
+    sdi_b = np.asarray(sdi, bool)
+    if np.asarray(video).shape[0] >= 2 and sdi_b.shape == np.asarray(video).shape[:3] and not sdi_b[:-1].any():
+        raise InputError("the SDI masks are empty; secondary motion is measured inside the SDI region")
+    return reduce_secondary_motion(secondary_motion_terms(video, sdi, silhouette), silhouette is not None)
+
+
+__all__ = ["psnr", "ssim", "flicker", "flicker_terms", "optical_flow", "reduce_secondary_motion", "secondary_motion",
+           "secondary_motion_terms"]

@@ -28,7 +28,8 @@ Figures (``metrics``), means over frames unless said:
 The learned metrics need their networks (``rig2wave.evaluation.models``, local files only); without them they
 are listed in ``not_computed`` with the reason. Values that are not finite (PSNR of identical frames is inf, a
 mean over no pixels is NaN) are written as JSON ``null`` and listed in ``null_values``, so the JSON is strict.
-Memory: the networks see ``batch_size`` frames at a time; the classic figures hold one clip's frames (uint8).
+Memory: a clip is read ``chunk_frames`` frames at a time and the networks see ``batch_size`` frames at a time,
+so a long video needs no more memory than a short one (plus 2048 float64 FID features per frame).
 """
 
 from __future__ import annotations
@@ -59,7 +60,8 @@ class EvaluateConfig:
     None (each clip's guidance/ref/image.png); against: auto (image file or image-only folder -> image, video
     folder -> video), image or video; mask / sdi_mask: mask folders or animation folders (None: from
     guidance/); secondary_motion: the optical-flow figure; metrics: the learned metrics to compute when their
-    networks are given; masked: also the character-masked LPIPS / CLIP; deep: device, dtype, batch size."""
+    networks are given; masked: also the character-masked LPIPS / CLIP; deep: device, dtype, batch size;
+    chunk_frames: frames read into memory at a time (long videos)."""
 
     pred: str = ""
     reference: str | None = None
@@ -70,8 +72,12 @@ class EvaluateConfig:
     metrics: tuple[str, ...] = LEARNED
     masked: bool = True
     deep: DeepConfig = field(default_factory=DeepConfig)
+    chunk_frames: int = 32
 
     def validate(self) -> None:
+        from rig2wave.config import check_range
+
+        check_range("EvaluateConfig", "chunk_frames", self.chunk_frames, 2, 100_000)
         if self.against not in AGAINST:
             raise ConfigError(f"EvaluateConfig.against = {self.against!r}; choose one of {', '.join(AGAINST)}")
         bad = [m for m in self.metrics if m not in LEARNED]
@@ -252,66 +258,69 @@ def _mean_inf_aware(v) -> float:
 
 
 class _Learned:
-    """Per-clip learned figures, computed batch by batch (the networks see at most batch_size frames)."""
+    """Per-clip learned figures, fed chunk by chunk (the networks see at most batch_size frames at a time)."""
 
-    def __init__(self, deep, cfg: EvaluateConfig):
+    def __init__(self, deep, cfg: EvaluateConfig, ref: np.ndarray | None, rmask: np.ndarray | None,
+                 frame_shape: tuple[int, int]):
+        """ref (1, h, w, 3) / rmask (1, h, w) or None: the reference image (image mode), else None (video)."""
         self.deep = deep
         self.cfg = cfg
         self.on = {m: deep is not None and deep.available[m] and m in cfg.metrics for m in LEARNED}
+        self.image_mode = ref is not None
         self.resized = False  # the reference image was resampled to the frames' size for LPIPS
-
-    def run(self, pred: np.ndarray, pmask: np.ndarray | None, ref: np.ndarray, rmask: np.ndarray | None,
-            image_mode: bool) -> tuple[dict[str, list[float]], dict[str, np.ndarray]]:
-        """pred (F, H, W, 3); ref (F, H, W, 3) (video) or (1, h, w, 3) (image); masks bool or None.
-        Returns per-frame lists and the inception features {"pred": (F, D), "ref": (F or 1, D)}."""
-        per: dict[str, list[float]] = {}
-        feats: dict[str, list[np.ndarray]] = {"pred": [], "ref": []}
-        bs = self.cfg.deep.batch_size
-        masked = self.cfg.masked
-        ref_lp = ref
-        if image_mode and self.on["lpips"] and ref.shape[1:3] != pred.shape[1:3]:
+        self.per: dict[str, list[float]] = {}
+        self.feats: dict[str, list[np.ndarray]] = {"pred": [], "ref": []}
+        if not self.image_mode:
+            return
+        self.ref_lp = ref
+        if self.on["lpips"] and ref.shape[1:3] != frame_shape:
             import cv2  # LPIPS compares same-size images: the reference image is resampled to the frames' size
 
-            ref_lp = cv2.resize(ref[0], (pred.shape[2], pred.shape[1]), interpolation=cv2.INTER_AREA)[None]
+            self.ref_lp = cv2.resize(ref[0], frame_shape[::-1], interpolation=cv2.INTER_AREA)[None]
             self.resized = True
+        self.rmask = rmask
+        self.lp_mask_ref = rmask if rmask is not None and rmask.shape[1:] == frame_shape else None
         if self.on["clip"]:
-            if image_mode:
-                e_ref = self.deep.clip(ref)
-                e_ref_m = self.deep.clip(ref, rmask) if masked and rmask is not None else None
-        if self.on["fid"] and image_mode:
-            feats["ref"].append(self.deep.inception(ref))
-        lp_mask_ref = None
-        if image_mode and rmask is not None and rmask.shape[1:] == pred.shape[1:3]:
-            lp_mask_ref = rmask
+            self.e_ref = deep.clip(ref)
+            self.e_ref_m = deep.clip(ref, rmask) if cfg.masked and rmask is not None else None
+        if self.on["fid"]:
+            self.feats["ref"].append(deep.inception(ref))
+
+    def add(self, pred: np.ndarray, pmask: np.ndarray | None, ref: np.ndarray | None = None,
+            rmask: np.ndarray | None = None) -> None:
+        """One chunk: pred (B, H, W, 3) and its silhouettes; in video mode the paired reference frames."""
+        masked, bs = self.cfg.masked, self.cfg.deep.batch_size
         for a in range(0, len(pred), bs):
             b = min(a + bs, len(pred))
             p = pred[a:b]
-            r = np.repeat(ref_lp, b - a, axis=0) if image_mode else ref[a:b]
             pm = None if pmask is None else pmask[a:b]
+            if self.image_mode:
+                r, rm = np.repeat(self.ref_lp, b - a, axis=0), self.lp_mask_ref
+            else:
+                r, rm = ref[a:b], None if rmask is None else rmask[a:b]
             if self.on["lpips"]:
-                lm = pm
-                if image_mode and lp_mask_ref is not None:
-                    lm = lp_mask_ref if pm is None else (pm | lp_mask_ref)
-                elif not image_mode and rmask is not None:
-                    lm = rmask[a:b] if pm is None else (pm | rmask[a:b])
+                lm = pm if rm is None else (rm if pm is None else pm | rm)  # frame ∪ reference silhouette
                 d, dm = self.deep.lpips(p, r, lm if masked else None)
-                per.setdefault("lpips", []).extend(map(float, d))
+                self.per.setdefault("lpips", []).extend(map(float, d))
                 if dm is not None:
-                    per.setdefault("lpips_masked", []).extend(map(float, dm))
+                    self.per.setdefault("lpips_masked", []).extend(map(float, dm))
             if self.on["clip"]:
                 e = self.deep.clip(p)
-                er = e_ref if image_mode else self.deep.clip(r)
-                per.setdefault("clip_similarity", []).extend(map(float, (e * er).sum(axis=1)))
-                rm = (np.repeat(rmask, b - a, axis=0) if image_mode else rmask[a:b]) if rmask is not None else None
-                if masked and pm is not None and rm is not None:
-                    em = self.deep.clip(p, pm)
-                    erm = e_ref_m if image_mode else self.deep.clip(r, rm)
-                    per.setdefault("clip_similarity_masked", []).extend(map(float, (em * erm).sum(axis=1)))
+                er = self.e_ref if self.image_mode else self.deep.clip(r)
+                self.per.setdefault("clip_similarity", []).extend(map(float, (e * er).sum(axis=1)))
+                have_ref_mask = self.e_ref_m is not None if self.image_mode else rm is not None
+                if masked and pm is not None and have_ref_mask:
+                    erm = self.e_ref_m if self.image_mode else self.deep.clip(r, rm)
+                    self.per.setdefault("clip_similarity_masked", []).extend(
+                        map(float, (self.deep.clip(p, pm) * erm).sum(axis=1)))
             if self.on["fid"]:
-                feats["pred"].append(self.deep.inception(p))
-                if not image_mode:
-                    feats["ref"].append(self.deep.inception(r))
-        return per, {k: np.concatenate(v) for k, v in feats.items() if v}
+                self.feats["pred"].append(self.deep.inception(p))
+                if not self.image_mode:
+                    self.feats["ref"].append(self.deep.inception(r))
+
+    def result(self) -> tuple[dict[str, list[float]], dict[str, np.ndarray]]:
+        """Per-frame lists and the inception features {"pred": (F, D), "ref": (F or 1, D)}."""
+        return self.per, {k: np.concatenate(v) for k, v in self.feats.items() if v}
 
 
 def _not_computed(deep, cfg: EvaluateConfig, image_mode: bool) -> dict[str, str]:
@@ -327,52 +336,76 @@ def _not_computed(deep, cfg: EvaluateConfig, image_mode: bool) -> dict[str, str]
 
 
 def evaluate_clip(clip: Clip, ref: ImageRef | Clip, cfg: EvaluateConfig, deep=None) -> tuple[dict[str, Any], dict]:
-    """One clip's report and its FID features ({"pred": (F, D), "ref": (N, D)}, empty without the network)."""
+    """One clip's report and its FID features ({"pred": (F, D), "ref": (N, D)}, empty without the network).
+    The clip is read ``chunk_frames`` frames at a time (pairs across chunks share one frame), so memory does
+    not grow with its length."""
+    from rig2wave.io.files import read_mask
+
     image_mode = isinstance(ref, ImageRef)
-    pred, names = read_video(clip.path, clip.names)
-    shape = pred.shape[1:3]
+    names = clip.names
+    shape = _rgb(read_image(frames_folder(clip.path) / names[0], what="video frame")).shape[:2]
+    ref_img = rmask = None
     if image_mode:
         ref_img = _rgb(read_image(ref.path, what="reference image"))[None]
         roots = [clip.root]
+        if ref.mask is not None:
+            rmask = read_mask(ref.mask, what="reference mask")[None]
+            if rmask.shape[1:] != ref_img.shape[1:3]:
+                raise InputError(f"reference mask '{ref.mask}' is {rmask.shape[2]}x{rmask.shape[1]}, the image "
+                                 f"{ref_img.shape[2]}x{ref_img.shape[1]}")
     else:
         if ref.names != names:
             first = next((a, b) for a, b in zip(names + [None], ref.names + [None]) if a != b)
             raise InputError(f"prediction '{clip.path}' has {len(names)} frames, reference '{ref.path}' "
                              f"{len(ref.names)} (or other names); evaluate videos of the same frames (first "
                              f"differing: {first})")
-        ref_img, _ = read_video(ref.path, names)
-        if ref_img.shape != pred.shape:
-            raise InputError(f"prediction frames are {pred.shape[2]}x{pred.shape[1]}, reference "
-                             f"{ref_img.shape[2]}x{ref_img.shape[1]}; render both at one size (nothing is resampled)")
         roots = [ref.root, clip.root]
     mask_dir = _mask_folder(cfg.mask, "silhouette", roots)
     sdi_dir = _mask_folder(cfg.sdi_mask, "mask", roots)
-    mask = read_masks(mask_dir, names, shape) if mask_dir is not None else None
-    sdi = read_masks(sdi_dir, names, shape) if sdi_dir is not None else None
-    rmask = None
-    if image_mode and ref.mask is not None:
-        from rig2wave.io.files import read_mask
-
-        rmask = read_mask(ref.mask, what="reference mask")[None]
-        if rmask.shape[1:] != ref_img.shape[1:3]:
-            raise InputError(f"reference mask '{ref.mask}' is {rmask.shape[2]}x{rmask.shape[1]}, the image "
-                             f"{ref_img.shape[2]}x{ref_img.shape[1]}")
-    elif not image_mode:
-        rmask = mask  # one silhouette per frame pair (the reference's, else the prediction's)
-
+    learned = _Learned(deep, cfg, ref_img, rmask, shape)
     per_frame: dict[str, list[float]] = {}
-    if not image_mode:
-        per_frame.update(psnr=[], ssim=[])
-        if mask is not None:
-            per_frame.update(psnr_masked=[], ssim_masked=[])
-        for f in range(len(names)):
-            per_frame["psnr"].append(M.psnr(pred[f], ref_img[f]))
-            per_frame["ssim"].append(M.ssim(pred[f], ref_img[f]))
-            if mask is not None:
-                per_frame["psnr_masked"].append(M.psnr(pred[f], ref_img[f], mask[f]) if mask[f].any() else float("nan"))
-                per_frame["ssim_masked"].append(M.ssim(pred[f], ref_img[f], mask[f]) if mask[f].any() else float("nan"))
-    learned = _Learned(deep, cfg)
-    per, feats = learned.run(pred, mask, ref_img, rmask, image_mode)
+    flick = {"pred": [0.0, 0], "reference": [0.0, 0]}
+    motion: dict[str, list[dict[str, np.ndarray]]] = {"pred": [], "reference": []}
+    prev = None  # (pred, ref, mask, sdi) of the previous chunk's last frame
+    for a in range(0, len(names), cfg.chunk_frames):
+        chunk = names[a:a + cfg.chunk_frames]
+        pred, _ = read_video(clip.path, chunk)
+        if pred.shape[1:3] != shape:
+            raise InputError(f"frames of '{clip.path}' differ in size: {chunk[0]} is {pred.shape[2]}x{pred.shape[1]}, "
+                             f"{names[0]} {shape[1]}x{shape[0]}")
+        vref = None
+        if not image_mode:
+            vref, _ = read_video(ref.path, chunk)
+            if vref.shape != pred.shape:
+                raise InputError(f"prediction frames are {pred.shape[2]}x{pred.shape[1]}, reference "
+                                 f"{vref.shape[2]}x{vref.shape[1]}; render both at one size (nothing is resampled)")
+        mask = read_masks(mask_dir, chunk, shape) if mask_dir is not None else None
+        sdi = read_masks(sdi_dir, chunk, shape) if sdi_dir is not None else None
+        if vref is not None:
+            for k in ("psnr", "ssim") + (("psnr_masked", "ssim_masked") if mask is not None else ()):
+                per_frame.setdefault(k, [])
+            for f in range(len(chunk)):
+                per_frame["psnr"].append(M.psnr(pred[f], vref[f]))
+                per_frame["ssim"].append(M.ssim(pred[f], vref[f]))
+                if mask is not None:
+                    inside = mask[f].any()
+                    per_frame["psnr_masked"].append(M.psnr(pred[f], vref[f], mask[f]) if inside else float("nan"))
+                    per_frame["ssim_masked"].append(M.ssim(pred[f], vref[f], mask[f]) if inside else float("nan"))
+        learned.add(pred, mask, vref, mask)  # video mode: one silhouette per frame pair
+        cur = (pred, vref, mask, sdi)
+        if prev is not None:  # prepend the previous chunk's last frame: every consecutive pair counts once
+            cur = tuple(None if c is None else np.concatenate([p[None], c]) for p, c in zip(prev, cur))
+        if len(cur[0]) >= 2:
+            for label, video in (("pred", cur[0]), ("reference", cur[1])):
+                if video is None:
+                    continue
+                t = M.flicker_terms(video, cur[2])
+                flick[label][0] += t[0]
+                flick[label][1] += t[1]
+                if cfg.secondary_motion and cur[3] is not None:
+                    motion[label].append(M.secondary_motion_terms(video, cur[3], cur[2]))
+        prev = tuple(None if c is None else c[-1] for c in (pred, vref, mask, sdi))
+    per, feats = learned.result()
     per_frame.update(per)
     metrics: dict[str, Any] = {k: (_mean_inf_aware(v) if k.startswith("psnr") else _nanmean(v))
                                for k, v in per_frame.items()}
@@ -381,16 +414,15 @@ def evaluate_clip(clip: Clip, ref: ImageRef | Clip, cfg: EvaluateConfig, deep=No
 
         metrics["fid"] = fid_from_features(feats["pred"], feats["ref"])
     if len(names) >= 2:
-        metrics["flicker_pred"] = M.flicker(pred, mask) if mask is None or (mask[1:] & mask[:-1]).any() \
-            else float("nan")
-        if not image_mode:
-            metrics["flicker_reference"] = M.flicker(ref_img, mask) if mask is None or (mask[1:] & mask[:-1]).any() \
-                else float("nan")
-        if cfg.secondary_motion and sdi is not None and sdi[:-1].any():
-            videos = (("pred", pred),) if image_mode else (("pred", pred), ("reference", ref_img))
-            for label, video in videos:
-                for k, v in M.secondary_motion(video, sdi, mask).items():
-                    metrics[f"secondary_{k}_{label}"] = v
+        for label in ("pred",) if image_mode else ("pred", "reference"):
+            total, count = flick[label]
+            metrics[f"flicker_{label}"] = total / count if count else float("nan")
+        for label, terms in motion.items():
+            if terms:
+                joined = {k: np.concatenate([t[k] for t in terms]) for k in terms[0]}
+                if joined["count"].sum() > 0:
+                    for k, v in M.reduce_secondary_motion(joined, mask_dir is not None).items():
+                        metrics[f"secondary_{k}_{label}"] = v
     report = {"format_version": FORMAT_VERSION, "pred": str(clip.path),
               "reference": str(ref.path), "against": "image" if image_mode else "video",
               "mask": None if mask_dir is None else str(mask_dir), "sdi_mask": None if sdi_dir is None else str(sdi_dir),
