@@ -101,3 +101,17 @@ def test_back_texture_shows_the_torso_behind_crossed_arms():
     assert np.abs(back[52, 60].astype(int) - (40, 160, 160)).sum() < 30  # the back of the torso
     assert np.array_equal(back[85, 60], img[85, 60])
     assert np.array_equal(back[40, 32], img[40, 32])  # the upper arm beside the torso keeps its colour
+
+
+def test_restore_hair_gives_back_hair_the_contour_removal_repainted():
+    from rig2wave.reconstruct.texture import restore_hair
+
+    img = np.full((30, 30, 3), (240, 200, 170), np.uint8)
+    hair = np.zeros((30, 30), bool)
+    hair[2:12, 2:28] = True
+    img[hair] = (60, 40, 30)
+    nc = img.copy()
+    nc[8:12, 5:20] = (240, 200, 170)  # the fringe, inpainted in skin colour
+    out = restore_hair(nc, img, hair)
+    assert np.array_equal(out, img)
+    assert np.array_equal(restore_hair(img, img, hair), img)

@@ -236,13 +236,36 @@ def back_texture(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | N
     return plain
 
 
+def restore_hair(image_nc: np.ndarray, image: np.ndarray, hair_front: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 ``image_nc`` with the hair pixels the contour removal repainted given back.
+
+    Dark hair close to the line colour is taken for drawn lines and inpainted from its
+    surroundings (fringes come out in the face's colour). Inside S_front^hair, a pixel whose
+    drawing colour is within ``_HAIR_COLOUR_TOL`` of the hair's median colour (of the drawing,
+    over the hair mask) while its I_nc colour is not, takes the drawing's colour."""
+    out = np.array(image_nc[..., :3], np.uint8, copy=True)
+    hair = np.asarray(hair_front, bool)
+    if hair.sum() < 16:
+        return out
+    img = np.asarray(image)[..., :3].astype(np.float32)
+    ref = np.median(img[hair], axis=0)
+    near_img = np.linalg.norm(img - ref, axis=-1) <= _HAIR_COLOUR_TOL
+    near_nc = np.linalg.norm(out.astype(np.float32) - ref, axis=-1) <= _HAIR_COLOUR_TOL
+    back = hair & near_img & ~near_nc
+    out[back] = np.asarray(image)[..., :3][back]
+    return out
+
+
 def surface_textures(image_nc: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
                      hair_back: np.ndarray | None, joints2d: dict[str, np.ndarray], line_width_px: float,
-                     pad_px: int) -> tuple[np.ndarray, np.ndarray]:
-    """The character's (front, back) textures, (H, W, 3) uint8 each, from I_nc: paper-white texels
-    of the outline band completed (:func:`complete_rim`, line width + 2 px), the back from
-    :func:`back_texture`, both padded past the silhouette (:func:`pad_texture`)."""
+                     pad_px: int, image: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The character's (front, back) textures, (H, W, 3) uint8 each, from I_nc: hair pixels the
+    contour removal repainted given back from the drawing ``image`` when given (:func:`restore_hair`),
+    paper-white texels of the outline band completed (:func:`complete_rim`, line width + 2 px), the
+    back from :func:`back_texture`, both padded past the silhouette (:func:`pad_texture`)."""
     mask = np.asarray(mask, bool)
+    if image is not None and hair_front is not None:
+        image_nc = restore_hair(image_nc, image, hair_front)
     front = complete_rim(image_nc, mask, float(line_width_px) + 2.0)
     back = back_texture(front, mask, hair_front, hair_back, joints2d, line_width_px)
     return pad_texture(front, mask, pad_px), pad_texture(back, mask, pad_px)
