@@ -12,6 +12,7 @@ import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("starlette", reason="the [ui] extra is not installed (pip install -e '.[ui]')")
@@ -65,10 +66,20 @@ def _shot(page, tmp, name):
 
 def _canvas_point(page, x, y):
     """Client coordinates of drawing pixel (x, y) on the editor canvas."""
+    page.locator("#editor").scroll_into_view_if_needed()
     box = page.locator("#editor").bounding_box()
     W = page.evaluate("app.W")
     H = page.evaluate("app.H")
     return box["x"] + x * box["width"] / W, box["y"] + y * box["height"] / H, box["width"] / W
+
+
+def _wait_message(page, text, timeout):
+    """Wait until the page says ``text`` (or shows an error, which then fails the test with its text)."""
+    page.wait_for_function(
+        "(t) => { const m = document.getElementById('message');"
+        " return !m.hidden && (m.textContent.includes(t) || m.className === 'message'); }", arg=text, timeout=timeout)
+    msg = page.text_content("#message")
+    assert text in msg, msg
 
 
 def test_the_page_end_to_end(server, browser, tmp_path):
@@ -95,8 +106,7 @@ def test_the_page_end_to_end(server, browser, tmp_path):
 
     # the bundled example
     page.click("#example")
-    page.wait_for_function("document.getElementById('message').textContent.includes('example is ready')",
-                           timeout=60_000)
+    _wait_message(page, "example is ready", 60_000)
     assert page.evaluate("app.W") == 512 and page.is_visible("#editor")
 
     # drag one joint (the right elbow) by (+24, +12) drawing pixels
@@ -125,8 +135,7 @@ def test_the_page_end_to_end(server, browser, tmp_path):
     page.fill("#frames", "10")
     page.select_option("#motion", "wave")
     page.click("#animate")
-    page.wait_for_function("document.getElementById('message').textContent.includes('animation ready')",
-                           timeout=150_000)
+    _wait_message(page, "animation ready", 150_000)
     assert page.evaluate("document.getElementById('message').className") == "message ok"
     page.wait_for_function("(() => { const v = document.getElementById('video');"
                            " return v.readyState >= 2 && v.videoWidth === 128 && v.currentTime > 0; })()",
@@ -164,6 +173,22 @@ def test_the_page_end_to_end(server, browser, tmp_path):
         assert "guidance/meta.json" in names and "guidance/coarse/0009.png" in names and z.testzip() is None
     with zipfile.ZipFile(io.BytesIO(files["character.zip"])) as z:
         assert {"character/character.json", "character/character.glb"} <= set(z.namelist()) and z.testzip() is None
+
+    # edit propagation: repaint a stripe of the dress, propagate it to every frame
+    page.select_option("#tool", "paint")
+    px, py, _ = _canvas_point(page, 236, 250)
+    page.mouse.move(px, py)
+    page.mouse.down()
+    page.mouse.move(px + 40 * s, py, steps=4)
+    page.mouse.up()
+    assert page.evaluate("app.painted") and page.is_visible("#propagate")
+    page.click("#propagate")
+    _wait_message(page, "edit propagated", 120_000)
+    assert "run=2" in page.get_attribute("#video", "src")
+    edit = (ws.folder / "animation" / "edit" / "edit.json").read_text()
+    assert '"outside_silhouette_px": 0' in edit
+    coarse = np.asarray(Image.open(ws.folder / "animation" / "guidance" / "coarse" / "0000.png")).astype(int)
+    assert (np.abs(coarse - (60, 150, 90)).max(axis=2) < 30).sum() > 5  # the green stripe is in frame 0
 
     assert errors == [] and outside == []
 

@@ -377,7 +377,7 @@ class Workspace:
     # ------------------------------------------------------------------ animate
     def animate(self, motion: str, size: int, fps: float | None, dynamics: str, end: int | None) -> dict:
         """Animate the current character (never rebuilt here); writes OUT = work/animation."""
-        from rig2wave.animate import AnimateConfig, animate
+        from rig2wave.animate import AnimateConfig
         from rig2wave.config import validate
         from rig2wave.motion import list_motions
 
@@ -402,14 +402,16 @@ class Workspace:
         else:
             cfg.dynamics.preset = dynamics
         validate(cfg)
+        import rig2wave
+
         out = self.folder / "animation"
         self.runs += 1
-        try:
-            animate(self.character, src, cfg, out, character_dir=self.folder / "character")
+        try:  # the Python API, on the saved character folder (copied into OUT/character, not re-saved)
+            anim = rig2wave.animate(self.folder / "character", src, out=out, config=cfg, progress=False, quiet=True)
         except Rig2WaveError as exc:
             raise InputError(self._clean(str(exc))) from None
         self.anim_dir = out
-        return {"frames": len(list((out / "guidance" / "coarse").iterdir())), "run": self.runs}
+        return {"frames": int(anim.record["num_frames"]), "run": self.runs}
 
     def edit(self, data: bytes) -> dict:
         """Propagate a repainted reference (PNG bytes of the drawing's size) to the last animation."""
