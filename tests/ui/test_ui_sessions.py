@@ -82,3 +82,28 @@ def test_core_never_imports_the_ui():
             "bad = [m for m in sys.modules if m.startswith(('rig2wave.ui', 'starlette', 'uvicorn'))]; "
             "print(bad); sys.exit(1 if bad else 0)")
     assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
+
+
+def test_progress_observer_sees_every_step():
+    from rig2wave import runtime
+
+    seen = []
+    with runtime.observe(lambda d, n, t: seen.append((d, n, t))):
+        assert list(runtime.progress(range(3), "frames", quiet=True)) == [0, 1, 2]
+    assert seen == [("frames", 0, 3), ("frames", 1, 3), ("frames", 2, 3), ("frames", 3, 3)]
+    assert list(runtime.progress(range(2), "x", quiet=True)) == [0, 1] and len(seen) == 4  # outside: nothing
+
+
+def test_busy_port_is_one_line(capsys):
+    import socket
+
+    from rig2wave.cli import main
+
+    pytest.importorskip("uvicorn")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert main(["ui", "--port", str(port)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rig2wave: error: cannot listen on 127.0.0.1:") and err.count("\n") == 1

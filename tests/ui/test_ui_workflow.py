@@ -46,6 +46,10 @@ def test_rebuild_reuses_what_is_still_valid(tmp_path, monkeypatch):
     head = dict(moved, neck=[joints["neck"][0] + 6, joints["neck"][1]])  # the head shapes the hair layering
     assert "reconstruction" not in ws.build(head, {"sdi_front": _png(sdi)})["reused"] and len(calls) == 2
     assert (tmp_path / "s" / "character" / "character.json").is_file() and (tmp_path / "s" / "turntable.png").is_file()
+    with pytest.raises(InputError, match="mask is empty"):  # an erased mask is a message, not a build
+        ws.build(head, {"mask": _png(np.zeros_like(sdi))})
+    with pytest.raises(InputError, match="outside the drawing"):
+        ws.build(dict(head, neck=[-5, 40]), {})
 
 
 def test_bad_inputs_are_messages(tmp_path):

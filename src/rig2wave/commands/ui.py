@@ -32,6 +32,15 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--ttl {args.ttl} must be a positive number of seconds")
     if not (0 < args.max_upload_mb <= 1024) or not (64 <= args.max_side <= 8192):
         raise ConfigError("--max-upload-mb must be in (0, 1024] and --max-side in 64..8192")
+    if args.port:  # a clear line, not uvicorn's log, when the port is taken
+        import socket
+
+        try:
+            with socket.socket(socket.AF_INET6 if ":" in args.host else socket.AF_INET) as probe:
+                probe.bind((args.host, args.port))
+        except OSError as exc:
+            raise ConfigError(f"cannot listen on {args.host}:{args.port} ({exc.strerror or exc}); choose another "
+                              f"--port (0 picks a free one) or --host") from None
     limits = Limits(max_upload_bytes=int(args.max_upload_mb * 1024 * 1024), max_side_px=args.max_side)
 
     def ready(port: int) -> None:
