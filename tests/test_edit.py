@@ -98,6 +98,12 @@ def test_shape_edit_outside_silhouette_is_listed(anim, tmp_path):
     assert e["outside_silhouette_px"] == 600 and e["inside_silhouette_px"] == 0
     assert e["needs_refine"][0]["bbox"] == [10, 5, 39, 24]
     assert _png(tmp_path / "o" / "edit" / "outside_silhouette.png").sum() == 600 * 255
+    # the reference shows the shape edit where the front camera sees it (for refine), the frames cannot
+    assert e["reference_shows_shape_edit"] is True
+    blue = lambda img: np.abs(img[..., :3] - (0, 0, 255)).max(axis=2) < 60  # noqa: E731
+    ref = _png(tmp_path / "o" / "guidance/ref/image.png")
+    assert blue(ref).sum() >= 4 and not blue(_png(anim / "guidance/ref/image.png")).any()
+    assert not blue(_png(tmp_path / "o" / "guidance/coarse/0000.png")).any()
 
 
 def test_bad_inputs_are_one_line(anim, tmp_path, capsys):

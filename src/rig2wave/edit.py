@@ -243,6 +243,44 @@ def read_animation(anim_dir: str | Path) -> tuple[dict, Path]:
     return run, anim_dir / "character"
 
 
+def drawing_to_reference(framing, camera: dict) -> np.ndarray | None:
+    """(2, 3) affine map drawing pixels -> pixels of guidance/ref (the rest pose seen by frame 0's camera),
+    for the orthographic front camera; None for any other (perspective, orbit, elevation)."""
+    az = camera.get("azimuth_deg") or [0.0]
+    if camera.get("projection") != "orthographic" or abs(float(az[0])) > 1e-6 or \
+            abs(float(camera.get("elevation_deg", 0.0))) > 1e-6:
+        return None
+    W, H = int(camera["width"]), int(camera["height"])
+    half_h = float(camera["view_height_m"]) / 2
+    half_w = half_h * W / H
+    cx, cy = float(camera["center"][0]), float(camera["center"][1])
+    m, (ox, oy) = float(framing.metres_per_px), (float(v) for v in framing.origin_px)
+    ax, ay = m / half_w * W / 2, m / half_h * H / 2  # px per drawing px
+    return np.array([[ax, 0.0, (-ox * m - cx) / half_w * W / 2 + W / 2 - 0.5],
+                     [0.0, ay, (1 - (oy * m - cy) / half_h) / 2 * H - 0.5]], np.float64)
+
+
+def composite_outside(stage: Path, framing, ed: "Edit") -> bool:
+    """Paint the edited pixels outside the rest silhouette (shape edits) into guidance/ref/image.png and
+    image_nc.png, so ``refine`` sees the edited reference; False when the camera is not the front one."""
+    from rig2wave.io.files import write_image
+
+    meta = json.loads((stage / "guidance" / "meta.json").read_text()) if (stage / "guidance" / "meta.json").is_file() \
+        else None
+    ref = stage / "guidance" / "ref"
+    A = None if meta is None else drawing_to_reference(framing, meta["camera"])
+    if A is None:
+        return False
+    W, H = int(meta["camera"]["width"]), int(meta["camera"]["height"])
+    rgb = cv2.warpAffine(ed.image, A, (W, H), flags=cv2.INTER_LINEAR, borderValue=(255, 255, 255))
+    sel = cv2.warpAffine(ed.outside.astype(np.float32), A, (W, H), flags=cv2.INTER_LINEAR) >= 0.5
+    for name in ("image.png", "image_nc.png"):
+        img = np.array(__import__("PIL.Image", fromlist=["Image"]).open(ref / name).convert("RGB"))
+        img[sel] = rgb[sel]
+        write_image(ref / name, img)
+    return True
+
+
 def edit_animation(anim_dir: str | Path, edited: str | Path, out_dir: str | Path, painted: str | Path | None = None,
                    cfg: EditConfig | None = None, motion: str | Path | None = None, timings=None) -> tuple[Path, dict]:
     """Write the edited animation folder ``out_dir`` (the layout of docs/conventions.md, plus edit/ with
@@ -294,6 +332,8 @@ def edit_animation(anim_dir: str | Path, edited: str | Path, out_dir: str | Path
               "seed": run.get("seed", 0), "inputs": {**(run.get("inputs") or {}), "motion_arg": str(src)}}
 
     def extra(stage: Path) -> None:  # OUT/edit/: what the edit was made from
+        if ed.outside.any() and acfg.write_guidance:
+            record["edit"]["reference_shows_shape_edit"] = composite_outside(stage, character.framing, ed)
         e = stage / "edit"
         e.mkdir()
         write_image(e / "drawing.png", ed.image)
