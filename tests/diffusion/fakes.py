@@ -51,9 +51,12 @@ def make_inputs(F=3, H=16, W=16, mask=None, seed=0) -> SDIInputs:
 class FakeVAE:
     """encode: 8x8 average pool of RGB + their mean as 4th channel; decode: nearest upsampling, tanh(z/8)."""
 
-    def encode_video(self, video, chunk=4):
+    def encode_video(self, video, chunk=4, sample=False, generator=None):
         pooled = torch.nn.functional.avg_pool3d(video, (1, 8, 8))
-        return torch.cat([pooled, pooled.mean(1, keepdim=True)], 1)
+        z = torch.cat([pooled, pooled.mean(1, keepdim=True)], 1)
+        if sample:  # a "posterior sample": std 0.1 noise from the generator
+            z = z + 0.1 * torch.randn(z.shape, generator=generator).to(z.device)
+        return z
 
     def decode_video(self, z, chunk=4):
         return torch.tanh(z[:, :3] / 8).repeat_interleave(8, -2).repeat_interleave(8, -1)

@@ -188,3 +188,45 @@ def test_restriction_is_the_prolongations_transpose(rng):
     u, v = (rng.standard_normal((1, 2, 37, 30)) * M for _ in range(2))
     assert np.isclose(np.vdot(V(u), v), np.vdot(u, V(v)), rtol=1e-4)
     assert np.vdot(V(u), u) > 0
+
+
+def test_seamless_clone_is_the_released_direction():
+    """cv2.seamlessClone(src=C, dst=D, mask=1-M): the keep region takes C's *gradients* on D's boundary
+    values, the rest stays D. With a flat C and a flat D the keep region therefore becomes D's colour
+    (our keep-coarse solve would keep C exactly)."""
+    from rig2wave.diffusion.poisson import seamless_clone_frames
+
+    H = W = 48
+    C = np.zeros((1, H, W, 3))
+    C[..., 0] = 0.8  # flat red-ish coarse render
+    D = np.full((1, H, W, 3), 0.3)  # flat grey estimate
+    regen = np.ones((1, H, W), bool)
+    regen[0, 12:36, 10:30] = False  # keep block (the rigid body)
+    out = seamless_clone_frames(C, D, regen)
+    d8 = np.floor(0.3 * 255) / 255
+    assert np.allclose(out[0][regen[0]], d8, atol=1.5 / 255)  # regenerate region: D (uint8-truncated)
+    assert np.abs(out[0][~regen[0]] - d8).max() <= 2 / 255  # keep region: C's (zero) gradients on D's values
+    assert np.abs(out[0][~regen[0]] - C[0][~regen[0]]).max() > 0.4  # not C: the released direction
+    # a textured C: its gradients are carried over inside the keep region
+    yy, xx = np.mgrid[0:H, 0:W]
+    C2 = np.repeat(((xx % 6) / 10.0)[None, ..., None], 3, axis=3)
+    out2 = seamless_clone_frames(C2, D, regen)
+    inner = (slice(14, 34), slice(12, 28))
+    g_out = np.diff(out2[0][inner][..., 0], axis=1).ravel()
+    g_c = np.diff(C2[0][inner][..., 0], axis=1).ravel()
+    assert np.corrcoef(g_out, g_c)[0, 1] > 0.9  # C's texture (cv2's solve attenuates its amplitude)
+
+
+def test_seamless_clone_degenerate_keep_masks_fall_back_to_the_hard_composite():
+    from rig2wave.diffusion.poisson import seamless_clone_frames
+
+    rng = np.random.default_rng(0)
+    C, D = rng.random((2, 1, 16, 16, 3))
+    everything = np.ones((1, 16, 16), bool)  # nothing to keep (cv2 refuses an empty mask)
+    assert np.array_equal(seamless_clone_frames(C, D, everything), D)
+    one = everything.copy()
+    one[0, 8, 8] = False  # a single keep pixel (cv2 stops with an error there)
+    out = seamless_clone_frames(C, D, one)
+    assert np.array_equal(out[0, 8, 8], C[0, 8, 8]) and np.array_equal(out[one], D[one])
+    with pytest.raises(ValueError):
+        seamless_clone_frames(C, D[..., :2], everything)

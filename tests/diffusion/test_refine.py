@@ -105,3 +105,89 @@ def test_refine_cli_yaml_config_with_flag_override(tmp_path, tiny_weights):
     assert (sdi["alpha"], sdi["beta"], sdi["steps"], sdi["variant"]) == (0.75, 0.5, 4, "bld_rs")
     assert rec["mask"] == "M = SDI" and rec["forwards_total"] == 2 * (4 + 3 - 2)  # Bld+RS: T + k_a - k_b
     assert not (anim / "refined" / "inpainted").exists()
+
+
+FAST = ["--model-size", "64", "64", "--steps", "4", "--quiet"]
+
+
+def test_refine_released_preset_end_to_end_deterministic(tmp_path, tiny_weights):
+    """--preset released: one pass over every 2nd guidance frame, seamless-clone Poisson, sampled VAE
+    posterior, 512x512 frames; the same seed gives the same files; the Python config is the same. (8 frames
+    instead of the preset's 32 to keep the test small; select_frames' 32-frame rule is tested on its own.)"""
+    from rig2wave.config import to_dict
+    from rig2wave.diffusion.pipeline import RefineConfig
+
+    anim = write_guidance(tmp_path / "anim", num_frames=20, size=(48, 48), fps=16.0)
+    argv = ["refine", str(anim), "--weights", str(tiny_weights), "--preset", "released", "--max-frames", "8", *FAST]
+    assert main(argv + ["--seed", "5", "--out", str(tmp_path / "a")]) == 0
+    assert main(argv + ["--seed", "5", "--out", str(tmp_path / "b")]) == 0
+    assert main(argv + ["--seed", "6", "--out", str(tmp_path / "c")]) == 0
+    a, b, c = (frames(tmp_path / n) for n in "abc")
+    assert len(a) == 8 and a[0].shape == (512, 512, 3)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c))
+    rec = json.loads((tmp_path / "a" / "run.json").read_text())
+    assert rec["guidance_frames"] == list(range(0, 15, 2)) and rec["fps"] == 8.0
+    assert [w["frames"] for w in rec["windows"]] == [[0, 8]]  # one pass
+    want = to_dict(RefineConfig.released(model_size=(64, 64), steps=4, max_frames=8))
+    assert rec["config"]["refine"] == want
+    sdi = want["sdi"]
+    assert (sdi["alpha"], sdi["beta"], sdi["poisson"]) == (0.8, 0.6, "seamless-clone")
+    assert (want["vae_posterior"], want["resample"], want["pose_resize"]) == ("sample", "released", "nearest")
+    assert len(list((tmp_path / "a" / "inpainted").glob("*.png"))) == 8
+    assert RefineConfig.released().max_frames == 32 and RefineConfig.released().context == 32
+
+
+def test_refine_default_and_released_differ_and_flags_override_the_preset(tmp_path, tiny_weights):
+    anim = write_guidance(tmp_path / "anim", num_frames=3)
+    base = ["refine", str(anim), "--weights", str(tiny_weights), *FAST, "--seed", "1"]
+    assert main(base + ["--out", str(tmp_path / "d")]) == 0
+    assert main(base + ["--preset", "released", "--output-size", "64", "64", "--poisson", "keep-coarse",
+                        "--out", str(tmp_path / "r")]) == 0
+    rec = json.loads((tmp_path / "r" / "run.json").read_text())["config"]["refine"]
+    assert rec["sdi"]["poisson"] == "keep-coarse" and rec["output_size"] == [64, 64] and rec["frame_interval"] == 2
+    d, r = frames(tmp_path / "d"), frames(tmp_path / "r")
+    assert len(d) == len(r) == 3 and not all(np.array_equal(x, y) for x, y in zip(d, r))
+
+
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_refine_precision_on_the_cpu(tmp_path, tiny_weights, precision, capsys):
+    """The whole path (weights loaded in the precision, UNets and VAE decode under autocast) in fp32 and
+    bf16 on the CPU, deterministic; the estimated peak memory is printed before the run."""
+    anim = write_guidance(tmp_path / "anim", num_frames=2)
+    argv = ["refine", str(anim), "--weights", str(tiny_weights), "--model-size", "64", "64", "--steps", "4",
+            "--precision", precision, "--seed", "2"]
+    assert main(argv + ["--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert "estimated peak" in err and precision in err
+    assert main(argv + ["--out", str(tmp_path / "b"), "--quiet"]) == 0
+    a, b = frames(tmp_path / "a"), frames(tmp_path / "b")
+    assert len(a) == 2 and all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert json.loads((tmp_path / "a" / "run.json").read_text())["config"]["refine"]["precision"] == precision
+
+
+def test_refine_device_errors_are_one_line(tmp_path, tiny_weights, capsys):
+    anim = write_guidance(tmp_path / "anim", num_frames=2)
+    base = ["refine", str(anim), "--weights", str(tiny_weights), *FAST]
+    if not torch.cuda.is_available():
+        assert main(base + ["--device", "cuda"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "no CUDA device" in err and "--device cpu" in err and len(err.splitlines()) == 1
+    assert main(base + ["--precision", "fp16"]) == 2  # on the CPU
+    err = capsys.readouterr().err.strip()
+    assert "fp16" in err and "bf16" in err and len(err.splitlines()) == 1
+    assert main(base + ["--device", "gpu0"]) == 2
+    assert "cuda:N" in capsys.readouterr().err
+    assert not (anim / "refined").exists()
+
+
+def test_refine_refuses_when_the_estimate_does_not_fit(tmp_path, tiny_weights, monkeypatch):
+    import rig2wave.diffusion.pipeline as pipeline
+    from rig2wave.errors import ConfigError
+
+    anim = write_guidance(tmp_path / "anim", num_frames=2)
+    monkeypatch.setattr(pipeline, "available_bytes", lambda device: 1000)
+    cfg = pipeline.replace(pipeline.RefineConfig(), model_size=(64, 64), steps=4)
+    with pytest.raises(ConfigError, match="needs an estimated .* GiB .*bf16"):
+        pipeline.refine(anim, tiny_weights, cfg)
+    assert not (anim / "refined").exists()

@@ -46,3 +46,22 @@ def test_overlap_averager_means_and_streams():
         assert np.allclose(mean, np.mean(values[f], axis=0))
     assert np.allclose(dict(released)[7], (10 * 2 + 7 + 10 * 3 + 7) / 2)  # frames 7..9 in windows 2 and 3
     assert avg.pending == 0
+
+
+def test_select_frames_released_rule():
+    from rig2wave.diffusion.windows import select_frames
+
+    assert select_frames(10) == list(range(10))
+    assert select_frames(10, 3) == [0, 3, 6, 9]
+    # released loader: 32 frames every 2nd when the animation covers 2*31+1 = 63 frames ...
+    assert select_frames(100, 2, 32) == list(range(0, 63, 2))
+    assert select_frames(63, 2, 32) == list(range(0, 63, 2))
+    # ... else the stride shrinks to fit (and frames past the end are not padded)
+    assert select_frames(62, 2, 32) == list(range(32))
+    assert select_frames(20, 2, 32) == list(range(20))
+    assert select_frames(94, 4, 32) == list(range(0, 94, 3))[:32]
+    assert select_frames(5, 1, 1) == [0]
+    with pytest.raises(ConfigError):
+        select_frames(5, 0)
+    with pytest.raises(ConfigError):
+        select_frames(0, 1)

@@ -406,3 +406,43 @@ def poisson_blend_frames(coarse: np.ndarray, estimate: np.ndarray, regenerate: n
         delta = _solve_correction(g, O[sl], screen, tol).transpose(0, 2, 3, 1)
         np.copyto(out[sl], D[sl] + delta, where=O[sl][..., None])
     return out
+
+
+#: Poisson blending modes of SDI at tau_1: our keep-the-coarse-render solve, or the released cv2.seamlessClone
+POISSON_MODES = ("keep-coarse", "seamless-clone")
+
+
+def seamless_clone_frames(coarse: np.ndarray, estimate: np.ndarray, regenerate: np.ndarray) -> np.ndarray:
+    """The released code's Poisson step, frame by frame: ``cv2.seamlessClone(src=C, dst=D, mask=1-M,
+    center, NORMAL_CLONE)`` — the coarse render C is cloned *into* the decoded estimate D over the keep
+    region K = {M == 0}: K gets C's gradients on D's boundary values (so it is not exactly C), the
+    regenerate region stays D.
+
+    coarse, estimate: (F, H, W, 3) float in [0, 1]; regenerate: (F, H, W) bool (M == 1).
+    Returns (F, H, W, 3) float64 in [0, 1]. As released: both images go to uint8 by truncation
+    (``(x * 255).astype(uint8)``), ``center`` is the centre of the keep mask's bounding box (which places
+    the clone exactly where it was), the result is divided by 255. A frame whose keep mask cv2 cannot use
+    (empty, or too small: the released code stops with an OpenCV error there) gets the hard composite
+    ``(1 - M) C + M D`` instead.
+    """
+    import cv2
+
+    C = np.asarray(coarse, dtype=np.float64)
+    D = np.asarray(estimate, dtype=np.float64)
+    O = np.asarray(regenerate, dtype=bool)
+    if C.shape != D.shape or C.ndim != 4 or C.shape[-1] != 3 or O.shape != C.shape[:3]:
+        raise ValueError(f"seamless_clone_frames: coarse {C.shape}, estimate {D.shape}, regenerate {O.shape}; "
+                         "expected (F, H, W, 3), (F, H, W, 3), (F, H, W)")
+    src = (np.clip(C, 0.0, 1.0) * 255).astype(np.uint8)
+    dst = (np.clip(D, 0.0, 1.0) * 255).astype(np.uint8)
+    keep = np.where(O, 0, 255).astype(np.uint8)
+    out = np.empty_like(C)
+    for f in range(len(C)):
+        x, y, w, h = cv2.boundingRect(keep[f])
+        try:
+            if w == 0 or h == 0:
+                raise cv2.error("empty keep mask")
+            out[f] = cv2.seamlessClone(src[f], dst[f], keep[f], (x + w // 2, y + h // 2), cv2.NORMAL_CLONE) / 255.0
+        except cv2.error:
+            out[f] = np.where(O[f][..., None], D[f], C[f])
+    return out

@@ -24,6 +24,9 @@ is alpha * 1000 >= t > beta * 1000 whenever T alpha and T beta are integers):
   that are both reset to the blend each step, which is the same thing.
 - At tau_1 (the last stage-2 step, no DDIM update): decode z0_blend, Poisson-blend it into C with keep
   region 1 - M (:mod:`rig2wave.diffusion.poisson`): C_inpainted; the mask channel becomes all zeros.
+  ``poisson="keep-coarse"`` (default) keeps C exactly on the keep region; ``"seamless-clone"`` is the
+  released ``cv2.seamlessClone(C -> D, mask 1 - M)``, which gives the keep region C's gradients on D's
+  boundary values.
 - Stage 3: re-denoise all T steps from the *same* initial latent z_T with v_theta; I_ref (with contours),
   [C_inpainted, 0].
 
@@ -60,7 +63,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from rig2wave.config import check_range, validate
-from rig2wave.diffusion.poisson import poisson_blend_frames
+from rig2wave.diffusion.poisson import POISSON_MODES, poisson_blend_frames, seamless_clone_frames
 from rig2wave.diffusion.schedule import NUM_TRAIN_TIMESTEPS, DDIMSchedule
 from rig2wave.errors import ConfigError, require
 
@@ -89,6 +92,7 @@ class SDIConfig:
     noise_prior_t: int | None = 949  # timestep the coarse latent is noised to; None: pure noise
     offset_noise: float = 0.1  # per-frame per-channel constant noise strength
     variant: str = "bld_rs_rd"  # one of VARIANTS
+    poisson: str = "keep-coarse"  # tau_1 inpainting: "keep-coarse" (ours) or "seamless-clone" (released cv2)
 
     def validate(self) -> None:
         check_range("sdi", "alpha", self.alpha, 0.0, 1.0)
@@ -100,6 +104,8 @@ class SDIConfig:
             check_range("sdi", "noise_prior_t", self.noise_prior_t, 0, NUM_TRAIN_TIMESTEPS - 2)
         if self.variant not in VARIANTS:
             raise ConfigError(f"sdi.variant = {self.variant!r} is not one of {list(VARIANTS)}")
+        if self.poisson not in POISSON_MODES:
+            raise ConfigError(f"sdi.poisson = {self.poisson!r} is not one of {list(POISSON_MODES)}")
         DDIMSchedule(self.steps)  # checks steps
         if self.resolved_variant != "wo_sdi":
             plan = StagePlan.of(self)
@@ -358,8 +364,11 @@ def sample_sdi(
         D = decode(x0_tau1)  # (F, H, W, 3) in [0, 1]
         C = inp.coarse[0].permute(1, 2, 3, 0).detach().cpu().double().numpy()  # (F, H, W, 3)
         regen = inp.mask[0, 0].detach().cpu().numpy() > 0.5  # (F, H, W)
-        f = poisson_blend_frames(C, np.asarray(D, dtype=np.float64), regen)
-        C_inp = np.where(regen[..., None], np.clip(f, 0.0, 1.0), C)
+        if cfg.poisson == "seamless-clone":  # released: C cloned into D over the keep region
+            C_inp = seamless_clone_frames(C, np.asarray(D, dtype=np.float64), regen)
+        else:  # ours: keep region exactly C, D's gradients on the regenerate region
+            f = poisson_blend_frames(C, np.asarray(D, dtype=np.float64), regen)
+            C_inp = np.where(regen[..., None], np.clip(f, 0.0, 1.0), C)
         C_inpainted = torch.from_numpy(C_inp).permute(3, 0, 1, 2)[None].to(inp.coarse.dtype).to(inp.coarse.device)
     coarse_inp = torch.cat([C_inpainted, torch.zeros_like(M)], dim=1)  # [C_inpainted, M_black = 0]
     z0 = redenoise(coarse_inp, "stage3")

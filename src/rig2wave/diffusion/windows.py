@@ -39,6 +39,37 @@ def plan_windows(num_frames: int, context: int, overlap: int) -> list[tuple[int,
     return windows
 
 
+def select_frames(num_frames: int, frame_interval: int = 1, max_frames: int | None = None) -> list[int]:
+    """The guidance frames that are refined, in order: every ``frame_interval``-th frame from frame 0.
+
+    With ``max_frames`` the released loader's rule applies: take ``max_frames`` frames
+    ``0, s, 2s, ...`` with ``s = frame_interval``; when the animation is shorter than that span
+    (``num_frames < s (max_frames - 1) + 1``) the stride becomes ``max((num_frames - 1) // (max_frames - 1), 1)``
+    and only frames that exist are taken (the released code zero-pads the rest; we do not).
+
+    >>> select_frames(10, 2)
+    [0, 2, 4, 6, 8]
+    >>> select_frames(100, 2, 4)
+    [0, 2, 4, 6]
+    >>> select_frames(5, 2, 4)
+    [0, 1, 2, 3]
+    """
+    if num_frames < 1:
+        raise ConfigError(f"the animation has {num_frames} frames; nothing to refine")
+    if frame_interval < 1:
+        raise ConfigError(f"refine.frame_interval = {frame_interval} must be at least 1")
+    if max_frames is None:
+        return list(range(0, num_frames, frame_interval))
+    if max_frames < 1:
+        raise ConfigError(f"refine.max_frames = {max_frames} must be at least 1")
+    if max_frames == 1:
+        return [0]
+    stride = frame_interval
+    if num_frames < stride * (max_frames - 1) + 1:
+        stride = max((num_frames - 1) // (max_frames - 1), 1)
+    return [i for i in range(0, stride * max_frames, stride) if i < num_frames][:max_frames]
+
+
 class OverlapAverager:
     """Average per-frame items (latents) over overlapping windows and release finished frames in order.
 
