@@ -13,7 +13,7 @@ import importlib
 import sys
 
 from rig2wave import __version__
-from rig2wave.errors import Rig2WaveError, one_line
+from rig2wave.errors import Rig2WaveError, UsageError, one_line
 
 #: name -> (module under rig2wave.commands, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -37,8 +37,15 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of every random step (default 0)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors as one 'rig2wave: error:' line (exit 2) instead of usage + message."""
+
+    def error(self, message: str):
+        raise UsageError(f"{self.prog}: {message}; see '{self.prog} --help'")
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rig2wave",
         description="One hand-drawn character + one 3D motion -> a natural animation (From Rigging to Waving).",
         epilog="Run 'rig2wave COMMAND --help' for a command's options; 'rig2wave demo' tries the bundled example.")

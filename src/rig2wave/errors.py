@@ -28,6 +28,10 @@ class InputError(Rig2WaveError):
     """Bad input file or value (unreadable image, malformed BVH, mask of the wrong size, ...)."""
 
 
+class UsageError(Rig2WaveError):
+    """A command line argparse refuses (unknown option, missing or malformed value)."""
+
+
 class ConfigError(Rig2WaveError):
     """A configuration value outside its valid range."""
 

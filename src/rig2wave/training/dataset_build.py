@@ -61,7 +61,7 @@ from rig2wave.config import check_range, to_dict, validate
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import DATASET_MARKERS, check_out_dir, check_writable_dir, is_rig2wave_output, write_json
 from rig2wave.runtime import Timings, info, progress, run_record
-from rig2wave.training.manifest import MANIFEST, assign_splits, checksums, clip_splits
+from rig2wave.training.manifest import MANIFEST, _bad_record, assign_splits, checksums, clip_splits
 
 IMAGE_NAMES = ("texture", "drawing", "image")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -502,7 +502,8 @@ def merge_dataset(root: str | Path) -> dict[str, Any]:
     records = []
     for cj in sorted((root / "clips").glob(f"*/{CLIP_JSON}")):
         rec = _read_json(cj, "delete its clip folder and build again")
-        if not isinstance(rec, dict) or not {"clip", "character", "split", "path"} <= set(rec):
+        if not isinstance(rec, dict) or not {"clip", "character", "split", "path", "files", "num_frames"} <= set(rec) \
+                or _bad_record(rec):
             raise InputError(f"'{cj}' is not a clip record; delete its clip folder and build again")
         records.append(rec)
     split_info = _read_json(root / DATASET_JSON, "build the dataset again").get("split", {})
@@ -511,15 +512,13 @@ def merge_dataset(root: str | Path) -> dict[str, Any]:
     for r in records:
         r["split"] = split_info.get("clips", {}).get(r["clip"]) or split_info.get("characters", {}).get(
             r["character"], r["split"])
-    from rig2wave.io.files import write_text
-
-    write_text(root / MANIFEST, "".join(json.dumps(r, sort_keys=True) + "\n" for r in records))
     characters: dict[str, dict] = {}
     parts = sorted((root / PARTS).glob("shard-*.json"), key=lambda p: p.stat().st_mtime)
     for p in parts:
         part = _read_json(p, "delete it and build that shard again")
         reps = part.get("characters") if isinstance(part, dict) else None
         if not isinstance(reps, dict) or not all(isinstance(r, dict) and isinstance(r.get("clips", {}), dict)
+                                                 and all(isinstance(v, str) for v in r.get("clips", {}).values())
                                                  for r in reps.values()):
             raise InputError(f"'{p}' is not a shard report; delete it and build that shard again")
         for name, rep in reps.items():
@@ -545,6 +544,10 @@ def merge_dataset(root: str | Path) -> dict[str, Any]:
         "shards": [p.name for p in parts],
         "characters": characters,
     }
+    from rig2wave.io.files import write_text
+
+    # written only now: a refused merge (a corrupt part or record above) leaves every file as it was
+    write_text(root / MANIFEST, "".join(json.dumps(r, sort_keys=True) + "\n" for r in records))
     write_json(root / "summary.json", summary)
     if records:
         write_preview(root, records)

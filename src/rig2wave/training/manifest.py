@@ -101,6 +101,29 @@ def clip_splits(characters: Iterable[str], clips: Iterable[str], eval_fraction: 
             f"one character: its clips are split by motion ('{held}' held out for eval, {len(others)} train)")
 
 
+def _inside(rel: str) -> bool:
+    """A relative path that stays inside the dataset folder (no absolute path, no '..')."""
+    p = Path(rel)
+    return bool(rel) and not p.is_absolute() and ".." not in p.parts
+
+
+def _bad_record(rec: dict[str, Any]) -> str | None:
+    """Why a manifest record is malformed (wrong types, paths leaving the dataset), or None."""
+    for key in ("clip", "character", "split", "path"):
+        if not isinstance(rec[key], str) or not rec[key]:
+            return f"'{key}' must be a non-empty string"
+    n = rec["num_frames"]
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        return f"'num_frames' = {str(n)[:40]!r} must be a positive integer"
+    files = rec["files"]
+    if not isinstance(files, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in files.items()):
+        return "'files' must map relative paths to sha256 strings"
+    bad = [k for k in (rec["path"], *files) if not _inside(k)]
+    if bad:
+        return f"path {bad[0][:80]!r} leaves the dataset folder"
+    return None
+
+
 def read_manifest(dataset: Path) -> list[dict[str, Any]]:
     path = Path(dataset) / MANIFEST
     if not path.is_file():
@@ -114,9 +137,14 @@ def read_manifest(dataset: Path) -> list[dict[str, Any]]:
         except json.JSONDecodeError as exc:
             raise InputError(f"{path}:{n} is not valid JSON ({exc.msg}); rebuild the manifest "
                              f"with 'rig2wave dataset build --out {dataset}'") from None
+        if not isinstance(rec, dict):
+            raise InputError(f"{path}:{n} is not a JSON object; rebuild the manifest")
         for key in ("clip", "character", "split", "path", "files", "num_frames"):
             if key not in rec:
                 raise InputError(f"{path}:{n} lacks the key '{key}'; rebuild the manifest")
+        why = _bad_record(rec)
+        if why:
+            raise InputError(f"{path}:{n}: {why}; rebuild the manifest with 'rig2wave dataset merge {dataset}'")
         records.append(rec)
     if not records:
         raise InputError(f"{path} lists no clips; build the dataset first")

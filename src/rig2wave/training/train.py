@@ -29,7 +29,7 @@ import numpy as np
 
 from rig2wave import FORMAT_VERSION
 from rig2wave.config import check_range, to_dict, validate
-from rig2wave.errors import ConfigError, InputError, Rig2WaveError, require
+from rig2wave.errors import ConfigError, InputError, Rig2WaveError, require, shorten
 from rig2wave.runtime import Timings, info, progress
 from rig2wave.training.data import ClipDataset, DataConfig
 
@@ -77,6 +77,10 @@ class TrainConfig:
         check_range("train", "offset_noise", self.offset_noise, 0.0, 1.0)
         if self.train_layers not in ("spatial", "all"):
             raise ConfigError(f"train.train_layers = {self.train_layers!r}; use 'spatial' or 'all'")
+        import re
+
+        if not isinstance(self.device, str) or not re.fullmatch(r"auto|cpu|cuda(:\d{1,2})?", self.device):
+            raise ConfigError(f"train.device = {shorten(self.device)}; use auto, cpu, cuda or cuda:N")
         if self.precision not in PRECISIONS:
             raise ConfigError(f"train.precision = {self.precision!r}; use one of {sorted(PRECISIONS)}")
         if self.ema_decay is not None:
@@ -113,6 +117,12 @@ def setup_distributed(device: str) -> tuple[Dist, "torch.device"]:
     local = int(os.environ.get("LOCAL_RANK", "0"))
     if device == "auto":
         device = f"cuda:{local}" if torch.cuda.is_available() else "cpu"
+    if device.startswith("cuda"):
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        index = int(device.split(":")[1]) if ":" in device else local
+        if index >= n:
+            raise ConfigError(f"train.device = {device!r} but torch sees {n} CUDA device(s)"
+                              f"{'' if n else ' (no CUDA)'}; use --device cpu" + (f" or cuda:0..{n - 1}" if n else ""))
     dev = torch.device(device)
     if world > 1 and not torch.distributed.is_initialized():
         backend = "nccl" if dev.type == "cuda" else "gloo"
