@@ -8,7 +8,7 @@ from PIL import Image
 
 from rig2wave.errors import InputError
 from rig2wave.reconstruct import ReconstructConfig
-from rig2wave.ui.workflow import Workspace
+from rig2wave.ui.workflow import Limits, Workspace
 
 
 def _png(mask):
@@ -59,6 +59,13 @@ def test_bad_inputs_are_messages(tmp_path):
     with pytest.raises(InputError, match="BVH"):
         ws.set_bvh(b"HIERARCHY\nROOT Hips\n{ garbage")
     assert not (tmp_path / "s" / "motion.bvh").exists()
+    from rig2wave.motion import export_builtin
+
+    bvh = next(p for p in export_builtin(tmp_path / "bvh") if p.name == "wave.bvh")
+    info = ws.set_bvh(bvh.read_bytes())
+    assert info["frames"] > 10 and (tmp_path / "s" / "motion.bvh").read_bytes() == bvh.read_bytes()
+    with pytest.raises(InputError, match="more than"):
+        Workspace(tmp_path / "t", limits=Limits(max_upload_bytes=100)).set_bvh(bvh.read_bytes())
     with pytest.raises(InputError, match="build the character first"):
         ws.animate("wave", 128, None, "soft", 4)
     with pytest.raises(InputError, match="animate first"):
