@@ -134,14 +134,28 @@ def test_built_rig_skins_no_vertex_to_virtual_joints(tmp_path):
     assert {"hips", "chest", "head", "left_leg"} <= {ch.skeleton.names[j] for j in used}
 
 
-def test_automatic_joints_refuse_an_animal_and_offer_joints(tmp_path):
+def test_automatic_joints_of_an_animal(tmp_path):
+    """A silhouette on four feet gets quadruped joints (PCK@0.1 = 1 against its char_cfg); one that cannot
+    be told (five feet, declared a quadruped) gets one line offering --joints."""
     from rig2wave.drawing import DrawingConfig, prepare_drawing
     from rig2wave.drawing.body_plan import silhouette_plan
+    from rig2wave.drawing.detect_quadruped import quadruped_ad_joints
+    from rig2wave.drawing.joint_metrics import pck
 
-    assert silhouette_plan(bp.drawing("quadruped")[1]) == ("quadruped", 4)
+    img, mask = bp.drawing("quadruped")
+    assert silhouette_plan(mask) == ("quadruped", 4)
     assert [silhouette_plan(bp.drawing(p)[1])[0] for p in ("six_arms", "no_arms", "tail")] == ["biped"] * 3
+    J, _ = quadruped_ad_joints(mask)
+    truth = {n: np.array(loc, float) for n, _, loc in bp.PLANS["quadruped"]}
+    assert pck(J, truth, 170.0, 0.1) == 1.0
     p = bp.write_character("quadruped", tmp_path / "q")
-    with pytest.raises(InputError, match="looks like a four-legged animal .* give its joints with --joints"):
-        prepare_drawing(DrawingConfig(image=str(p["image"]), mask=str(p["mask"])))
-    d = prepare_drawing(DrawingConfig(image=str(p["image"]), mask=str(p["mask"]), joints=str(p["joints"])))
-    assert d.meta["body_plan"] == "quadruped"
+    d = prepare_drawing(DrawingConfig(image=str(p["image"]), mask=str(p["mask"])))
+    assert d.meta["body_plan"] == "quadruped" and d.meta["joints_source"] == "auto"
+    assert d.joints2d["chest"][0] > d.joints2d["hips"][0] + 60  # the spine runs horizontally to the head
+    m = mask.copy()
+    m[140:np.nonzero(mask)[0].max() + 1, 120:127] = True  # a fifth leg down to the ground
+    from rig2wave.io.files import write_image
+
+    write_image(tmp_path / "m5.png", m)
+    with pytest.raises(InputError, match="need four separate feet on the ground, found 5; give its joints with --joints"):
+        prepare_drawing(DrawingConfig(image=str(p["image"]), mask=str(tmp_path / "m5.png"), body_plan="quadruped"))

@@ -134,6 +134,16 @@ def read_char_cfg_joints(path: str | Path, image_shape: tuple[int, ...], mask: n
         if not (-0.5 <= xy[0] <= W - 0.5 and -0.5 <= xy[1] <= H - 0.5):
             raise InputError(f"joints file '{path}': joint '{name}' at ({xy[0]:g}, {xy[1]:g}) lies outside the "
                              f"{W}x{H} drawing; fix its loc")
+    return layout_joints(joints, parents, path, W, H, mask, hair, image, snap_px, extra_joints, body_plan, data_names)
+
+
+def layout_joints(joints: dict[str, np.ndarray], parents: dict[str, str | None], path, W: int, H: int,
+                  mask: np.ndarray | None = None, hair: np.ndarray | None = None, image: np.ndarray | None = None,
+                  snap_px: float = SNAP_PX, extra_joints: str = "extend", body_plan: str = "auto",
+                  data_names: list[str] | None = None) -> CharCfgJoints:
+    """AnimatedDrawings-named joints (name -> (2,) float64 pixel, inside the W x H drawing) and their
+    parents -> the rig's joints (see :func:`read_char_cfg_joints`); ``path`` names their source in messages."""
+    data_names = list(joints) if data_names is None else data_names
     norm = normalize_skeleton(joints, parents, path, body_plan)
     J, P = norm.joints, norm.parents
     if extra_joints == "ignore":

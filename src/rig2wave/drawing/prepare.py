@@ -133,18 +133,20 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
             joints, joints_meta = layout.joints, layout.meta()
         else:
             plan, feet = silhouette_plan(mask)
-            if plan != "biped" or cfg.body_plan == "quadruped":
-                raise InputError(
-                    f"drawing '{cfg.image}' looks like a four-legged animal ({feet} feet on the ground, wider than "
-                    f"tall); automatic joints place only a humanoid skeleton, so give its joints with --joints "
-                    f"char_cfg.yaml (AnimatedDrawings format: root at the hips, torso at the shoulders, neck at the "
-                    f"head's centre, legs right_hip_f/right_knee_f/right_foot_f (front) and right_hip_b/... "
-                    f"(hind), the same for left)")
-            try:
-                joints = auto_joints(mask, rgb, hair=hair_front)
-                joints_meta = {}
-            except InputError as exc:
-                raise InputError(f"drawing '{cfg.image}': {exc}") from None
+            if plan == "quadruped" or cfg.body_plan == "quadruped":  # a four-legged animal: its own joints
+                from rig2wave.drawing.char_cfg import layout_joints
+                from rig2wave.drawing.detect_quadruped import quadruped_ad_joints
+
+                ad, parents = quadruped_ad_joints(mask, f"drawing '{cfg.image}'")
+                layout = layout_joints(ad, parents, f"automatic joints of '{cfg.image}'", shape[1], shape[0],
+                                       mask, hair_front, rgb, max(cfg.snap_px, 3.0), body_plan="quadruped")
+                joints, joints_meta = layout.joints, layout.meta()
+            else:
+                try:
+                    joints = auto_joints(mask, rgb, hair=hair_front)
+                    joints_meta = {}
+                except InputError as exc:
+                    raise InputError(f"drawing '{cfg.image}': {exc}") from None
     with t("drawing.contours"):
         contour = detect_contours(paper, mask, cfg.line_max_width_px, cfg.line_min_darkness,
                                   color_tol=cfg.line_color_tol)
