@@ -57,7 +57,8 @@ class AnimateConfig:
     """size: "WxH" pixels; fps: output frame rate (None: the motion's own; overrides motion.fps);
     skinning: "lbs" | "dqs"; formats: subset of mp4, gif, png (png = the frames/ folder);
     transparent: RGBA frames in png/gif (mp4 is composited on white); guidance: write guidance/;
-    glb: also write the animated character.glb (rig2wave.io.gltf); cull_back_faces: skip
+    glb: also write the animated character.glb (rig2wave.io.gltf); glb_spring_bones: with dynamics, the
+    GLB carries the simulated hair/skirt as baked spring-bone chains (rig2wave.dynamics.bake); cull_back_faces: skip
     back-facing triangles in the rasterizer (exact for the build's closed meshes, about 2x faster);
     bone_names: joint names in the GLB and the exported BVH, "rig2wave" or "mixamo" (Mixamo / Unity
     Humanoid auto-mappers recognise them); export_bvh: also write the retargeted motion to this BVH file;
@@ -76,6 +77,7 @@ class AnimateConfig:
     transparent: bool = False
     write_guidance: bool = True
     glb: bool = True
+    glb_spring_bones: bool = True
     cull_back_faces: bool = True
     bone_names: str = "rig2wave"
     export_bvh: str | None = None
@@ -133,20 +135,21 @@ def load_motion(motion: str | Path | Motion, character: Character, cfg: AnimateC
 
 
 def deform(character: Character, motion: Motion, cfg: AnimateConfig,
-           report: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+           report: dict | None = None, keep: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """World transforms (F, J, 4, 4) and deformed vertices (F, V, 3) float32 metres, after the
     secondary-dynamics hook; ``report`` receives the dynamics summary and its secondary-motion
-    figure in metres (rig2wave.dynamics.metrics, inside the SDI mask, else the dynamic regions)."""
-    world, skinned, dynamic = _skin_and_simulate(character, motion, cfg, report)
+    figure in metres (rig2wave.dynamics.metrics, inside the SDI mask, else the dynamic regions);
+    ``keep["dynamics"]`` receives the DynamicsResult (for the GLB's spring bones)."""
+    world, skinned, dynamic = _skin_and_simulate(character, motion, cfg, report, keep)
     return world, (skinned if dynamic is None else dynamic)
 
 
-def dynamics_offsets(character: Character, motion: Motion, cfg: AnimateConfig,
-                     report: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def dynamics_offsets(character: Character, motion: Motion, cfg: AnimateConfig, report: dict | None = None,
+                     keep: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """What the GPU skinning path uploads: world transforms (F, J, 4, 4), the indices (n,) of the
     vertices the secondary dynamics moved and their displacements from plain skinning (F, n, 3) float32
-    metres (n = 0 with dynamics off or no dynamic region); ``report`` as in :func:`deform`."""
-    world, skinned, dynamic = _skin_and_simulate(character, motion, cfg, report)
+    metres (n = 0 with dynamics off or no dynamic region); ``report``, ``keep`` as in :func:`deform`."""
+    world, skinned, dynamic = _skin_and_simulate(character, motion, cfg, report, keep)
     if dynamic is None:
         return world, np.zeros(0, np.int64), np.zeros((len(world), 0, 3), np.float32)
     moved = np.zeros(character.mesh.num_vertices, bool)
@@ -156,8 +159,8 @@ def dynamics_offsets(character: Character, motion: Motion, cfg: AnimateConfig,
     return world, idx, (dynamic[:, idx] - skinned[:, idx]).astype(np.float32)
 
 
-def _skin_and_simulate(character: Character, motion: Motion, cfg: AnimateConfig,
-                       report: dict | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def _skin_and_simulate(character: Character, motion: Motion, cfg: AnimateConfig, report: dict | None,
+                       keep: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """world (F, J, 4, 4), plain-skinned vertices (F, V, 3) and, with dynamics, the simulated ones (else None)."""
     world = forward_kinematics(character.skeleton, motion)
     S = skinning_transforms(character.skeleton, world)
@@ -167,6 +170,8 @@ def _skin_and_simulate(character: Character, motion: Motion, cfg: AnimateConfig,
         from rig2wave.dynamics.metrics import secondary_motion
 
         res = dynamics.simulate_detailed(character, world, skinned, motion.fps, cfg.dynamics)
+        if keep is not None:
+            keep["dynamics"] = res
         if report is not None:
             sdi = character.sdi_weight
             w = sdi if sdi is not None and np.any(sdi > 0) else res.weight
@@ -257,10 +262,17 @@ def _save_character(character: Character, source_dir: Path | None, dest: Path) -
     return "saved"
 
 
-def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path, bone_names: str = "rig2wave") -> str:
+def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path, bone_names: str = "rig2wave",
+                dynamics=None) -> str:
+    """The animated GLB; with a DynamicsResult, its chains baked into spring bones (rig2wave.dynamics.bake)."""
     from rig2wave.io.gltf import export_glb
 
-    export_glb(character, path, world_transforms=world, fps=fps, bone_names=bone_names)
+    springs = None
+    if dynamics is not None and dynamics.rig is not None:
+        from rig2wave.dynamics.bake import bake_spring_bones
+
+        springs = bake_spring_bones(character, world, dynamics.rig, dynamics.joints, dynamics.kin_joints)
+    export_glb(character, path, world_transforms=world, fps=fps, bone_names=bone_names, springs=springs)
     return path.name
 
 
@@ -301,6 +313,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
         raise ConfigError(f"a {W}x{H} GIF of {F} frames needs {F * W * H / 1e9:.1f} GB of memory; drop gif from "
                           f"--format (mp4 and png stream to disk) or trim the clip with --start/--end")
     dyn_report: dict = {"mode": cfg.dynamics.mode}
+    kept: dict = {}
     with timings("skinning"):
         offsets = None
         if gpu_skinning(character, cfg) and cfg.dynamics.mode == "off":
@@ -308,11 +321,11 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
             S = skinning_transforms(character.skeleton, world)
             verts = None
         elif gpu_skinning(character, cfg):
-            world, moved, offsets = dynamics_offsets(character, m, cfg, dyn_report)
+            world, moved, offsets = dynamics_offsets(character, m, cfg, dyn_report, kept)
             S = skinning_transforms(character.skeleton, world)
             verts = None
         else:
-            world, verts = deform(character, m, cfg, dyn_report)
+            world, verts = deform(character, m, cfg, dyn_report, kept)
             S = skinning_transforms(character.skeleton, world)
         # the camera is fitted on the plain-skinned clip either way, so runs with and without dynamics frame
         # the character identically (pixel-comparable); frame chunks, no (F, n, 3) array
@@ -402,7 +415,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
         glb = "off"
         if cfg.glb:
             with timings("glb"):
-                glb = _export_glb(character, world, m.fps, stage / "character.glb", cfg.bone_names)
+                glb = _export_glb(character, world, m.fps, stage / "character.glb", cfg.bone_names,
+                                  kept.get("dynamics") if cfg.glb_spring_bones else None)
         record = run_record("animate", to_dict(cfg), timings, num_frames=F, fps=m.fps,
                             motion=m.meta, character=char_status, glb=glb, camera=camera.to_dict(),
                             dynamics=dyn_report, **(record or {}))

@@ -139,3 +139,66 @@ def test_many_joints_use_unsigned_short(tmp_path):
     r = import_glb(path)
     assert np.array_equal(r.skin_joints, sj) and np.array_equal(r.skin_weights, sw)
     assert np.array_equal(r.parents, skel.parents) and np.allclose(r.global_rest()[:, :3, 3], skel.rest_positions, atol=1e-5)
+
+
+# ------------------------------------------------------------------ spring bones (baked secondary dynamics)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "dynamics"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+@pytest.fixture(scope="module")
+def springs():
+    import synth
+
+    from rig2wave.dynamics import DynamicsConfig, simulate_detailed
+    from rig2wave.dynamics.bake import bake_spring_bones
+
+    ch = synth.character()
+    m = synth.motion(ch.skeleton, "sway", 0.5, 30)
+    world, skinned = synth.pose(ch, m)
+    res = simulate_detailed(ch, world, skinned, 30, DynamicsConfig(collide=False))
+    return ch, world, bake_spring_bones(ch, world, res.rig, res.joints, res.kin_joints)
+
+
+def test_glb_structure_is_clean_with_and_without_spring_bones(tmp_path, character, motion, springs):
+    from gltf_checks import glb_problems
+
+    export_glb(character, tmp_path / "static.glb")
+    export_glb(character, tmp_path / "anim.glb", world_transforms=forward_kinematics(character.skeleton, motion))
+    ch, world, sp = springs
+    export_glb(ch, tmp_path / "springs.glb", world_transforms=world, fps=30, springs=sp)
+    for name in ("static.glb", "anim.glb", "springs.glb"):
+        assert glb_problems(tmp_path / name) == [], name
+
+
+def test_structure_check_catches_broken_files(tmp_path, character):
+    import json
+    import struct
+
+    from gltf_checks import glb_problems
+
+    export_glb(character, tmp_path / "a.glb")
+    raw = bytearray((tmp_path / "a.glb").read_bytes())
+    jlen = struct.unpack_from("<I", raw, 12)[0]
+    gl = json.loads(raw[20:20 + jlen])
+    gl["nodes"][1]["children"] = gl["nodes"][1].get("children", []) + [1]  # a node its own child
+    text = json.dumps(gl).encode()
+    text += b" " * ((-len(text)) % 4)
+    bad = raw[:12] + struct.pack("<II", len(text), 0x4E4F534A) + text + raw[20 + jlen:]
+    struct.pack_into("<I", bad, 8, len(bad))
+    (tmp_path / "b.glb").write_bytes(bytes(bad))
+    assert any("cycle" in p or "two parents" in p for p in glb_problems(tmp_path / "b.glb"))
+
+
+def test_spring_bones_round_trip_through_the_file(tmp_path, springs):
+    ch, world, sp = springs
+    path = export_glb(ch, tmp_path / "s.glb", world_transforms=world, fps=30, springs=sp)
+    g = import_glb(path)
+    J = ch.skeleton.num_joints
+    assert g.names[:J] == ch.skeleton.names and g.names[J:] == sp.names
+    assert np.array_equal(g.parents[J:], sp.parent) and np.array_equal(g.skin_joints, sp.skin_joints)
+    expect = sp.skinning(slice(None))
+    for f in (0, len(world) // 2, len(world) - 1):  # the viewer's skinning matrices are the baked ones
+        assert np.allclose(g.skin_matrices(f), expect[f], atol=2e-5)
+    with pytest.raises(InputError, match="world_transforms"):
+        export_glb(ch, tmp_path / "t.glb", springs=sp)

@@ -30,13 +30,15 @@ from rig2wave import runtime
 class DynamicsResult:
     """vertices: (F, V, 3) float32 metres; weight: (V,) float32 region weight (0 = rigid);
     joints / kin_joints: (F, C, D+1, 3) simulated and rigid chain joints; report: JSON-able
-    summary (regions, whether they were suggested, notes, chain counts, seconds)."""
+    summary (regions, whether they were suggested, notes, chain counts, seconds); rig: the regions,
+    chains and vertex binding simulated (None when nothing was; ``dynamics.bake`` reads it)."""
 
     vertices: np.ndarray
     weight: np.ndarray
     joints: np.ndarray
     kin_joints: np.ndarray
     report: dict = field(default_factory=dict)
+    rig: "Rig | None" = None
 
 
 @dataclass
@@ -245,7 +247,7 @@ def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarr
     joints, kin = run_chains(rig, S, joint_pos, float(fps), cfg)
     verts = drive_vertices(rig, skinned, joints, kin, joint_pos, cfg.collide)
     report["seconds"] = round(time.perf_counter() - t0, 4)
-    return DynamicsResult(verts, weight, joints, kin, report)
+    return DynamicsResult(verts, weight, joints, kin, report, rig)
 
 
 def simulate(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float,

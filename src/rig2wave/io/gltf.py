@@ -18,6 +18,10 @@ The file holds one skinned, textured mesh and the joint nodes of the skeleton:
   FLOAT, exact for integers below 2^24) let ``import_glb`` weld it back exactly.
 * with world transforms (F, J, 4, 4), one animation with per-joint translation and rotation
   channels (local TRS: L_j = inv(G_parent) G_j, rotations as unit quaternions xyzw, sign-continuous).
+* with ``springs`` (the baked secondary dynamics, ``SpringBoneData``, e.g. rig2wave.dynamics.bake), B more
+  joints: nodes J+1..J+B, skin joints J..J+B-1 (chains hanging from skeleton joints, rest frames at the
+  segments' rest heads), animated like the skeleton, and the hair/skirt vertices skinned to them; any glTF
+  viewer then plays the secondary motion of the frames.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from __future__ import annotations
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -67,22 +72,69 @@ def _uv(character: Character, p: np.ndarray, side: np.ndarray) -> np.ndarray:
     return np.stack([u, v], axis=1).astype(np.float32)
 
 
-def local_trs(parents: np.ndarray, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(F, J, 4, 4) world transforms -> local translations (F, J, 3) and quaternions xyzw (F, J, 4)."""
+class SpringBoneData(Protocol):
+    """Extra skin bones (rig2wave.dynamics.bake.SpringBones). names: B; parent: (B,) index into the
+    combined joints (skeleton 0..J-1, these J..J+B-1), parents before children; rest_head: (B, 3) rest
+    origins (identity rest rotation); skin_joints (V, 4) combined indices / skin_weights (V, 4) for all
+    vertices; world(frames: slice) -> (f, B, 4, 4) world transforms."""
+
+    names: list[str]
+    parent: np.ndarray
+    rest_head: np.ndarray
+    skin_joints: np.ndarray
+    skin_weights: np.ndarray
+
+    def world(self, frames: slice) -> np.ndarray: ...
+
+
+def _local_chunk(parents: np.ndarray, world: np.ndarray, parent_world: np.ndarray | None = None):
+    """Local translations and unit quaternions xyzw of (f, J, 4, 4) world transforms; ``parent_world``
+    (f, P, 4, 4) supplies parents with index >= 0 when given (else ``world`` itself)."""
     from scipy.spatial.transform import Rotation
 
     world = np.asarray(world, np.float64)
-    F, J = world.shape[:2]
+    f, J = world.shape[:2]
     local = world.copy()
     has = parents >= 0
-    local[:, has] = np.linalg.inv(world[:, parents[has]]) @ world[:, has]
-    t = local[..., :3, 3]
-    q = Rotation.from_matrix(local[..., :3, :3].reshape(-1, 3, 3)).as_quat().reshape(F, J, 4)
-    # sign continuity over time, so viewers' slerp takes the short way
-    for f in range(1, F):
-        flip = (q[f] * q[f - 1]).sum(axis=1) < 0
-        q[f, flip] *= -1
-    return t.astype(np.float32), q.astype(np.float32)
+    pw = world if parent_world is None else np.asarray(parent_world, np.float64)
+    local[:, has] = np.linalg.inv(pw[:, parents[has]]) @ world[:, has]
+    q = Rotation.from_matrix(local[..., :3, :3].reshape(-1, 3, 3)).as_quat().reshape(f, J, 4)
+    return local[..., :3, 3].astype(np.float32), q
+
+
+def _continuous(q: np.ndarray, prev: np.ndarray | None = None) -> np.ndarray:
+    """Quaternions (f, J, 4) with signs flipped for continuity over time (and with ``prev`` (J, 4), the
+    last of the previous chunk), so viewers' slerp takes the short way."""
+    for i in range(len(q)):
+        last = prev if i == 0 else q[i - 1]
+        if last is not None:
+            q[i, (q[i] * last).sum(axis=1) < 0] *= -1
+    return q
+
+
+def local_trs(parents: np.ndarray, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(F, J, 4, 4) world transforms -> local translations (F, J, 3) and quaternions xyzw (F, J, 4)."""
+    t, q = _local_chunk(parents, world)
+    return t, _continuous(q).astype(np.float32)
+
+
+def spring_trs(springs: SpringBoneData, world: np.ndarray, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """Local translations (F, B, 3) and quaternions (F, B, 4) float32 of the spring bones, in frame chunks
+    (no (F, J + B, 4, 4) array), given the skeleton's world transforms (F, J, 4, 4)."""
+    F, J = world.shape[:2]
+    B = len(springs.names)
+    t = np.empty((F, B, 3), np.float32)
+    q = np.empty((F, B, 4), np.float32)
+    prev = None
+    for f0 in range(0, F, chunk):
+        sl = slice(f0, min(F, f0 + chunk))
+        G = springs.world(sl)
+        both = np.concatenate([np.asarray(world[sl], np.float64), G], axis=1)
+        tc, qc = _local_chunk(np.asarray(springs.parent), G, both)
+        q[sl] = _continuous(qc, prev)
+        t[sl] = tc
+        prev = q[sl][-1].astype(np.float64)
+    return t, q
 
 
 class _Blob:
@@ -118,10 +170,11 @@ class _Blob:
 
 
 def export_glb(character: Character, path: str | Path, world_transforms: np.ndarray | None = None,
-               fps: float = 30.0, bone_names: str = "rig2wave") -> Path:
+               fps: float = 30.0, bone_names: str = "rig2wave", springs: SpringBoneData | None = None) -> Path:
     """Write ``character`` as a skinned GLB at ``path`` (atomically); animated when
     ``world_transforms`` (F, J, 4, 4) float, metres, are given, sampled at ``fps``. ``bone_names``:
-    "rig2wave" (canonical joint names) or "mixamo" (rig2wave.io.bone_names)."""
+    "rig2wave" (canonical joint names) or "mixamo" (rig2wave.io.bone_names); ``springs`` adds the baked
+    secondary-dynamics bones (needs ``world_transforms``)."""
     from rig2wave.io.bone_names import bone_names as _bone_names
 
     import pygltflib as g
@@ -135,20 +188,25 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
             raise InputError(f"world transforms have shape {world_transforms.shape}; expected (F, {J}, 4, 4)")
         if not np.isfinite(world_transforms).all():
             raise InputError("world transforms contain NaN or infinite values; check the motion")
+    if springs is not None and world_transforms is None:
+        raise InputError("spring bones need the clip's world transforms; pass world_transforms too")
+    B = 0 if springs is None else len(springs.names)
+    skin_j = character.skin_joints if springs is None else springs.skin_joints
+    skin_w = character.skin_weights if springs is None else springs.skin_weights
     normals = mesh.vertex_normals()
     orig, side, faces = split_by_side(character, normals)
     pos = mesh.vertices[orig]
     gl = g.GLTF2(asset=g.Asset(version="2.0", generator="rig2wave"))
     gl.extensionsUsed = ["KHR_materials_unlit"]
     blob = _Blob(gl)
-    jt = _UBYTE if J <= 256 else _USHORT
+    jt = _UBYTE if J + B <= 256 else _USHORT
     sdi = character.sdi_weight if character.sdi_weight is not None else np.zeros(mesh.num_vertices, np.float32)
     attrs = g.Attributes(
         POSITION=blob.accessor(pos, _FLOAT, "VEC3", _ARRAY_BUFFER, minmax=True),
         NORMAL=blob.accessor(normals[orig], _FLOAT, "VEC3", _ARRAY_BUFFER),
         TEXCOORD_0=blob.accessor(_uv(character, pos, side), _FLOAT, "VEC2", _ARRAY_BUFFER),
-        JOINTS_0=blob.accessor(character.skin_joints[orig], jt, "VEC4", _ARRAY_BUFFER),
-        WEIGHTS_0=blob.accessor(character.skin_weights[orig], _FLOAT, "VEC4", _ARRAY_BUFFER),
+        JOINTS_0=blob.accessor(skin_j[orig], jt, "VEC4", _ARRAY_BUFFER),
+        WEIGHTS_0=blob.accessor(skin_w[orig], _FLOAT, "VEC4", _ARRAY_BUFFER),
     )
     for name, values in (("_ORIG_INDEX", orig), ("_PART", mesh.part[orig]), ("_SDI_WEIGHT", sdi[orig])):
         setattr(attrs, name, blob.accessor(values.astype(np.float32), _FLOAT, "SCALAR", _ARRAY_BUFFER))
@@ -166,28 +224,43 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
     gl.meshes = [g.Mesh(name="character", primitives=[g.Primitive(attributes=attrs, indices=indices, material=0)])]
 
     offsets = skel.offsets()
+    # combined joint c (skeleton 0..J-1, spring bones J..J+B-1) is node c for c < J and node c + 1 after
+    # the mesh node J
+    sparent = np.zeros(0, np.int64) if springs is None else np.asarray(springs.parent, np.int64)
+    node_of = lambda c: int(c) if c < J else int(c) + 1  # noqa: E731
+    spring_children = {int(c): [node_of(J + i) for i in np.nonzero(sparent == c)[0]] for c in np.unique(sparent)}
     for j, name in enumerate(_bone_names(skel.names, bone_names)):
-        gl.nodes.append(g.Node(name=name, translation=offsets[j].astype(float).tolist(), children=skel.children(j)))
+        gl.nodes.append(g.Node(name=name, translation=offsets[j].astype(float).tolist(),
+                               children=skel.children(j) + spring_children.get(j, [])))
     gl.nodes.append(g.Node(name="character_mesh", mesh=0, skin=0))
-    ibm = np.tile(np.eye(4, dtype=np.float32), (J, 1, 1))
-    ibm[:, :3, 3] = -skel.rest_positions
-    gl.skins = [g.Skin(name="skeleton", joints=list(range(J)), skeleton=0,
-                       inverseBindMatrices=blob.accessor(ibm.transpose(0, 2, 1).reshape(J, 16), _FLOAT, "MAT4"))]
+    rest_all = skel.rest_positions.astype(np.float64)
+    if springs is not None:
+        rest_all = np.concatenate([rest_all, np.asarray(springs.rest_head, np.float64)])
+        for i, name in enumerate(springs.names):
+            off = rest_all[J + i] - rest_all[sparent[i]]
+            gl.nodes.append(g.Node(name=name, translation=off.tolist(), children=spring_children.get(J + i, [])))
+    ibm = np.tile(np.eye(4, dtype=np.float32), (J + B, 1, 1))
+    ibm[:, :3, 3] = -rest_all
+    gl.skins = [g.Skin(name="skeleton", joints=[node_of(c) for c in range(J + B)], skeleton=0,
+                       inverseBindMatrices=blob.accessor(ibm.transpose(0, 2, 1).reshape(J + B, 16), _FLOAT, "MAT4"))]
     roots = [j for j in range(J) if skel.parents[j] < 0]
     gl.scenes = [g.Scene(name="character", nodes=roots + [J])]
     gl.scene = 0
 
     if world_transforms is not None:
         t, q = local_trs(skel.parents, world_transforms)
+        if springs is not None:
+            ts, qs = spring_trs(springs, world_transforms)
+            t, q = np.concatenate([t, ts], axis=1), np.concatenate([q, qs], axis=1)
         times = (np.arange(len(t)) / float(fps)).astype(np.float32)
         tin = blob.accessor(times, _FLOAT, "SCALAR", minmax=True)
         samplers, channels = [], []
-        for j in range(J):
+        for j in range(J + B):
             for prop, arr, atype in (("translation", t[:, j], "VEC3"), ("rotation", q[:, j], "VEC4")):
                 samplers.append(g.AnimationSampler(input=tin, output=blob.accessor(arr, _FLOAT, atype),
                                                    interpolation="LINEAR"))
                 channels.append(g.AnimationChannel(sampler=len(samplers) - 1,
-                                                   target=g.AnimationChannelTarget(node=j, path=prop)))
+                                                   target=g.AnimationChannelTarget(node=node_of(j), path=prop)))
         gl.animations = [g.Animation(name="motion", samplers=samplers, channels=channels)]
 
     data = blob.data.getvalue()
@@ -243,35 +316,70 @@ class ImportedGlb:
         return G
 
 
+    def skin_matrices(self, frame: int) -> np.ndarray:
+        """(J', 4, 4) float64 skinning matrices global_j @ inverse_bind_j of animation frame ``frame``
+        (J' = every joint of the skin, spring bones included), as a glTF viewer computes them."""
+        from scipy.spatial.transform import Rotation
+
+        J = len(self.names)
+        L = np.tile(np.eye(4), (J, 1, 1))
+        L[:, :3, :3] = Rotation.from_quat(self.anim_rotations[frame].astype(np.float64)).as_matrix()
+        L[:, :3, 3] = self.anim_translations[frame]
+        G = np.zeros((J, 4, 4))
+        for j in range(J):  # parents come before their children
+            G[j] = L[j] if self.parents[j] < 0 else G[self.parents[j]] @ L[j]
+        return G @ self.inverse_bind
+
+
+def _read_glb(path: Path) -> tuple[dict, bytes]:
+    """The JSON and binary chunks of a GLB, parsed with the json module (pygltflib's dataclass decoding
+    takes seconds on files with thousands of accessors)."""
+    import json
+    import struct
+
+    raw = path.read_bytes()
+    magic, version, length = struct.unpack_from("<III", raw, 0)
+    if magic != 0x46546C67 or version != 2 or length > len(raw):
+        raise ValueError("no GLB 2.0 header")
+    jlen, jtype = struct.unpack_from("<II", raw, 12)
+    if jtype != 0x4E4F534A:
+        raise ValueError("first chunk is not JSON")
+    gl = json.loads(raw[20:20 + jlen])
+    blob = b""
+    if 20 + jlen + 8 <= len(raw):
+        blen, _ = struct.unpack_from("<II", raw, 20 + jlen)
+        blob = raw[28 + jlen:28 + jlen + blen]
+    return gl, blob
+
+
 def import_glb(path: str | Path) -> ImportedGlb:
     """Read a GLB written by export_glb (InputError for unreadable or foreign files)."""
-    import pygltflib as g
     from PIL import Image
 
     path = Path(path)
     try:
-        gl = g.GLTF2.load_binary(str(path))
-        blob = gl.binary_blob()
-        prim = gl.meshes[0].primitives[0]
-        skin = gl.skins[0]
-    except Exception as exc:  # pygltflib raises assorted errors on foreign/corrupt files
+        gl, blob = _read_glb(path)
+        prim = gl["meshes"][0]["primitives"][0]
+        skin = gl["skins"][0]
+        nodes_all = gl["nodes"]
+    except Exception as exc:  # foreign/corrupt files fail in assorted ways
         raise InputError(f"'{path}' is not a readable rig2wave GLB ({exc}); re-export it with rig2wave build") from None
 
     def read(i: int) -> np.ndarray:
-        acc = gl.accessors[i]
-        bv = gl.bufferViews[acc.bufferView]
-        n = _NCOMP[acc.type]
-        dt = np.dtype(_DTYPE[acc.componentType])
-        start = (bv.byteOffset or 0) + (acc.byteOffset or 0)
-        arr = np.frombuffer(blob, dtype=dt, count=acc.count * n, offset=start)
-        return arr.reshape(acc.count, n) if n > 1 else arr.copy()
+        acc = gl["accessors"][i]
+        bv = gl["bufferViews"][acc["bufferView"]]
+        n = _NCOMP[acc["type"]]
+        dt = np.dtype(_DTYPE[acc["componentType"]])
+        start = bv.get("byteOffset", 0) + acc.get("byteOffset", 0)
+        arr = np.frombuffer(blob, dtype=dt, count=acc["count"] * n, offset=start)
+        return arr.reshape(acc["count"], n) if n > 1 else arr.copy()
 
-    a = prim.attributes
-    orig = getattr(a, "_ORIG_INDEX", None)
+    a = prim["attributes"]
+    orig = a.get("_ORIG_INDEX")
     if orig is None:
         raise InputError(f"'{path}' lacks rig2wave's _ORIG_INDEX attribute; it was not written by rig2wave")
-    positions = read(a.POSITION).copy()
-    faces = read(prim.indices).astype(np.int64).reshape(-1, 3)
+    positions = read(a["POSITION"]).copy()
+    faces = read(prim["indices"]).astype(np.int64).reshape(-1, 3)
     orig_index = read(orig).astype(np.int64)
     V = int(orig_index.max()) + 1
     first = np.unique(orig_index, return_index=True)[1]
@@ -279,33 +387,34 @@ def import_glb(path: str | Path) -> ImportedGlb:
     def weld(x):
         return x[first]
 
-    joints_nodes = list(skin.joints)
-    node_parent = {c: i for i, n in enumerate(gl.nodes) for c in (n.children or [])}
-    parents = np.array([joints_nodes.index(node_parent[n]) if n in node_parent else -1 for n in joints_nodes], np.int32)
-    nodes = [gl.nodes[n] for n in joints_nodes]
-    ibm = read(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1).copy()
-    img = gl.images[0]
-    bv = gl.bufferViews[img.bufferView]
-    texture = np.asarray(Image.open(io.BytesIO(blob[bv.byteOffset:bv.byteOffset + bv.byteLength])).convert("RGB"))
+    joints_nodes = list(skin["joints"])
+    joint_of = {n: j for j, n in enumerate(joints_nodes)}
+    node_parent = {c: i for i, n in enumerate(nodes_all) for c in n.get("children", [])}
+    parents = np.array([joint_of[node_parent[n]] if n in node_parent else -1 for n in joints_nodes], np.int32)
+    nodes = [nodes_all[n] for n in joints_nodes]
+    ibm = read(skin["inverseBindMatrices"]).reshape(-1, 4, 4).transpose(0, 2, 1).copy()
+    bv = gl["bufferViews"][gl["images"][0]["bufferView"]]
+    off = bv.get("byteOffset", 0)
+    texture = np.asarray(Image.open(io.BytesIO(blob[off:off + bv["byteLength"]])).convert("RGB"))
     out = ImportedGlb(
-        positions=positions, faces=faces, texcoords=read(a.TEXCOORD_0).copy(), orig_index=orig_index,
-        vertices=weld(positions), welded_faces=orig_index[faces], part=weld(read(a._PART)).astype(np.uint8),
-        sdi_weight=weld(read(a._SDI_WEIGHT)), skin_joints=weld(read(a.JOINTS_0)).astype(np.int32),
-        skin_weights=weld(read(a.WEIGHTS_0)).copy(), names=[n.name for n in nodes], parents=parents,
-        translations=np.array([n.translation or [0, 0, 0] for n in nodes], np.float32),
-        rotations=np.array([n.rotation or [0, 0, 0, 1] for n in nodes], np.float32),
+        positions=positions, faces=faces, texcoords=read(a["TEXCOORD_0"]).copy(), orig_index=orig_index,
+        vertices=weld(positions), welded_faces=orig_index[faces], part=weld(read(a["_PART"])).astype(np.uint8),
+        sdi_weight=weld(read(a["_SDI_WEIGHT"])), skin_joints=weld(read(a["JOINTS_0"])).astype(np.int32),
+        skin_weights=weld(read(a["WEIGHTS_0"])).copy(), names=[n.get("name", "") for n in nodes], parents=parents,
+        translations=np.array([n.get("translation", [0, 0, 0]) for n in nodes], np.float32),
+        rotations=np.array([n.get("rotation", [0, 0, 0, 1]) for n in nodes], np.float32),
         inverse_bind=ibm, texture=texture)
     if len(out.vertices) != V:
         raise InputError(f"'{path}': _ORIG_INDEX skips welded vertices; the file is damaged, re-export it")
-    if gl.animations:
-        anim = gl.animations[0]
+    if gl.get("animations"):
+        anim = gl["animations"][0]
         J = len(joints_nodes)
-        F = gl.accessors[anim.samplers[0].input].count
-        out.times = read(anim.samplers[0].input)
+        F = gl["accessors"][anim["samplers"][0]["input"]]["count"]
+        out.times = read(anim["samplers"][0]["input"])
         out.anim_translations = np.zeros((F, J, 3), np.float32)
         out.anim_rotations = np.tile(np.array([0, 0, 0, 1], np.float32), (F, J, 1))
-        for ch in anim.channels:
-            j = joints_nodes.index(ch.target.node)
-            vals = read(anim.samplers[ch.sampler].output)
-            (out.anim_translations if ch.target.path == "translation" else out.anim_rotations)[:, j] = vals
+        for ch in anim["channels"]:
+            j = joint_of[ch["target"]["node"]]
+            vals = read(anim["samplers"][ch["sampler"]]["output"])
+            (out.anim_translations if ch["target"]["path"] == "translation" else out.anim_rotations)[:, j] = vals
     return out
