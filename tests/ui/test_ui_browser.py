@@ -189,6 +189,8 @@ def test_the_page_end_to_end(server, browser, tmp_path):
     assert '"outside_silhouette_px": 0' in edit
     coarse = np.asarray(Image.open(ws.folder / "animation" / "guidance" / "coarse" / "0000.png")).astype(int)
     assert (np.abs(coarse - (60, 150, 90)).max(axis=2) < 30).sum() > 5  # the green stripe is in frame 0
+    shown = np.asarray(Image.open(ws.folder / "image.png").convert("RGB")).astype(int)  # the page's reference now
+    assert (np.abs(shown[245:256, 240:270] - (60, 150, 90)).max(axis=2) < 30).mean() > 0.5
 
     assert errors == [] and outside == []
 

@@ -428,12 +428,24 @@ class Workspace:
             _, report = edit_animation(self.anim_dir, path, out)
         except Rig2WaveError as exc:
             raise InputError(self._clean(str(exc))) from None
-        # the edited animation becomes the current one (downloads, further edits)
+        # the edited animation becomes the current one (downloads, further edits), its character the
+        # session's character (a new motion keeps the edit), the edited drawing the session's drawing
+        # (a later change of mask or joints rebuilds from it)
+        from rig2wave.build import load_character
+
         cur = self.folder / "animation"
         shutil.rmtree(cur, ignore_errors=True)
         out.rename(cur)
         self.anim_dir = cur
         self.runs += 1
+        self.character = load_character(cur / "character")
+        shutil.rmtree(self.folder / "character", ignore_errors=True)
+        shutil.copytree(cur / "character", self.folder / "character")
+        rgba = self.drawing_rgba
+        keep_alpha = rgba is not None and rgba.ndim == 3 and rgba.shape[2] == 4
+        write_image(self.folder / "drawing.png", np.dstack([rgb[..., :3], rgba[..., 3]]) if keep_alpha else rgb[..., :3])
+        write_image(self.folder / "image.png", self.character.drawing.image)
+        self._prep = self._rec = None
         return {"report": report, "run": self.runs}
 
     # ------------------------------------------------------------------ files
