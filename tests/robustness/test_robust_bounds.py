@@ -151,3 +151,20 @@ def test_long_bvh_is_read_header_first(tmp_path, capsys):
     with pytest.raises(InputError, match="declares 7 frames but holds only 5"):
         parse_bvh(bad)
     assert parse_bvh(bad, lambda n, t: 3).num_frames == 3  # a prefix of a truncated file is fine
+
+
+def test_hundreds_of_extra_limbs_are_refused_from_the_file(tmp_path, capsys):
+    import yaml
+
+    from rig2wave.assets import example_paths
+    from rig2wave.drawing.char_cfg import MAX_CHAR_CFG_JOINTS
+
+    p = example_paths()
+    cfg = yaml.safe_load(p["joints"].read_text())
+    loc = next(e["loc"] for e in cfg["skeleton"] if e["name"] == "right_hand")
+    for k in range(2, 202):  # 200 extra arms: 616 joints (73 s and 1.7 GB to rig before)
+        for part, parent in (("shoulder", "torso"), ("elbow", f"right_shoulder{k}"), ("hand", f"right_elbow{k}")):
+            cfg["skeleton"].append({"name": f"right_{part}{k}", "parent": parent, "loc": list(loc)})
+    (tmp_path / "many.yaml").write_text(yaml.safe_dump(cfg))
+    assert main(["build", str(p["drawing"]), "--joints", str(tmp_path / "many.yaml"), "--out", str(tmp_path / "c")]) == 2
+    assert f"616 joints, more than the {MAX_CHAR_CFG_JOINTS}" in _error(capsys)

@@ -58,6 +58,11 @@ def read_char_cfg(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarr
     return read_char_cfg_joints(path, image_shape, mask, hair, snap_px, extra_joints, image).joints
 
 
+#: Joints a char_cfg.yaml may hold (AnimatedDrawings' humanoid has 16; every joint adds a (V,) column to
+#: the skinning solve: 40 extra limbs (136 joints) take ~14 s and 0.6 GB to rig, 200 (616) took 73 s, 1.7 GB).
+MAX_CHAR_CFG_JOINTS = 160
+
+
 def read_char_cfg_joints(path: str | Path, image_shape: tuple[int, ...], mask: np.ndarray | None = None,
                          hair: np.ndarray | None = None, snap_px: float = SNAP_PX, extra_joints: str = "extend",
                          image: np.ndarray | None = None, body_plan: str = "auto") -> CharCfgJoints:
@@ -89,6 +94,9 @@ def read_char_cfg_joints(path: str | Path, image_shape: tuple[int, ...], mask: n
                              f"its joints)")
     joints: dict[str, np.ndarray] = {}
     parents: dict[str, object] = {}
+    if len(data["skeleton"]) > MAX_CHAR_CFG_JOINTS:  # skinning's work and memory grow with every joint
+        raise InputError(f"joints file '{path}' has {len(data['skeleton'])} joints, more than the "
+                         f"{MAX_CHAR_CFG_JOINTS} rig2wave rigs; drop or merge extra limbs")
     for k, entry in enumerate(data["skeleton"]):
         if not isinstance(entry, dict) or "name" not in entry or "loc" not in entry:
             raise InputError(f"joints file '{path}': skeleton entry {k} ({shorten(entry)}) needs 'name' and 'loc'; {fix}")
