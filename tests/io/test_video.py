@@ -71,3 +71,21 @@ def test_failure_leaves_no_partial_video_and_keeps_old_file(tmp_path):
     with pytest.raises(InputError, match="unknown format"):
         VideoWriter(tmp_path / "x.avi", 10)
     assert sorted(x.name for x in tmp_path.iterdir()) == ["v.mp4"]
+
+
+def test_mp4_is_bt709_limited_range_and_tagged(tmp_path):
+    """The stream says tv range and BT.709 matrix/primaries/transfer, and a saturated colour decodes back
+    (BT.601 coefficients on encode would shift it by ~10 levels under a BT.709 tag)."""
+    import subprocess
+
+    import imageio_ffmpeg
+
+    colour = np.array([200, 30, 60], np.uint8)
+    p = write_video([np.tile(colour, (32, 32, 1))] * 3, tmp_path / "c.mp4", fps=10)
+    info = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(p)], capture_output=True,
+                          text=True).stderr
+    assert "yuv420p(tv, bt709, progressive)" in info
+    reader = imageio_ffmpeg.read_frames(str(p))
+    next(reader)
+    got = np.frombuffer(next(reader), np.uint8).reshape(32, 32, 3)[16, 16].astype(int)
+    assert np.abs(got - colour).max() <= 4

@@ -92,7 +92,8 @@ def bake_spring_bones(character: Character, world: np.ndarray, rig, joints: np.n
     """Spring bones of a simulation (``rig``: simulate.Rig; joints / kin: (F, C, D+1, 3)) for the
     character moved by ``world`` (F, J, 4, 4); None when no vertex is driven by the chains.
     influences: bones kept per vertex (4 for glTF; 4 + k * carriers reproduces the LBS dynamics
-    exactly, k the binding's segments per vertex); carriers: how many of a vertex's strongest skin joints carry its spring bones."""
+    exactly, k the binding's segments per vertex); carriers: how many of a vertex's strongest skin joints
+    carry its spring bones."""
     b = rig.binding
     if len(b.vertex) == 0 or rig.chains.num_chains == 0:
         return None

@@ -4,8 +4,9 @@ inside ``with``) removes it, so a failure leaves no partial video and keeps an e
 
 The format follows the suffix of ``path`` (dispatch table :data:`FORMATS`):
 
-* ``.mp4``: H.264 (libx264, yuv420p, CRF 18) through imageio-ffmpeg, streamed; odd sizes are padded
-  to even by repeating the last row/column (yuv420p needs even sizes); RGBA is composited on white.
+* ``.mp4``: H.264 (libx264, yuv420p, BT.709 limited range, tagged, CRF 18) through imageio-ffmpeg, streamed;
+  odd sizes are padded to even by repeating the last row/column (yuv420p needs even sizes); RGBA is
+  composited on white.
 * ``.gif``: Pillow; each frame quantised with FASTOCTREE (fast, per-frame palette, on a worker thread
   while the caller renders on); RGBA frames keep their transparency (alpha < 128 -> the transparent
   palette index 255).
@@ -28,6 +29,13 @@ from rig2wave.errors import InputError
 from rig2wave.io.png import PngPool, as_rgb
 
 
+#: RGB -> Y'CbCr with the BT.709 matrix in limited ("tv", 16-235) range, and the stream tagged so (matrix,
+#: primaries, transfer, range), so players convert back with the same matrix (untagged H.264 is read as
+#: BT.601 by some players and BT.709 by others: shifted colours)
+BT709 = ["-vf", "scale=out_color_matrix=bt709:out_range=tv,"
+         "setparams=range=tv:color_primaries=bt709:color_trc=bt709:colorspace=bt709"]
+
+
 class _Mp4:
     def __init__(self, tmp: Path, fps: float) -> None:
         self.tmp, self.fps, self.gen = tmp, fps, None
@@ -43,7 +51,7 @@ class _Mp4:
             self.gen = imageio_ffmpeg.write_frames(
                 str(self.tmp), (rgb.shape[1], rgb.shape[0]), fps=self.fps, codec="libx264",
                 pix_fmt_out="yuv420p", quality=None, macro_block_size=1, ffmpeg_log_level="error",
-                output_params=["-crf", "18", "-preset", "veryfast", "-movflags", "+faststart"])
+                output_params=["-crf", "18", "-preset", "veryfast", "-movflags", "+faststart", *BT709])
             self.gen.send(None)
         self.gen.send(np.ascontiguousarray(rgb))
 
