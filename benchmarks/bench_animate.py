@@ -1,260 +1,188 @@
-"""Benchmark of ``animate`` (issue 3).
+"""Benchmark of ``animate`` against AnimatedDrawings (issue 12), as whole processes.
 
-1. AnimatedDrawings-equivalent run: char1 of ../shared/data built from its drawing, every frame of
-   fair1/dab.bvh retargeted onto it, rendered at 500x500 into an mp4 (no guidance, no GLB): setup
-   (build + retarget) and render times, frames per second, end-to-end wall time, and the ratio to
-   AnimatedDrawings (~6-9 frames/s after a 25-60 s setup on a 2-core machine).
-   The full ``animate`` output (guidance sequences + frames + mp4 + gif) is timed too.
-2. Guidance rendering (C, M, P, depth) of 32 frames at 768x512 as ``animate`` does it (GPU skinning,
-   PNGs encoded while rendering; target < 2 s).
-3. The CPU cost of one 500x500 frame by step (rasterizer by render-target count, contours, pose,
-   guidance images, PNG encoding). The machine may be shared: compare CPU-seconds and ratios.
+Input: char1 of ../shared/data (built from its drawing in every run: the build is part of the job) and a
+779-frame clip at 30 fps, the length of AnimatedDrawings' zombie.bvh (which is not in ../shared/data):
+fair1/dab.bvh (339 frames) played forwards, backwards, forwards and cut at 779 frames, written at
+benchmark time (continuous at the joins, deterministic).
 
-When the build or motion stage is not installed, a proxy is used instead (boxes subdivided to about
-20k vertices, a 339-frame synthetic motion) and the printout says so.
+Jobs, each one ``rig2wave animate`` process, timed by CPU seconds (user + sys of the process, its threads
+and its children, ffmpeg included: wall time is noisy on the shared machine) and wall:
 
-    python benchmarks/bench_animate.py [--shared ../shared]
+* equivalent: the AnimatedDrawings-equivalent job, the drawing-style frames (drawn lines on), dynamics
+  auto, one mp4, 500x500, no guidance, no GLB. Goal <= 20 CPU-s.
+* default: the full default ``animate`` (guidance, png + mp4 + gif, GLB, lines, dynamics auto), 500x500.
+  Goal <= 70 CPU-s.
+* scaling: the equivalent job on the first 195 frames at 500x500 and 1024x1024; per-frame cost = the CPU
+  of the per-frame stages (motion, skinning/dynamics, render) / frames. Goal: 1024 <= 1.5x 500, and the
+  per-frame cost of 195 frames within 10 % of 779 frames' (flat in clip length).
+
+Per stage (the CLI's own Timings: drawing ... weights = the build, motion, skinning = skinning + dynamics,
+character, render = rasterize + lines + encoding, glb) the wall and CPU seconds are printed.
+The AnimatedDrawings figures are those measured side by side on this machine kind in issue 12.
+
+    python benchmarks/bench_animate.py [--shared ../shared] [--jobs equivalent,default,scaling]
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import contextlib
+import json
 import os
+import platform
+import resource
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 REPO = Path(__file__).resolve().parents[1]
-AD_FPS = (6.0, 9.0)
-AD_SETUP_S = (25.0, 60.0)
+
+#: issue 12: char1 + zombie.bvh (779 frames), 500x500 mp4, 2 cores, median of three interleaved runs
+AD_REFERENCE = {"wall_s": 116.9, "cpu_s": 204.0, "frames_per_s": 6.7, "fixed_cpu_s": 25.0, "cpu_per_frame_s": 0.14,
+                "scaling_1024_over_500": 1.39}
+CLIP_FRAMES = 779
+SHORT_FRAMES = 195
+GOALS = {"equivalent": 20.0, "default": 70.0}
+PER_FRAME_STAGES = ("motion", "skinning", "render")
 
 
-def _real_inputs(shared: Path):
-    from rig2wave.build import BuildConfig, build_character
-    from rig2wave.config import from_dict
-    from rig2wave.motion import load_source, retarget
-    from rig2wave.motion.config import MotionConfig
+def write_clip(src: Path, dst: Path, frames: int = CLIP_FRAMES) -> Path:
+    """dst: the BVH ``src`` played forwards, backwards, forwards ... cut at ``frames`` frames."""
+    lines = src.read_text().splitlines()
+    i = next(k for k, line in enumerate(lines) if line.strip().lower().startswith("frames:"))
+    rows = [line for line in lines[i + 2:] if line.strip()]
+    seq: list[str] = []
+    while len(seq) < frames:
+        seq += rows if (len(seq) // len(rows)) % 2 == 0 else rows[::-1]
+    dst.write_text("\n".join(lines[:i] + [f"Frames: {frames}", lines[i + 1]] + seq[:frames]) + "\n")
+    return dst
 
-    ex = shared / "data" / "animated_drawings" / "examples"
-    c = ex / "characters" / "char1"
+
+def _child(argv: list[str]) -> None:
+    """Run ``rig2wave`` in this process with CPU-timed stages; print them as one JSON line."""
+    import rig2wave.runtime as rt
+
+    cpu_of: dict[str, float] = {}
+    made: list = []
+
+    class CpuTimings(rt.Timings):
+        def __init__(self) -> None:
+            super().__init__()
+            made.append(self)
+
+        @contextlib.contextmanager
+        def __call__(self, name: str):
+            c0 = _cpu()
+            with super().__call__(name):
+                try:
+                    yield
+                finally:
+                    cpu_of[name] = cpu_of.get(name, 0.0) + _cpu() - c0
+
+    rt.Timings = CpuTimings
+    from rig2wave.cli import main
+
+    rc = main(argv)
+    wall = made[0].seconds if made else {}
+    print("BENCH " + json.dumps({"rc": rc, "wall": wall, "cpu": cpu_of}))
+
+
+def _cpu() -> float:
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def run_job(args: list[str]) -> dict:
+    """One whole ``rig2wave animate`` process: its CPU (user + sys incl. children), wall, and stages."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    cfg = from_dict(BuildConfig, {"drawing": {"image": str(c / "texture.png"), "mask": str(c / "mask.png"),
-                                              "joints": str(c / "char_cfg.yaml")}})
-    character = build_character(cfg)
-    t1 = time.perf_counter()
-    motion = retarget(load_source(str(ex / "bvh" / "fair1" / "dab.bvh")), character.skeleton, MotionConfig())
-    t2 = time.perf_counter()
-    return character, motion, {"build": t1 - t0, "retarget": t2 - t1}, "char1 + fair1/dab.bvh"
+    p = subprocess.run([sys.executable, __file__, "--child", "animate", *args, "--quiet"], capture_output=True,
+                       text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    line = next((ln for ln in p.stdout.splitlines() if ln.startswith("BENCH ")), None)
+    if p.returncode != 0 or line is None:
+        raise SystemExit(f"bench: the job failed (exit {p.returncode}):\n{p.stderr[-2000:]}")
+    out = json.loads(line[6:])
+    out["cpu_s"] = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    out["wall_s"] = wall
+    return out
 
 
-def _proxy_inputs():
-    from scipy.spatial.transform import Rotation
-
-    sys.path.insert(0, str(REPO / "tests" / "render"))
-    from synthetic import boxes_character
-
-    from rig2wave.domain import Mesh, rest_motion
-
-    c = boxes_character(texture_px=256)
-    v, f = c.mesh.vertices, c.mesh.faces
-    attrs = np.concatenate([c.mesh.part[:, None], c.skin_joints[:, :1], c.sdi_weight[:, None]], 1).astype(float)
-    while len(v) < 20000:
-        v, f, attrs = _subdivide(v, f, attrs)
-    c.mesh = Mesh(v, f, attrs[:, 0].round())
-    c.skin_joints = np.zeros((len(v), 4), np.int32)
-    c.skin_joints[:, 0] = attrs[:, 1].round()
-    c.skin_weights = np.zeros((len(v), 4), np.float32)
-    c.skin_weights[:, 0] = 1
-    c.sdi_weight = attrs[:, 2].astype(np.float32)
-    F = 339
-    m = rest_motion(c.skeleton, F)
-    t = np.linspace(0, 2 * np.pi, F)[:, None]
-    m.rotations[:, 0] = Rotation.from_euler("y", 0.6 * np.sin(t)).as_matrix()
-    for name in ("left_forearm", "right_forearm", "left_leg"):
-        m.rotations[:, c.skeleton.index(name)] = Rotation.from_euler("z", 0.8 * np.sin(2 * t)).as_matrix()
-    return c, m, {"build": 0.0, "retarget": 0.0}, f"PROXY boxes character ({len(v)} vertices), {F} frames"
+def _stages(res: dict) -> str:
+    return ", ".join(f"{k} {res['cpu'].get(k, 0):.2f}/{v:.2f}" for k, v in res["wall"].items())
 
 
-def _subdivide(v, f, attrs):
-    """Midpoint subdivision carrying per-vertex attributes (proxy only)."""
-    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    uniq, inv = np.unique(edges, axis=0, return_inverse=True)
-    mid = len(v) + inv.reshape(3, -1).T
-    v2 = np.concatenate([v, v[uniq].mean(1)])
-    a2 = np.concatenate([attrs, attrs[uniq].max(1)])
-    a, b, c = f.T
-    ab, bc, ca = mid.T
-    f2 = np.concatenate([np.stack([a, ab, ca], 1), np.stack([ab, b, bc], 1), np.stack([ca, bc, c], 1),
-                         np.stack([ab, bc, ca], 1)])
-    return v2.astype(np.float32), f2.astype(np.int32), a2
+def per_frame_cpu(res: dict, frames: int) -> float:
+    return sum(res["cpu"].get(k, 0.0) for k in PER_FRAME_STAGES) / frames
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--shared", default=str(REPO.parent / "shared"))
-    args = ap.parse_args()
-
-    from rig2wave import runtime
-    from rig2wave.animate import AnimateConfig, animate
-    from rig2wave.runtime import Timings
-
-    runtime.QUIET = True
-    have_stages = all(importlib.util.find_spec(m) for m in ("rig2wave.build", "rig2wave.motion"))
-    try:
-        if not have_stages:
-            raise ImportError("build/motion stage not installed")
-        character, motion, setup, what = _real_inputs(Path(args.shared))
-    except Exception as exc:  # noqa: BLE001 - the benchmark falls back to the proxy and says why
-        print(f"note: real inputs unavailable ({type(exc).__name__}: {exc}); using the proxy")
-        character, motion, setup, what = _proxy_inputs()
-    F = motion.num_frames
-    print(f"input: {what}; {character.mesh.num_vertices} vertices, {len(character.mesh.faces)} faces, {F} frames")
-    print(f"setup: build {setup['build']:.2f} s, retarget {setup['retarget']:.2f} s")
-
+    ap.add_argument("--jobs", default="equivalent,default,scaling")
+    ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    a = ap.parse_args()
+    ex = Path(a.shared) / "data" / "animated_drawings" / "examples"
+    c = ex / "characters" / "char1"
+    if not c.is_dir():
+        raise SystemExit(f"bench: {c} not found; give --shared (the folder holding data/animated_drawings)")
+    jobs = [j.strip() for j in a.jobs.split(",") if j.strip()]
+    ref = AD_REFERENCE
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"load average {os.getloadavg()[0]:.1f}; {time.strftime('%Y-%m-%d', time.gmtime())}")
+    print(f"input: char1 (built in every job) + {CLIP_FRAMES}-frame clip (dab.bvh forwards/backwards, 30 fps)")
+    print(f"AnimatedDrawings (issue 12, same machine kind, quiet): {ref['wall_s']} s wall, {ref['cpu_s']} CPU-s, "
+          f"{ref['frames_per_s']} frames/s; about {ref['fixed_cpu_s']} CPU-s fixed + {ref['cpu_per_frame_s']} per frame; "
+          f"1024/500 per-frame cost {ref['scaling_1024_over_500']}x")
+    print("stages: CPU-s/wall-s")
+    figures: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
-        # 1. AnimatedDrawings-equivalent: 500x500, every frame, mp4 only, no secondary dynamics (AD has none);
-        #    once with our drawing-style contours (the default look) and once as a plain textured render (AD's)
-        for contours in (False, True):
-            t = Timings()
-            cfg = AnimateConfig(size="500x500", formats=("mp4",), write_guidance=False, glb=False)
-            cfg.dynamics.mode = "off"
-            cfg.style.enabled = contours
-            t0, c0 = time.perf_counter(), _cpu()
-            animate(character, motion, cfg, Path(tmp) / f"ad{int(contours)}", timings=t)
-            wall, cpu = time.perf_counter() - t0, _cpu() - c0
-            fps = F / wall
-            e2e = sum(setup.values()) + wall
-            ad_e2e = [F / (s + F / r) for s, r in ((AD_SETUP_S[1], AD_FPS[0]), (AD_SETUP_S[0], AD_FPS[1]))]
-            ours_e2e = F / e2e
-            label = "with contours" if contours else "plain render"
-            print(f"[AD-equivalent 500x500 mp4, {label}] animate {wall:.2f} s wall = {fps:.1f} frames/s; "
-                  f"{cpu:.2f} CPU-s incl. ffmpeg = {F / cpu:.1f} frames per CPU-s "
-                  f"(stages: {', '.join(f'{k} {v:.2f}' for k, v in t.seconds.items())})")
-            print(f"  end to end incl. setup: {e2e:.2f} s = {ours_e2e:.1f} frames/s; AnimatedDrawings "
-                  f"{ad_e2e[0]:.1f}-{ad_e2e[1]:.1f} frames/s end to end for {F} frames -> "
-                  f"{ours_e2e / ad_e2e[1]:.1f}x-{ours_e2e / ad_e2e[0]:.1f}x (target >= 10x)")
-        # full output
-        t = Timings()
-        t0, c0 = time.perf_counter(), _cpu()
-        animate(character, motion, AnimateConfig(size="500x500"), Path(tmp) / "full", timings=t)
-        wall, cpu = time.perf_counter() - t0, _cpu() - c0
-        print(f"[full animate 500x500, default dynamics: guidance + frames + mp4 + gif + glb] {wall:.2f} s wall = "
-              f"{F / wall:.1f} frames/s; {cpu:.2f} CPU-s ({', '.join(f'{k} {v:.2f}' for k, v in t.seconds.items())})")
+        clip = write_clip(ex / "bvh" / "fair1" / "dab.bvh", Path(tmp) / "clip779.bvh")
+        base = [str(c / "texture.png"), "--mask", str(c / "mask.png"), "--joints", str(c / "char_cfg.yaml"),
+                "--motion", str(clip)]
+        equiv = ["--format", "mp4", "--no-guidance", "--no-glb"]
+        n = 0
 
-        # 2. guidance C, M, P, depth of 32 frames at 768x512
-        bench_guidance(character, motion, Path(tmp) / "g")
-    # 3. what one 500x500 frame costs, by step
-    bench_frame_costs(character, motion)
+        def job(name: str, extra: list[str], frames: int) -> dict:
+            nonlocal n
+            n += 1
+            res = run_job(base + extra + ["--out", str(Path(tmp) / f"out{n}")])
+            res["frames"] = frames
+            figures[name] = res
+            return res
 
-
-def _cpu() -> float:
-    """CPU seconds of this process (all threads) and its finished children (ffmpeg)."""
-    t = os.times()
-    return t.user + t.system + t.children_user + t.children_system
-
-
-def bench_guidance(character, motion, out: Path, n: int = 32, size=(768, 512)) -> None:
-    """Guidance C, M, P, depth of ``n`` frames as ``animate`` makes them (GPU skinning when the
-    skeleton allows, PNGs encoded on the pool's threads while the next frame renders)."""
-    from rig2wave.animate import AnimateConfig, clip_points, deform, gpu_skinning
-    from rig2wave.domain import Motion, forward_kinematics, skinning_transforms
-    from rig2wave.render.camera import Camera
-    from rig2wave.io.png import PngPool
-    from rig2wave.render.guidance import GUIDANCE_BUFFERS, GuidanceConfig, frame_guidance
-    from rig2wave.render.openpose import draw_openpose, keypoints_from_world
-    from rig2wave.render.raster import Rasterizer
-
-    seqs = ("coarse", "mask", "pose", "depth")
-    m = Motion(motion.rotations[:n], motion.root_positions[:n], motion.fps)
-    W, H = size
-    cfg = GuidanceConfig()
-    acfg = AnimateConfig()
-    acfg.dynamics.mode = "off"
-    for s in seqs:
-        (out / s).mkdir(parents=True)
-    t0, c0 = time.perf_counter(), _cpu()
-    gpu = gpu_skinning(character, acfg)
-    if gpu:
-        world = forward_kinematics(character.skeleton, m)
-        S = skinning_transforms(character.skeleton, world)
-        pts = clip_points(character, S, acfg)
-    else:
-        world, pts = deform(character, m, acfg)
-    cam = Camera.fit(W, H, character.mesh.vertices, pts, num_frames=n)
-    t1 = time.perf_counter()
-    pool = PngPool()
-    with Rasterizer(W, H, cull_back_faces=True) as r:
-        r.set_character(character)
-        t2, c2 = time.perf_counter(), _cpu()
-        for f in range(n):
-            b = (r.render_skinned(S[f], cam, f, "lbs", GUIDANCE_BUFFERS) if gpu
-                 else r.render(pts[f], cam, f, GUIDANCE_BUFFERS))
-            kp, d, valid = keypoints_from_world(character.skeleton.names, world[f, :, :3, 3], cam, f)
-            g = frame_guidance(b, draw_openpose(kp, d, valid, (W, H)), cam.near, cam.far, cfg)
-            for s in seqs:
-                pool.submit(out / s / f"{f:04d}.png", g[s])
-        t3 = time.perf_counter()
-        pool.close()
-    t4, c4 = time.perf_counter(), _cpu()
-    print(f"[guidance C, M, P, depth: {n} frames at {W}x{H}, {'GPU' if gpu else 'CPU'} skinning] total "
-          f"{t4 - t0:.2f} s wall, {c4 - c0:.2f} CPU-s (target < 2 s): skinning+camera {t1 - t0:.2f} s, "
-          f"GL setup {t2 - t1:.2f} s, render+pose+PNG {t4 - t2:.2f} s wall / {c4 - c2:.2f} CPU-s "
-          f"({n / (t4 - t2):.0f} frames/s; PNG tail after the last frame {t4 - t3:.2f} s)")
-
-
-def bench_frame_costs(character, motion, n: int = 32, size: int = 500) -> None:
-    """CPU milliseconds per frame of each per-frame step at size x size (GPU skinning on llvmpipe):
-    the rasterizer by buffer set (1, 2 or 3 render targets), the contours (style.stylize), the pose
-    image, the guidance images and their PNG encoding."""
-    from rig2wave.animate import AnimateConfig, clip_points
-    from rig2wave.domain import forward_kinematics, skinning_transforms
-    from rig2wave.render.camera import Camera
-    from rig2wave.render.guidance import GUIDANCE_BUFFERS, GuidanceConfig, frame_guidance
-    from rig2wave.render.openpose import draw_openpose, keypoints_from_world
-    from rig2wave.io.png import encode_png
-    from rig2wave.render.raster import Rasterizer
-    from rig2wave.style import STYLE_BUFFERS, StyleConfig, stylize
-
-    world = forward_kinematics(character.skeleton, motion)[:n]
-    S = skinning_transforms(character.skeleton, world)
-    cam = Camera.fit(size, size, character.mesh.vertices, clip_points(character, S, AnimateConfig()), num_frames=n)
-    px_per_m = cam.height / cam.view_height
-    sets = {"colour only (1 target)": ("color", "alpha"), "guidance (2 targets)": GUIDANCE_BUFFERS,
-            "guidance + style (3 targets)": tuple(dict.fromkeys(GUIDANCE_BUFFERS + STYLE_BUFFERS))}
-    rows = []
-    with Rasterizer(size, size, cull_back_faces=True) as r:
-        r.set_character(character)
-        for label, bufs in sets.items():
-            r.render_skinned(S[0], cam, 0, "lbs", bufs)
-            c0 = _cpu()
-            frames = [r.render_skinned(S[f], cam, f, "lbs", bufs) for f in range(n)]
-            rows.append((f"rasterize, {label}", _cpu() - c0))
-    c0 = _cpu()
-    for b in frames:
-        stylize(b, character, StyleConfig(), px_per_m=px_per_m)
-    rows.append(("contours (style.stylize)", _cpu() - c0))
-    c0 = _cpu()
-    poses = []
-    for f in range(n):
-        kp, d, valid = keypoints_from_world(character.skeleton.names, world[f, :, :3, 3], cam, f)
-        poses.append(draw_openpose(kp, d, valid, (size, size)))
-    rows.append(("pose image (OpenPose-18)", _cpu() - c0))
-    c0 = _cpu()
-    gs = [frame_guidance(b, p, cam.near, cam.far, GuidanceConfig()) for b, p in zip(frames, poses)]
-    rows.append(("guidance images (M, C(1-M), depth, silhouette)", _cpu() - c0))
-    c0 = _cpu()
-    for g in gs:
-        for img in g.values():
-            encode_png(img)
-    rows.append((f"PNG encoding of the {len(gs[0])} guidance images", _cpu() - c0))
-    print(f"[per-frame CPU cost at {size}x{size}, mean of {n} frames]")
-    for label, sec in rows:
-        print(f"  {label:48s} {1000 * sec / n:6.1f} ms")
+        for name in ("equivalent", "default"):
+            if name in jobs:
+                res = job(name, ["--size", "500x500"] + (equiv if name == "equivalent" else []), CLIP_FRAMES)
+                print(f"[{name} 500x500, {CLIP_FRAMES} frames] {res['cpu_s']:.1f} CPU-s whole process "
+                      f"(goal <= {GOALS[name]:.0f}; AnimatedDrawings {ref['cpu_s']:.0f}: "
+                      f"{ref['cpu_s'] / res['cpu_s']:.1f}x less), {res['wall_s']:.1f} s wall "
+                      f"({CLIP_FRAMES / res['wall_s']:.1f} frames/s); per-frame "
+                      f"{1000 * per_frame_cpu(res, CLIP_FRAMES):.1f} CPU-ms")
+                print(f"  stages: {_stages(res)}")
+        if "scaling" in jobs:
+            short = ["--end", str(SHORT_FRAMES)] + equiv
+            pf = {}
+            for size in ("500x500", "1024x1024"):
+                res = job(f"equivalent_{size}_{SHORT_FRAMES}", ["--size", size] + short, SHORT_FRAMES)
+                pf[size] = per_frame_cpu(res, SHORT_FRAMES)
+                print(f"[equivalent {size}, {SHORT_FRAMES} frames] {res['cpu_s']:.1f} CPU-s, per-frame "
+                      f"{1000 * pf[size]:.1f} CPU-ms; stages: {_stages(res)}")
+            print(f"  1024/500 per-frame cost: {pf['1024x1024'] / pf['500x500']:.2f}x (goal <= 1.5; "
+                  f"AnimatedDrawings {ref['scaling_1024_over_500']}x)")
+            if "equivalent" in figures:
+                long = per_frame_cpu(figures["equivalent"], CLIP_FRAMES)
+                print(f"  per-frame cost {SHORT_FRAMES} vs {CLIP_FRAMES} frames at 500x500: {1000 * pf['500x500']:.1f} "
+                      f"vs {1000 * long:.1f} CPU-ms ({pf['500x500'] / long:.2f}x; flat = 1)")
+    if a.json:
+        Path(a.json).write_text(json.dumps(figures, indent=1))
 
 
 if __name__ == "__main__":
-    main()
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        _child(sys.argv[2:])
+    else:
+        main()

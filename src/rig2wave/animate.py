@@ -343,8 +343,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                                           stage / "character")
         with timings("render"), Rasterizer(W, H, cull_back_faces=cfg.cull_back_faces) as raster:
             raster.set_character(character, attr=mask_weight, max_faces=_render_faces(character, px_per_m, cfg))
-            rm = raster.render_mesh
-            frame_offsets = np.zeros((character.mesh.num_vertices, 3), np.float32)
+            carry = raster.render_mesh.carry_subset(moved) if offsets is not None and offsets.shape[1] else None
             pool = PngPool()
             videos = [VideoWriter(stage / VIDEO_FORMATS[f], m.fps) for f in cfg.formats]
             try:
@@ -383,9 +382,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                     try:
                         for f in progress(range(F), "rendering", total=F):
                             if verts is None:
-                                if offsets is not None and offsets.shape[1]:
-                                    frame_offsets[moved] = offsets[f]
-                                    raster.set_offsets(rm.carry(frame_offsets))
+                                if carry is not None:  # the dynamics' displacements of this frame
+                                    raster.set_offsets(carry(offsets[f]))
                                 b = raster.render_skinned(S[f], camera, f, cfg.skinning, buffers_needed,
                                                           cfg.guidance.background)
                             else:

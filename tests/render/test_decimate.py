@@ -76,3 +76,15 @@ def test_simplified_silhouette_matches():
     both = a & b
     np.testing.assert_array_equal(out[0]["part"][both], out[1]["part"][both])
     np.testing.assert_allclose(out[0]["attr"][both], out[1]["attr"][both], atol=1e-6)
+
+
+def test_carry_subset_equals_carry_of_the_full_array():
+    v, f, n, part, attr, j, w = _two_spheres()
+    rng = np.random.default_rng(0)
+    idx = np.sort(rng.choice(len(v), 300, replace=False))
+    x = rng.normal(size=(300, 3)).astype(np.float32)
+    full = np.zeros((len(v), 3), np.float32)
+    full[idx] = x
+    for budget in (len(f), 1000):  # the mesh itself, simplified
+        rm = simplify(v, f, n, part, attr, j, w, 2, max_faces=budget)
+        np.testing.assert_allclose(rm.carry_subset(idx)(x), rm.carry(full), atol=1e-6)

@@ -66,6 +66,25 @@ class RenderMesh:
         return _group_mean(x, self.groups, self.num_vertices)
 
 
+    def carry_subset(self, idx: np.ndarray):
+        """A function (n, C) -> (Vr, C) float32 carrying data given only on the build vertices ``idx``
+        (n,) (zero on the others, e.g. the few vertices the dynamics move): a sparse product over them."""
+        from scipy import sparse
+
+        idx = np.asarray(idx, np.int64)
+        if self.groups is None:
+            def full(x, V=len(self.vertices)):
+                out = np.zeros((V,) + np.shape(x)[1:], np.float32)
+                out[idx] = x
+                return out
+            return full
+        count = np.bincount(self.groups, minlength=self.num_vertices).astype(np.float32)
+        g = self.groups[idx]
+        P = sparse.csr_matrix((1.0 / count[g], (g, np.arange(len(idx)))), shape=(self.num_vertices, len(idx)),
+                              dtype=np.float32)
+        return lambda x: np.asarray(P @ np.asarray(x, np.float32), np.float32)
+
+
 def _group_mean(x: np.ndarray, groups: np.ndarray, n: int) -> np.ndarray:
     """(..., V, C) -> (..., n, C): the mean of x over the rows of each group (sparse incidence product)."""
     from scipy import sparse

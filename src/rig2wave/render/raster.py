@@ -412,13 +412,17 @@ class Rasterizer:
         vao.render(self._triangles)
         return self._read(fbo, buffers, targets)
 
-    def _read_target(self, fbo, i: int, components: int, dtype: str) -> np.ndarray:
-        raw = fbo.read(components=components, attachment=i, dtype=dtype)
+    def _read_target(self, fbo, i: int, components: int, dtype: str, box=None) -> np.ndarray:
+        """Target i as (H, W, C) rows top-down, or only the rows y0:y1, columns x0:x1 of box (y0, y1, x0, x1)."""
+        y0, y1, x0, x1 = (0, self.height, 0, self.width) if box is None else box
+        raw = fbo.read(viewport=(x0, self.height - y1, x1 - x0, y1 - y0), components=components, attachment=i,
+                       dtype=dtype)
         arr = np.frombuffer(raw, dtype={"f1": np.uint8, "u4": np.uint32, "f4": np.float32}[dtype])
-        return arr.reshape(self.height, self.width, components)[::-1]
+        return arr.reshape(y1 - y0, x1 - x0, components)[::-1]
 
     def _read(self, fbo, buffers, targets: int) -> dict[str, np.ndarray]:
-        # the packed target is not cleared: its background pixels are set from the colour target's alpha
+        # The packed target is not cleared: it is read only inside the character's bounding box (from the
+        # colour target's alpha) and its pixels off the character are set to the background values.
         out: dict[str, np.ndarray] = {}
         c = self._read_target(fbo, 0, 4, "f1")
         if "color" in buffers:
@@ -428,18 +432,28 @@ class Rasterizer:
             out["alpha"] = fg
         if "line" in buffers:  # alpha = 1 + 254 * line on the character
             out["line"] = np.where(fg, (c[..., 3].astype(np.float32) - 1.0) * np.float32(1.0 / 254.0), np.float32(0.0))
-        if targets >= 2 and {"depth", "attr", "normal", "part"} & set(buffers):
-            g = np.ascontiguousarray(self._read_target(fbo, 1, 4, "u4"))
-            if "depth" in buffers:
-                out["depth"] = np.where(fg, g[..., 0].view(np.float32), np.float32(np.inf))
-            if "attr" in buffers:
-                out["attr"] = np.where(fg, g[..., 1].view(np.float32), np.float32(0.0))
-            s16 = g[..., 2:].view(np.int16)  # (H, W, 4): nx, ny, nz (snorm16), part + 1 (uint16)
-            if "normal" in buffers:
-                n = np.maximum(s16[..., :3].astype(np.float32) * np.float32(1.0 / 32767.0), np.float32(-1.0))
-                out["normal"] = np.where(fg[..., None], n, np.float32(0.0))
-            if "part" in buffers:
-                out["part"] = np.where(fg, s16[..., 3].view(np.uint16).astype(np.int32) - 1, -1).astype(np.int16)
+        geom = [k for k in ("depth", "attr", "normal", "part") if k in buffers] if targets >= 2 else []
+        if geom:
+            H, W = fg.shape
+            empty = {"depth": np.full((H, W), np.inf, np.float32), "attr": np.zeros((H, W), np.float32),
+                     "normal": np.zeros((H, W, 3), np.float32), "part": np.full((H, W), -1, np.int16)}
+            out.update((k, empty[k]) for k in geom)
+            rows, cols = np.flatnonzero(fg.any(1)), np.flatnonzero(fg.any(0))
+            if len(rows):
+                box = (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
+                crop = (slice(box[0], box[1]), slice(box[2], box[3]))
+                g = np.ascontiguousarray(self._read_target(fbo, 1, 4, "u4", box))
+                m = fg[crop]
+                if "depth" in buffers:
+                    out["depth"][crop] = np.where(m, g[..., 0].view(np.float32), np.float32(np.inf))
+                if "attr" in buffers:
+                    out["attr"][crop] = np.where(m, g[..., 1].view(np.float32), np.float32(0.0))
+                s16 = g[..., 2:].view(np.int16)  # (h, w, 4): nx, ny, nz (snorm16), part + 1 (uint16)
+                if "normal" in buffers:
+                    n = np.maximum(s16[..., :3].astype(np.float32) * np.float32(1.0 / 32767.0), np.float32(-1.0))
+                    out["normal"][crop] = np.where(m[..., None], n, np.float32(0.0))
+                if "part" in buffers:
+                    out["part"][crop] = np.where(m, s16[..., 3].view(np.uint16).astype(np.int32) - 1, -1)
         if targets >= 3 and "face_id" in buffers:
             out["face_id"] = np.rint(self._read_target(fbo, 2, 1, "f4")[..., 0]).astype(np.int32)
         return out
