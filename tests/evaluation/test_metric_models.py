@@ -310,3 +310,13 @@ def test_another_openclip_vit_loads_by_path_with_its_config_read_from_the_file(t
     with torch.no_grad():
         want = model.visual(enc.preprocess(x))
     assert torch.allclose(enc(x), want / want.norm(dim=-1, keepdim=True), atol=1e-6)
+
+
+def test_frames_too_small_for_alexnet_are_a_clear_error(nets):
+    from rig2wave.errors import InputError
+
+    dm = DeepMetrics(nets, DeepConfig())
+    ok = np.zeros((1, 31, 40, 3), np.uint8)
+    assert dm.lpips(ok, ok)[0][0] == 0.0  # 31 px: relu5 is 1x1
+    with pytest.raises(InputError, match="too small for LPIPS"):
+        dm.lpips(ok[:, :30], ok[:, :30])

@@ -24,6 +24,8 @@ from rig2wave.errors import ConfigError, InputError
 
 DTYPES = ("fp32", "bf16", "fp16")
 CROP_MARGIN = 0.1
+#: the smallest side AlexNet maps to a 1x1 relu5 (conv1 11/4 + two 3/2 max-pools)
+LPIPS_MIN_SIDE = 31
 
 
 @dataclass
@@ -112,6 +114,9 @@ class DeepMetrics:
         (NaN where a frame's mask is empty)."""
         if pred.shape != ref.shape:
             raise InputError(f"LPIPS compares same-size images, got {pred.shape} and {ref.shape}")
+        if min(pred.shape[1:3]) < LPIPS_MIN_SIDE:
+            raise InputError(f"frames of {pred.shape[2]}x{pred.shape[1]} px are too small for LPIPS (AlexNet needs "
+                             f"at least {LPIPS_MIN_SIDE} px a side); render larger frames or leave it out (--metrics)")
         with self.torch.inference_mode():
             x0 = self._chw(pred).float() / 127.5 - 1.0
             x1 = self._chw(ref).float() / 127.5 - 1.0
