@@ -23,6 +23,12 @@ from rig2wave.config import check_range
 from rig2wave.errors import ConfigError
 
 MODES = ("auto", "on", "off")
+
+#: Lateral links between neighbouring chains per region kind: the allowed [min, max] ratio of a link's
+#: length to its rest length (cloth folds but hardly stretches; a hair sheet may part more).
+LINK_RANGE = {"hair": (0.3, 1.5), "skirt": (0.5, 1.15)}
+#: The links' spring constant times the squared time step (dimensionless; stable below 0.5).
+LINK_STIFFNESS = 0.1
 REGION_SOURCES = ("auto", "sdi", "suggested")
 
 
@@ -87,6 +93,9 @@ class DynamicsConfig:
     fade_m: width (metres, along the mesh) over which a region fades into the rigid parts.
     max_speed: clamp of the tail speed relative to the world (m/s), for violent root motion.
     collide: collide chains and region vertices with the body capsules.
+    spacing_m: metres of arc per chain (a narrow region gets fewer chains; 0: always the chain count).
+    links: tie neighbouring chains of a region (LINK_RANGE), so a sheet stays connected.
+    smooth_binding: mesh-smoothing iterations of the vertex-to-chain weights (0: nearest segments only).
     """
 
     mode: str = "auto"
@@ -102,6 +111,9 @@ class DynamicsConfig:
     fade_m: float = 0.08
     max_speed: float = 15.0
     collide: bool = True
+    spacing_m: float = 0.04
+    links: bool = True
+    smooth_binding: int = 4
 
     def validate(self) -> None:
         if self.mode not in MODES:
@@ -118,6 +130,8 @@ class DynamicsConfig:
         check_range("dynamics", "segments", self.segments, 1, 32)
         check_range("dynamics", "fade_m", self.fade_m, 0.0, 1.0)
         check_range("dynamics", "max_speed", self.max_speed, 0.1, 1e3)
+        check_range("dynamics", "spacing_m", self.spacing_m, 0.0, 1.0)
+        check_range("dynamics", "smooth_binding", self.smooth_binding, 0, 64)
         self.hair.validate("dynamics.hair")
         self.skirt.validate("dynamics.skirt")
 

@@ -17,9 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rig2wave.domain import Character, skinning_transforms
-from rig2wave.dynamics.chains import Binding, Chains, bind_vertices, build_chains
+from rig2wave.dynamics.chains import (Binding, Chains, bind_vertices, build_chains, lateral_links,
+                                      point_segment_distance, smooth_binding)
 from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out_frames
-from rig2wave.dynamics.config import DynamicsConfig
+from rig2wave.dynamics.config import LINK_RANGE, LINK_STIFFNESS, DynamicsConfig
 from rig2wave.dynamics.regions import Region, find_regions
 from rig2wave.dynamics.springbone import ChainParams, relax, step
 from rig2wave.errors import ConfigError, InputError
@@ -51,7 +52,8 @@ class Rig:
     binding: Binding
     capsules: Capsules
     params: ChainParams
-    vertex_radius: np.ndarray  # (R, K) capsule radii for region vertices, per region
+    vertex_radius: np.ndarray  # (R, K) capsule radii for region vertices, per region (the floor)
+    point_radius: np.ndarray  # (n, K) per bound vertex: never nearer a bone than at rest, nor than the body
 
 
 def _check_inputs(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float) -> None:
@@ -66,14 +68,24 @@ def _check_inputs(character: Character, world: np.ndarray, skinned: np.ndarray, 
         raise InputError("dynamics: the motion holds NaN/inf values; check the motion file")
 
 
+def _rest_radius(points: np.ndarray, A: np.ndarray, B: np.ndarray, body: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """(n, K) collision radii of ``points`` (n, 3) against rest capsules A-B (K, 3): each point keeps
+    at least its rest distance from a bone, up to the body radius (K,), and never less than ``floor``
+    ((n, K) or (K,)); 0 stays 0 (a disabled capsule)."""
+    d, _ = point_segment_distance(points[:, None, :].astype(np.float64), A[None], B[None])
+    return np.where(floor > 0, np.maximum(floor, np.minimum(body[None], d)), 0.0)
+
+
 def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
     mesh, sk = character.mesh, character.skeleton
     regions, notes = find_regions(character, cfg.regions, cfg.fade_m)
     chains = build_chains(regions, mesh.vertices, sk.rest_positions,
-                          {"hair": cfg.chains_hair, "skirt": cfg.chains_skirt}, cfg.segments)
+                          {"hair": cfg.chains_hair, "skirt": cfg.chains_skirt}, cfg.segments, cfg.spacing_m)
     binding = bind_vertices(regions, chains, mesh.vertices)
+    binding = smooth_binding(binding, mesh.faces, chains.num_chains * cfg.segments, cfg.smooth_binding)
     capsules = body_capsules(character)
     rest_joints = sk.rest_positions.astype(np.float64)
+    A0, B0 = capsules.endpoints(rest_joints)
     C, D = chains.num_chains, cfg.segments
     K = np.zeros((C, D))
     grav = np.zeros((C, 3))
@@ -81,6 +93,7 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
     drag = np.zeros(C)
     collide = np.zeros((C, len(capsules.radius)))
     vertex_radius = np.zeros((len(regions), len(capsules.radius)))
+    point_radius = np.zeros((len(binding.vertex), len(capsules.radius)))
     reach = np.linalg.norm(chains.rest[:, 1:] - chains.rest[:, :1], axis=-1)  # (C, D) rest distance to root
     for i, r in enumerate(regions):
         ci = chains.region == i
@@ -91,15 +104,23 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
         K[ci] = prm.stiffness / np.maximum(reach[ci], 1e-3)
         grav[ci], drag[ci] = g, prm.drag
         hold[ci] = -g if prm.hold_shape else 0.0
-        pts = np.concatenate([mesh.vertices[binding.vertex[binding.region == i]], chains.rest[ci, 1:].reshape(-1, 3)])
+        bi = binding.region == i
+        pts = np.concatenate([mesh.vertices[binding.vertex[bi]], chains.rest[ci, 1:].reshape(-1, 3)])
         rad = fit_radii(capsules, rest_joints, pts, margin=prm.radius) if cfg.collide else np.zeros_like(capsules.radius)
         vertex_radius[i] = rad
+        point_radius[bi] = _rest_radius(mesh.vertices[binding.vertex[bi]], A0, B0, capsules.radius, rad)
+        # chain particles keep the region's radii: per-particle rest radii made the chains 3x more
+        # sensitive to the frame rate (the body is interpolated between frames inside the steps)
         collide[ci] = np.where(rad > 0, rad + prm.radius, 0.0)[None]
     if C and K.max() * cfg.time_step ** 2 > 0.5:
         raise ConfigError(f"dynamics: stiffness too high for time_step {cfg.time_step:.5f} s (spring constant "
                           f"{K.max():.0f}/s^2 on a {reach.min():.3f} m chain); lower the stiffness or the time_step")
-    params = ChainParams(K, grav, hold, drag, chains.lengths, collide)
-    return Rig(regions, notes, chains, binding, capsules, params, vertex_radius)
+    links, link_rest = lateral_links(chains) if cfg.links else (np.zeros((0, 2), np.int64), np.zeros((0, D)))
+    kinds = [regions[int(chains.region[a])].kind for a in links[:, 0]]
+    link_range = np.array([LINK_RANGE[k] for k in kinds], np.float64).reshape(-1, 2)
+    params = ChainParams(K, grav, hold, drag, chains.lengths, collide, links, link_rest, link_range,
+                         LINK_STIFFNESS / cfg.time_step ** 2)
+    return Rig(regions, notes, chains, binding, capsules, params, vertex_radius, point_radius)
 
 
 def _chain_drivers(rig: Rig, S: np.ndarray, joint_pos: np.ndarray):
@@ -109,6 +130,10 @@ def _chain_drivers(rig: Rig, S: np.ndarray, joint_pos: np.ndarray):
     kin = np.einsum("fcab,cdb->fcda", Sa[..., :3, :3], rig.chains.rest) + Sa[:, :, None, :3, 3]
     A, B = rig.capsules.endpoints(joint_pos)
     return kin[:, :, 0], Sa[..., :3, :3], kin, A, B
+
+
+#: the pre-roll goes on past preroll_s until no chain particle moves more than this per step (metres)
+PREROLL_STILL_M = 1e-8
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -139,8 +164,11 @@ def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: 
     X_prev = X.copy()
     # pre-roll holding the first pose, near-critically damped so that it settles quickly
     p_pre = dataclasses.replace(p, drag=np.maximum(p.drag, 2.0 * np.sqrt(p.K.min(axis=1, initial=np.inf))))
-    for _ in range(int(round(cfg.preroll_s / dt))):
+    n_min = int(round(cfg.preroll_s / dt))
+    for n_pre in range(4 * n_min):  # at least preroll_s; then on until still (slow modes), at most 4x
         X, X_prev = step(X, X_prev, xhat0, R0, A0, B0, p_pre, dt, cfg.max_speed), X
+        if n_pre >= n_min and np.abs(X - X_prev).max() < PREROLL_STILL_M:
+            break
     X_prev = X.copy()  # the pre-roll holds the first pose: start at rest
     out = np.empty_like(kin)
     n = 0
@@ -202,13 +230,14 @@ def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.nd
     x = skinned[:, b.vertex].astype(np.float64)
     y = x + b.fade[None, :, None] * disp
     if collide and len(rig.capsules.radius):
-        # only vertices the dynamics moved (> 0.5 mm) can newly enter the body; the others stay skinned
+        # every region vertex, moved by the dynamics or by skinning alone (a knee bending into a skirt),
+        # is kept as far from each bone as at rest, up to the body radius (rig.point_radius)
         A_all, B_all = rig.capsules.endpoints(joint_pos)
-        rad = rig.vertex_radius[b.region]  # (n, K)
-        live = np.nonzero((np.abs(b.fade[None, :, None] * disp) > 5e-4).any(axis=(0, 2)))[0]
+        live = np.nonzero(b.fade > 0)[0]
+        rad = rig.point_radius[live]
         for f0 in range(0, F, chunk):
             sl = slice(f0, f0 + chunk)
-            y[sl, live] = push_out_frames(y[sl, live], A_all[sl], B_all[sl], rad[live])
+            y[sl, live] = push_out_frames(y[sl, live], A_all[sl], B_all[sl], rad)
     out[:, b.vertex] = y.astype(out.dtype)
     return out
 

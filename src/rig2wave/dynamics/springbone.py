@@ -17,11 +17,14 @@ is the rest equilibrium exactly.  One internal step of length dt, all chains at 
     y_0   = root(t + dt)
     project the segment lengths (two-way Gauss-Seidel, root mass infinite, 4 sweeps), then push
     the particles out of the body capsules (strain clamped to 10 %, which only acts on teleports).
+    The external acceleration includes the lateral links between neighbouring chains: stiff one-sided
+    springs that hold their joints' distance within [min, max] x its rest value, so a sheet may
+    fold but does not tear.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,7 +36,10 @@ class ChainParams:
     """Per-chain constants. K: (C, D) spring constants of particles 1..D (1/s^2); gravity: (C, 3)
     m/s^2; hold: (C, 3) gravity cancelled in the anchor's rest frame (-g or 0); drag: (C,) 1/s;
     length: (C, D) segment lengths (m); collide_radius: (C, K) m, capsule radius plus the chain's
-    hit radius (0 disables a capsule for a chain)."""
+    hit radius (0 disables a capsule for a chain); links: (P, 2) chain pairs tied
+    laterally, link_rest: (P, D) rest distances of their joints 1..D (m), link_range: (P, 2) the
+    allowed [min, max] ratio to the rest distance; link_k: 1/s^2, the acceleration per metre a link
+    outside its range pulls its two joints back with."""
 
     K: np.ndarray
     gravity: np.ndarray
@@ -41,16 +47,37 @@ class ChainParams:
     drag: np.ndarray
     length: np.ndarray
     collide_radius: np.ndarray
+    links: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    link_rest: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    link_range: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    link_k: float = 0.0
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
+def link_force(X: np.ndarray, p: ChainParams) -> np.ndarray:
+    """(C, D, 3) acceleration of particles 1..D from the lateral links: a link whose length n lies
+    outside [min, max] x rest pulls (or pushes) both joints by link_k * (n - clip(n)) along it; inside
+    its range it is slack. A force, not a projection: held poses converge with a link at its limit."""
+    out = np.zeros_like(X[:, 1:])
+    if len(p.links) == 0 or p.link_k <= 0:
+        return out
+    a, b = p.links[:, 0], p.links[:, 1]
+    d = X[b, 1:] - X[a, 1:]  # (P, D, 3)
+    n = np.linalg.norm(d, axis=-1)
+    excess = n - np.clip(n, p.link_range[:, :1] * p.link_rest, p.link_range[:, 1:] * p.link_rest)
+    f = (p.link_k * excess / np.maximum(n, 1e-12))[..., None] * d
+    np.add.at(out, a, f)
+    np.add.at(out, b, -f)
+    return out
+
+
 def external(X: np.ndarray, xhat: np.ndarray, R: np.ndarray, p: ChainParams) -> np.ndarray:
-    """(C, D, 3) acceleration of particles 1..D: spring to x^, gravity, shape holding."""
+    """(C, D, 3) acceleration of particles 1..D: spring to x^, gravity, shape holding, lateral links."""
     hold = np.einsum("cab,cb->ca", R, p.hold)
-    return p.K[..., None] * (xhat[:, 1:] - X[:, 1:]) + (p.gravity + hold)[:, None, :]
+    return p.K[..., None] * (xhat[:, 1:] - X[:, 1:]) + (p.gravity + hold)[:, None, :] + link_force(X, p)
 
 
 def constrain(Y: np.ndarray, p: ChainParams, cap_a: np.ndarray | None, cap_b: np.ndarray | None,
@@ -85,7 +112,7 @@ def relax(X: np.ndarray, xhat: np.ndarray, R: np.ndarray, p: ChainParams, cap_a,
     the external force normal to the constraints); stops once no particle moves by ``tol`` metres."""
     X = X.copy()
     X[:, 0] = xhat[:, 0]
-    alpha = 0.5 / np.maximum(p.K.max(axis=1), 1e-9)[:, None, None]
+    alpha = 0.5 / np.maximum(np.maximum(p.K.max(axis=1), 2.0 * p.link_k * (len(p.links) > 0)), 1e-9)[:, None, None]
     for _ in range(iterations):
         before = X[:, 1:].copy()
         X[:, 1:] += alpha * external(X, xhat, R, p)
