@@ -58,7 +58,9 @@ class AnimateConfig:
     skinning: "lbs" | "dqs"; formats: subset of mp4, gif, png (png = the frames/ folder);
     transparent: RGBA frames in png/gif (mp4 is composited on white); guidance: write guidance/;
     glb: also write the animated character.glb (rig2wave.io.gltf); glb_spring_bones: with dynamics, the
-    GLB carries the simulated hair/skirt as baked spring-bone chains (rig2wave.dynamics.bake); cull_back_faces: skip
+    GLB carries the simulated hair/skirt as baked spring-bone chains (rig2wave.dynamics.bake); glb_lines: the
+    drawing's lines in the GLB's texture; glb_outline: an inverted-hull outline mesh in the line colour, this
+    many times the outer half of the drawing's line width wide (0 = none); cull_back_faces: skip
     back-facing triangles in the rasterizer (exact for the build's closed meshes, about 2x faster);
     bone_names: joint names in the GLB and the exported BVH, "rig2wave" or "mixamo" (Mixamo / Unity
     Humanoid auto-mappers recognise them); export_bvh: also write the retargeted motion to this BVH file;
@@ -78,6 +80,8 @@ class AnimateConfig:
     write_guidance: bool = True
     glb: bool = True
     glb_spring_bones: bool = True
+    glb_lines: bool = False
+    glb_outline: float = 0.0
     cull_back_faces: bool = True
     bone_names: str = "rig2wave"
     export_bvh: str | None = None
@@ -85,6 +89,7 @@ class AnimateConfig:
 
     def validate(self) -> None:
         self.resolution()
+        check_range("animate", "glb_outline", self.glb_outline, 0.0, 20.0)
         if self.fps is not None:
             check_range("animate", "fps", self.fps, 1.0, 240.0)
         if self.skinning not in SKINNING:
@@ -263,7 +268,7 @@ def _save_character(character: Character, source_dir: Path | None, dest: Path) -
 
 
 def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path, bone_names: str = "rig2wave",
-                dynamics=None) -> str:
+                dynamics=None, lines: bool = False, outline: float = 0.0) -> str:
     """The animated GLB; with a DynamicsResult, its chains baked into spring bones (rig2wave.dynamics.bake)."""
     from rig2wave.io.gltf import export_glb
 
@@ -272,7 +277,8 @@ def _export_glb(character: Character, world: np.ndarray, fps: float, path: Path,
         from rig2wave.dynamics.bake import bake_spring_bones
 
         springs = bake_spring_bones(character, world, dynamics.rig, dynamics.joints, dynamics.kin_joints)
-    export_glb(character, path, world_transforms=world, fps=fps, bone_names=bone_names, springs=springs)
+    export_glb(character, path, world_transforms=world, fps=fps, bone_names=bone_names, springs=springs,
+               lines=lines, outline=outline)
     return path.name
 
 
@@ -414,7 +420,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
         if cfg.glb:
             with timings("glb"):
                 glb = _export_glb(character, world, m.fps, stage / "character.glb", cfg.bone_names,
-                                  kept.get("dynamics") if cfg.glb_spring_bones else None)
+                                  kept.get("dynamics") if cfg.glb_spring_bones else None, cfg.glb_lines,
+                                  cfg.glb_outline)
         record = run_record("animate", to_dict(cfg), timings, num_frames=F, fps=m.fps,
                             motion=m.meta, character=char_status, glb=glb, camera=camera.to_dict(),
                             dynamics=dyn_report, **(record or {}))

@@ -2,8 +2,9 @@
 
 ``rig2wave.build(drawing, ...)`` (this module, callable: :func:`build`) is the stable Python entry
 point that ``rig2wave build`` calls. ``build_character(cfg)`` runs the four stages (one loop, timed per
-stage); ``save_character`` writes the character folder atomically (staged in a temporary sibling, renamed into place, so a failed
-save leaves an earlier folder intact); ``load_character`` reads it back exactly.
+stage); ``save_character`` writes the character folder atomically (staged in a temporary sibling,
+renamed into place, so a failed save leaves an earlier folder intact); ``load_character`` reads it back
+exactly.
 
 Character folder (``FORMAT_VERSION``):
 

@@ -202,3 +202,44 @@ def test_spring_bones_round_trip_through_the_file(tmp_path, springs):
         assert np.allclose(g.skin_matrices(f), expect[f], atol=2e-5)
     with pytest.raises(InputError, match="world_transforms"):
         export_glb(ch, tmp_path / "t.glb", springs=sp)
+
+
+def test_drawn_lines_in_the_texture_and_an_inverted_hull_outline(tmp_path):
+    import json
+    import struct
+
+    import synth
+    from gltf_checks import glb_problems
+
+    from rig2wave.io.gltf import texture_atlas
+
+    ch = synth.character()
+    d = ch.drawing
+    d.image = d.image.copy()
+    d.image[40:43, :] = d.line_color  # a drawn line across the drawing
+    d.mask = d.mask.copy()
+    d.mask[:, :8] = False  # paper at the left: the completed texture stays there
+    plain, lined = texture_atlas(ch), texture_atlas(ch, lines=True)
+    W = ch.texture_front.shape[1]
+    assert (lined[41, 8:W] == d.line_color).all() and np.array_equal(lined[41, :8], plain[41, :8])
+    assert np.array_equal(lined[:, W:], plain[:, W:])  # the back keeps no lines
+    path = export_glb(ch, tmp_path / "o.glb", lines=True, outline=1.0)
+    assert glb_problems(path) == []
+    raw = path.read_bytes()
+    gl = json.loads(raw[20:20 + struct.unpack_from("<I", raw, 12)[0]])
+    body, hull = gl["meshes"][0]["primitives"]
+    assert gl["materials"][hull["material"]]["name"] == "outline"
+    rgb = np.array(gl["materials"][1]["pbrMetallicRoughness"]["baseColorFactor"][:3]) ** (1 / 2.2) * 255
+    assert np.allclose(rgb, d.line_color, atol=0.5)
+    g = import_glb(path)  # the body primitive reads back as before
+    assert np.array_equal(g.vertices, ch.mesh.vertices)
+    acc = gl["accessors"][hull["attributes"]["POSITION"]]
+    bv = gl["bufferViews"][acc["bufferView"]]
+    blob = raw[28 + struct.unpack_from("<I", raw, 12)[0]:]
+    pos = np.frombuffer(blob, np.float32, acc["count"] * 3, bv.get("byteOffset", 0)).reshape(-1, 3)
+    width = 0.5 * d.line_width_px * ch.framing.metres_per_px  # the outer half of the drawn line
+    assert np.allclose(np.linalg.norm(pos - ch.mesh.vertices, axis=1), width, atol=1e-6)
+    ia = gl["accessors"][hull["indices"]]
+    ibv = gl["bufferViews"][ia["bufferView"]]
+    idx = np.frombuffer(blob, np.uint32, ia["count"], ibv.get("byteOffset", 0)).reshape(-1, 3)
+    assert np.array_equal(idx, ch.mesh.faces[:, ::-1])  # reversed winding: only the rim survives culling

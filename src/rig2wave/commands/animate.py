@@ -41,6 +41,10 @@ def add_animate_arguments(parser: argparse.ArgumentParser, motion_default: str |
                    help="frames without the re-drawn contour lines (the plain coarse render)")
     g.add_argument("--no-guidance", action="store_true", help="skip the guidance/ sequences")
     g.add_argument("--no-glb", action="store_true", help="skip the animated character.glb")
+    g.add_argument("--glb-lines", action="store_true", help="the drawing's lines in the GLB's texture")
+    g.add_argument("--glb-outline", type=float, default=None, metavar="SCALE", nargs="?", const=1.0,
+                   help="an outline mesh (inverted hull, line colour) in the GLB, SCALE x the outer half of the "
+                        "drawing's line width (default 1 when given)")
     g.add_argument("--export-bvh", metavar="FILE", default=None,
                    help="also write the retargeted motion as a BVH file (Blender and bvh parsers read it)")
     g.add_argument("--bone-names", choices=["rig2wave", "mixamo"], default=None,
@@ -79,6 +83,10 @@ def config_from_args(args: argparse.Namespace):
         cfg.style.enabled = False
     if args.no_glb:
         cfg.glb = False
+    if args.glb_lines:
+        cfg.glb_lines = True
+    if args.glb_outline is not None:
+        cfg.glb_outline = args.glb_outline
     if args.export_bvh is not None:
         cfg.export_bvh = args.export_bvh
     if args.bone_names is not None:

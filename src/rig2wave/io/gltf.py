@@ -44,9 +44,24 @@ _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 
-def texture_atlas(character: Character) -> np.ndarray:
-    """(H, 2W, 3) uint8: [texture_front | texture_back]."""
-    return np.concatenate([character.texture_front, character.texture_back], axis=1)
+def texture_atlas(character: Character, lines: bool = False) -> np.ndarray:
+    """(H, 2W, 3) uint8: [texture_front | texture_back]; with ``lines`` the front half is the drawing with
+    its drawn lines (drawing.image, same framing) instead of the contour-free texture."""
+    front = character.texture_front
+    d = character.drawing
+    if lines and d is not None and d.image.shape[:2] == front.shape[:2]:
+        img = d.image[..., :3]
+        # the drawing outside its mask is paper: keep the completed texture there
+        front = np.where(np.asarray(d.mask, bool)[..., None], img, front)
+    return np.concatenate([front, character.texture_back], axis=1)
+
+
+def outline_hull(character: Character, normals: np.ndarray, width_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The inverted hull of the outline: rest vertices pushed out along their normals by ``width_m`` metres
+    (V, 3) float32, and the faces with reversed winding (F, 3), so that back-face culling draws only the
+    rim around the silhouette (and creases), in the line colour, without shaders."""
+    pos = (character.mesh.vertices + width_m * normals).astype(np.float32)
+    return pos, character.mesh.faces[:, ::-1].copy()
 
 
 def split_by_side(character: Character, normals: np.ndarray | None = None):
@@ -170,11 +185,14 @@ class _Blob:
 
 
 def export_glb(character: Character, path: str | Path, world_transforms: np.ndarray | None = None,
-               fps: float = 30.0, bone_names: str = "rig2wave", springs: SpringBoneData | None = None) -> Path:
+               fps: float = 30.0, bone_names: str = "rig2wave", springs: SpringBoneData | None = None,
+               lines: bool = False, outline: float = 0.0) -> Path:
     """Write ``character`` as a skinned GLB at ``path`` (atomically); animated when
     ``world_transforms`` (F, J, 4, 4) float, metres, are given, sampled at ``fps``. ``bone_names``:
     "rig2wave" (canonical joint names) or "mixamo" (rig2wave.io.bone_names); ``springs`` adds the baked
-    secondary-dynamics bones (needs ``world_transforms``)."""
+    secondary-dynamics bones (needs ``world_transforms``); ``lines``: the drawing's lines in the texture;
+    ``outline`` > 0: a second primitive, the inverted hull (``outline_hull``) in the drawing's line colour,
+    ``outline`` x half the drawing's line width wide (same skin, unlit, culled front faces)."""
     from rig2wave.io.bone_names import bone_names as _bone_names
 
     import pygltflib as g
@@ -213,7 +231,7 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
     indices = blob.accessor(faces.reshape(-1), _UINT, "SCALAR", _ELEMENT_ARRAY_BUFFER)
 
     png = io.BytesIO()
-    Image.fromarray(texture_atlas(character)).save(png, format="PNG", compress_level=6)
+    Image.fromarray(texture_atlas(character, lines)).save(png, format="PNG", compress_level=6)
     gl.images = [g.Image(bufferView=blob.view(png.getvalue()), mimeType="image/png", name="atlas_front_back")]
     gl.samplers = [g.Sampler(magFilter=9729, minFilter=9729, wrapS=33071, wrapT=33071)]
     gl.textures = [g.Texture(sampler=0, source=0)]
@@ -221,7 +239,23 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
         name="drawing", doubleSided=False, extensions={"KHR_materials_unlit": {}},
         pbrMetallicRoughness=g.PbrMetallicRoughness(baseColorTexture=g.TextureInfo(index=0),
                                                     metallicFactor=0.0, roughnessFactor=1.0))]
-    gl.meshes = [g.Mesh(name="character", primitives=[g.Primitive(attributes=attrs, indices=indices, material=0)])]
+    prims = [g.Primitive(attributes=attrs, indices=indices, material=0)]
+    if outline > 0:
+        d = character.drawing
+        colour = np.asarray(d.line_color if d is not None else (0, 0, 0), np.float64)[:3] / 255.0
+        width_px = float(d.line_width_px) if d is not None else 2.0
+        hull, hull_faces = outline_hull(character, normals, outline * 0.5 * width_px * character.framing.metres_per_px)
+        gl.materials.append(g.Material(
+            name="outline", doubleSided=False, extensions={"KHR_materials_unlit": {}},
+            pbrMetallicRoughness=g.PbrMetallicRoughness(baseColorFactor=[*(colour ** 2.2).tolist(), 1.0],
+                                                        metallicFactor=0.0, roughnessFactor=1.0)))
+        prims.append(g.Primitive(attributes=g.Attributes(
+            POSITION=blob.accessor(hull, _FLOAT, "VEC3", _ARRAY_BUFFER, minmax=True),
+            NORMAL=blob.accessor(-normals, _FLOAT, "VEC3", _ARRAY_BUFFER),
+            JOINTS_0=blob.accessor(skin_j, jt, "VEC4", _ARRAY_BUFFER),
+            WEIGHTS_0=blob.accessor(skin_w, _FLOAT, "VEC4", _ARRAY_BUFFER)),
+            indices=blob.accessor(hull_faces.reshape(-1), _UINT, "SCALAR", _ELEMENT_ARRAY_BUFFER), material=1))
+    gl.meshes = [g.Mesh(name="character", primitives=prims)]
 
     offsets = skel.offsets()
     # combined joint c (skeleton 0..J-1, spring bones J..J+B-1) is node c for c < J and node c + 1 after
