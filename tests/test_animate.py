@@ -406,7 +406,7 @@ def test_cli_refuses_build_options_for_a_character_folder_and_unknown_motions_ea
     assert "--joints only apply when building from a drawing" in capsys.readouterr().err
     assert main(["animate", char, "--format", "", "--no-guidance", "--motion", "wave", *SMALL,
                  "--out", str(tmp_path / "b")]) == 2
-    assert "nothing to write" in capsys.readouterr().err
+    assert "--format '' names no output" in capsys.readouterr().err
     from rig2wave.assets import example_paths
 
     assert main(["animate", str(example_paths()["drawing"]), "--motion", "dancee", *SMALL,
