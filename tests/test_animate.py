@@ -260,6 +260,14 @@ def test_every_shared_bvh_on_every_shared_character(shared_data, tmp_path, name)
                      *SMALL, "--out", str(out)]) == 0
         sil = np.asarray(Image.open(out / "guidance" / "silhouette" / "0003.png"))
         assert sil.max() == 255 and sil[0].max() == 0 and sil[-1].max() == 0  # in frame, not cut off
+    # AnimatedDrawings' own motion and retarget configs for the same character
+    cfg = shared_data / "config"
+    out = tmp_path / "ad_config"
+    assert main(["animate", str(char_dir), "--motion", str(cfg / "motion/jumping_jacks.yaml"), "--mapping",
+                 str(cfg / "retarget/cmu1_pfp.yaml"), "--format", "mp4", *SMALL, "--out", str(out)]) == 0
+    motion = json.loads((out / "run.json").read_text())["motion"]
+    assert motion["joint_map"]["left_arm"] == "LeftShoulder" and "cmu1_pfp.yaml" in motion["source_meta"][
+        "mapping_profile"]
 
 
 @pytest.mark.slow
