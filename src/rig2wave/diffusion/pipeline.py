@@ -14,8 +14,13 @@ background for regeneration) or ``M = SDI`` alone. M = 1 regenerate; PNG masks a
 Long videos: for every window after the first, frames it shares with an earlier window are conditioned on
 that window's C_inpainted: their coarse input becomes C_inpainted and their mask 0 (known frames), so the
 Poisson step keeps them and the windows agree on the shared coarse content (the noise prior of those frames
-is encoded from C_inpainted too). The VAE encodes with the posterior mean (deterministic; the released code
-samples).
+is encoded from C_inpainted too). The VAE encodes with the posterior mean by default (``vae_posterior``;
+the released code samples, which ``"sample"`` does from a stream seeded by the run's seed).
+
+Presets: ``RefineConfig()`` is our default, ``RefineConfig.released()`` the released inference entry; the
+README lists every difference. Device and memory: models load on the CPU, the estimated peak device memory
+(:mod:`rig2wave.diffusion.memory`) is printed and checked, then the models move to ``device``; with
+``offload`` only the UNet being called is on the GPU.
 
 Output folder (default ``ANIMATION_DIR/refined``), written atomically::
 
