@@ -147,9 +147,10 @@ def test_markdown_and_chart_mark_missing_values():
     reports = [{"metrics": {"lpips": 0.1, "fid": None}}, {"metrics": {"lpips": 0.3, "fid": 12.5}}]
     rows = table_rows(reports, ["a", "b|c"])
     md = to_markdown(rows)
-    assert "| a | 0.1000 | – |" in md and "| b\\|c | 0.3000 | 12.50 |" in md and "CLIP" not in md
+    assert "| a | 0.1000 | – | – |" in md and "| b\\|c | 0.3000 | 12.50 | – |" in md  # the paper's 3 columns always
+    assert "PSNR" not in md
     img = bar_chart(rows)
-    assert img.shape[1] == 2 * 300 and img.dtype == np.uint8
+    assert img.shape[1] == 3 * 300 and img.dtype == np.uint8  # LPIPS, FID, CLIP panels (CLIP all n/a)
 
 
 def test_reference_resolution_and_one_line_errors(tmp_path, deep, capsys):

@@ -37,9 +37,12 @@ def table_rows(runs: list[dict[str, Any]], labels: list[str]) -> list[dict[str, 
     return rows
 
 
+PAPER = ("lpips", "fid", "clip_similarity")
+
+
 def _present(rows) -> list[tuple[str, str, int, bool | None]]:
-    """The columns with at least one value."""
-    return [c for c in COLUMNS if any(r[c[1]] is not None for r in rows)]
+    """The paper's three columns always (a missing network shows as "–"), ours where any row has a value."""
+    return [c for c in COLUMNS if c[1] in PAPER or any(r[c[1]] is not None for r in rows)]
 
 
 def _arrow(lower: bool | None) -> str:
@@ -90,7 +93,7 @@ def bar_chart(rows: list[dict[str, Any]], panel: tuple[int, int] = (300, 220)) -
                 fill=(0, 0, 0), font=font)
         vals = [r[key] for r in rows]
         finite = [v for v in vals if v is not None]
-        lo, hi = min(0.0, *finite), max(0.0, *finite)
+        lo, hi = min([0.0, *finite]), max([0.0, *finite])
         span = (hi - lo) or 1.0
         top, bottom = oy + 36, oy + ph - 20
         y0 = bottom - (0.0 - lo) / span * (bottom - top)
