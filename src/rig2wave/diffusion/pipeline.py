@@ -416,7 +416,8 @@ def refine(animation_dir: str | Path, weights_dir: str | Path | None, cfg: Refin
     """Refine the animation in ``animation_dir``; returns the output folder.
 
     ``models``: an object with ``v_theta, u_theta, vae, encode_image`` (as ``weights.load_models`` returns);
-    loaded from ``weights_dir`` when None.
+    loaded from ``weights_dir`` when None (on the CPU, then moved to ``cfg.device`` once the estimated peak
+    memory is printed and found to fit).
     """
     cfg = validate(cfg or RefineConfig())
     timings = timings or Timings()
@@ -435,7 +436,8 @@ def refine(animation_dir: str | Path, weights_dir: str | Path | None, cfg: Refin
     if models is None:
         with timings("load_models"):  # on the CPU first: the memory check comes before the device fills
             models = load_models(weights_dir, "cpu", cfg.precision)
-    check_memory(models, cfg, min(cfg.context, n_out), device)
+        check_memory(models, cfg, min(cfg.context, n_out), device)
+    # models given by the caller (training's validation video) are already placed: no estimate, no refusal
     autocast = _Autocast(device, cfg.precision)
     pool = _UNetPool({"v": models.v_theta, **({"u": models.u_theta} if models.u_theta is not None else {})},
                      device, offload)
