@@ -150,18 +150,58 @@ def deform(character: Character, motion: Motion, cfg: AnimateConfig,
 
 
 def dynamics_offsets(character: Character, motion: Motion, cfg: AnimateConfig, report: dict | None = None,
-                     keep: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     keep: dict | None = None):
     """What the GPU skinning path uploads: world transforms (F, J, 4, 4), the indices (n,) of the
-    vertices the secondary dynamics moved and their displacements from plain skinning (F, n, 3) float32
-    metres (n = 0 with dynamics off or no dynamic region); ``report``, ``keep`` as in :func:`deform`."""
-    world, skinned, dynamic = _skin_and_simulate(character, motion, cfg, report, keep)
-    if dynamic is None:
+    vertices the secondary dynamics drive and their displacements from plain skinning, (F, n, 3) float32
+    metres read frame by frame and computed in frame chunks (rig2wave.dynamics.simulate.Offsets: memory
+    flat in clip length; n = 0 with dynamics off or no dynamic region); ``report``, ``keep`` as in
+    :func:`deform`."""
+    from rig2wave.dynamics.simulate import Offsets, simulate_streamed
+
+    world = forward_kinematics(character.skeleton, motion)
+    if cfg.dynamics.mode == "off":
         return world, np.zeros(0, np.int64), np.zeros((len(world), 0, 3), np.float32)
-    moved = np.zeros(character.mesh.num_vertices, bool)
-    for i in range(0, len(skinned), 64):  # frame chunks: no (F, V, 3) temporary
-        moved |= (dynamic[i:i + 64] != skinned[i:i + 64]).any(axis=(0, 2))
-    idx = np.flatnonzero(moved)
-    return world, idx, (dynamic[:, idx] - skinned[:, idx]).astype(np.float32)
+
+    def skin(idx, w):
+        return SKINNING[cfg.skinning](character.mesh.vertices[idx], character.skin_joints[idx],
+                                      character.skin_weights[idx], skinning_transforms(character.skeleton, w))
+
+    res = simulate_streamed(character, world, motion.fps, cfg.dynamics, skin)
+    if keep is not None:
+        keep["dynamics"] = res
+    offsets = Offsets(res)
+    if report is not None:
+        report.update(res.report, secondary_motion_m=_streamed_motion(character, res, offsets))
+    if len(res.vertex) == 0:
+        return world, res.vertex, np.zeros((len(world), 0, 3), np.float32)
+    return world, res.vertex, offsets
+
+
+def _streamed_motion(character: Character, res, offsets, max_samples: int = 4_000_000) -> dict:
+    """The secondary-motion figure of :func:`deform` (metres, rig2wave.dynamics.metrics) from the streamed
+    displacements: mean and max exact; p95 over at most ``max_samples`` (frame-strided beyond)."""
+    sdi = character.sdi_weight
+    w = sdi if sdi is not None and np.any(sdi > 0) else res.weight
+    inside_all = int((w >= 0.5).sum())
+    if inside_all == 0:
+        return {"mean_m": 0.0, "p95_m": 0.0, "max_m": 0.0, "vertices": 0, "leak_max_m": 0.0}
+    wv = w[res.vertex]
+    inside, outside = wv >= 0.5, wv == 0
+    F = len(offsets)
+    stride = max(1, -(-F * inside_all // max_samples))
+    total, peak, leak, kept = 0.0, 0.0, 0.0, []
+    for start, d in offsets.chunks():
+        dist = np.linalg.norm(d[:, inside, :2], axis=-1)
+        total += float(dist.sum())
+        peak = max(peak, float(dist.max(initial=0.0)))
+        if outside.any():
+            leak = max(leak, float(np.abs(d[:, outside]).max(initial=0.0)))
+        kept.append(dist[(start + np.arange(len(d))) % stride == 0])
+    sample = np.concatenate(kept) if kept else np.zeros((0, int(inside.sum())), np.float32)
+    zeros = np.zeros(len(sample) * (inside_all - int(inside.sum())), np.float32)
+    p95 = float(np.percentile(np.concatenate([sample.ravel(), zeros]), 95)) if len(sample) else 0.0
+    return {"mean_m": total / (F * inside_all), "p95_m": p95, "max_m": peak, "vertices": inside_all,
+            "leak_max_m": leak}
 
 
 def _skin_and_simulate(character: Character, motion: Motion, cfg: AnimateConfig, report: dict | None,

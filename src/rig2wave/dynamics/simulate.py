@@ -207,7 +207,17 @@ def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.nd
     out = skinned.copy()
     if len(b.vertex) == 0:
         return out
-    F = skinned.shape[0]
+    y = drive_region(rig, skinned[:, b.vertex], joints, kin, joint_pos, collide, chunk)
+    out[:, b.vertex] = y.astype(out.dtype)
+    return out
+
+
+def drive_region(rig: Rig, x: np.ndarray, joints: np.ndarray, kin: np.ndarray, joint_pos: np.ndarray,
+                 collide: bool, chunk: int = 16) -> np.ndarray:
+    """``drive_vertices`` for the bound vertices only (``rig.binding.vertex`` order): x (F, n, 3) their
+    skinned positions -> (F, n, 3) float64; frames are independent, so any frame chunk can be driven alone."""
+    b = rig.binding
+    F = x.shape[0]
     C, D1 = joints.shape[1:3]
     n_seg = C * (D1 - 1)
     h_dyn = joints[:, :, :-1].reshape(F, n_seg, 3)
@@ -223,12 +233,11 @@ def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.nd
         blend = Tc[b.seg[:, 0]] * w[:, 0, None, None]
         for j in range(1, b.seg.shape[1]):
             blend += Tc[b.seg[:, j]] * w[:, j, None, None]
-        xc = skinned[f0:f0 + chunk, b.vertex].transpose(1, 0, 2).astype(np.float32)
+        xc = x[f0:f0 + chunk].transpose(1, 0, 2).astype(np.float32)
         Mb = blend[..., :9].reshape(blend.shape[:2] + (3, 3))
         dc = Mb[..., 0] * xc[..., :1] + Mb[..., 1] * xc[..., 1:2] + Mb[..., 2] * xc[..., 2:] + blend[..., 9:]
         disp[f0:f0 + chunk] = dc.transpose(1, 0, 2)
-    x = skinned[:, b.vertex].astype(np.float64)
-    y = x + b.fade[None, :, None] * disp
+    y = x.astype(np.float64) + b.fade[None, :, None] * disp
     if collide and len(rig.capsules.radius):
         # every region vertex, moved by the dynamics or by skinning alone (a knee bending into a skirt),
         # is kept as far from each bone as at rest, up to the body radius (rig.point_radius)
@@ -238,8 +247,7 @@ def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.nd
         for f0 in range(0, F, chunk):
             sl = slice(f0, f0 + chunk)
             y[sl, live] = push_out_frames(y[sl, live], A_all[sl], B_all[sl], rad)
-    out[:, b.vertex] = y.astype(out.dtype)
-    return out
+    return y
 
 
 def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float,
@@ -277,6 +285,114 @@ def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarr
     verts = drive_vertices(rig, skinned, joints, kin, joint_pos, cfg.collide)
     report["seconds"] = round(time.perf_counter() - t0, 4)
     return DynamicsResult(verts, weight, joints, kin, report, rig)
+
+
+class StreamedDynamics:
+    """The secondary dynamics of a clip computed lazily, frame chunk by frame chunk (memory flat in clip
+    length: no (F, V, 3) array). vertex: (n,) sorted indices of the vertices the chains drive; weight: (V,)
+    region weight; joints / kin_joints: (F, C, D+1, 3) simulated and rigid chain joints; rig; report.
+    ``displacement(frames)`` -> (f, n, 3) float32 metres, the driven minus the plainly skinned positions
+    of ``vertex`` (``drive_region``, the same math as ``drive_vertices``: frames are independent, so
+    the result does not depend on the chunking)."""
+
+    def __init__(self, rig: Rig | None, weight: np.ndarray, joints: np.ndarray, kin: np.ndarray, report: dict,
+                 world: np.ndarray, skin, collide: bool) -> None:
+        self.rig, self.weight, self.joints, self.kin_joints, self.report = rig, weight, joints, kin, report
+        self._world, self._skin, self._collide = world, skin, collide
+        if rig is None or len(rig.binding.vertex) == 0:
+            self.vertex, self._order = np.zeros(0, np.int64), np.zeros(0, np.int64)
+        else:
+            self._order = np.argsort(rig.binding.vertex, kind="stable")
+            self.vertex = rig.binding.vertex[self._order]
+
+    @property
+    def num_frames(self) -> int:
+        return len(self._world)
+
+    def displacement(self, frames: slice) -> np.ndarray:
+        world = self._world[frames]
+        if len(self.vertex) == 0:
+            return np.zeros((len(world), 0, 3), np.float32)
+        b = self.rig.binding
+        x = self._skin(b.vertex, world)  # (f, n, 3) plain skinning of the driven vertices, binding order
+        joint_pos = world[..., :3, 3].astype(np.float64)
+        y = drive_region(self.rig, x, self.joints[frames], self.kin_joints[frames], joint_pos, self._collide)
+        return (y.astype(np.float32) - x.astype(np.float32))[:, self._order]
+
+
+class Offsets:
+    """The displacements (F, n, 3) float32 of a StreamedDynamics, read frame by frame (``offsets[f]``) and
+    computed ``chunk`` frames at a time (one chunk cached): what a renderer consumes in frame order."""
+
+    def __init__(self, dyn: StreamedDynamics, chunk: int = 64) -> None:
+        self.dyn, self.chunk = dyn, int(chunk)
+        self._start, self._data = -1, None
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (self.dyn.num_frames, len(self.dyn.vertex), 3)
+
+    def __len__(self) -> int:
+        return self.dyn.num_frames
+
+    def __getitem__(self, f: int) -> np.ndarray:
+        f = int(f)
+        if not 0 <= f < len(self):
+            raise IndexError(f)
+        start = f - f % self.chunk
+        if start != self._start:
+            self._data, self._start = self.dyn.displacement(slice(start, start + self.chunk)), start
+        return self._data[f - start]
+
+    def chunks(self):
+        """(first frame, (f, n, 3) displacements) over the clip."""
+        for start in range(0, len(self), self.chunk):
+            yield start, self.dyn.displacement(slice(start, start + self.chunk))
+
+    def __array__(self, dtype=None, copy=None):
+        out = np.empty(self.shape, np.float32)
+        for start, d in self.chunks():
+            out[start:start + len(d)] = d
+        return out if dtype is None else out.astype(dtype)
+
+
+def simulate_streamed(character: Character, world: np.ndarray, fps: float, cfg: DynamicsConfig, skin,
+                      rig: Rig | None = None) -> StreamedDynamics:
+    """The chains of ``simulate_detailed`` for world (F, J, 4, 4) at ``fps``; the vertices are driven later,
+    per frame chunk (StreamedDynamics). ``skin(idx, world_chunk) -> (f, n, 3)`` skins vertices ``idx``."""
+    t0 = time.perf_counter()
+    cfg.validate()
+    world = np.asarray(world)
+    J, V = character.skeleton.num_joints, character.mesh.num_vertices
+    if world.ndim != 4 or world.shape[1:] != (J, 4, 4):
+        raise InputError(f"dynamics: world transforms must be (F, {J}, 4, 4), got {world.shape}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise InputError(f"dynamics: fps must be a positive number, got {fps!r}")
+    if not np.isfinite(world).all():
+        raise InputError("dynamics: the motion holds NaN/inf values; check the motion file")
+    empty = np.zeros((world.shape[0], 0, cfg.segments + 1, 3))
+    if cfg.mode == "off":
+        return StreamedDynamics(None, np.zeros(V, np.float32), empty, empty,
+                                {"mode": "off", "regions": [], "suggested": False, "notes": ["dynamics: off"]},
+                                world, skin, False)
+    rig = rig or build_rig(character, cfg)
+    report = {"mode": cfg.mode, "preset": cfg.preset, "regions": [r.describe() for r in rig.regions],
+              "suggested": any(r.source == "suggested" for r in rig.regions), "notes": list(rig.notes),
+              "chains": rig.chains.num_chains, "segments": cfg.segments, "time_step_s": cfg.time_step}
+    weight = np.zeros(V, np.float32)
+    weight[rig.binding.vertex] = rig.binding.fade
+    for note in rig.notes:
+        runtime.info(note)
+    if rig.chains.num_chains == 0:
+        if cfg.mode == "on":
+            raise ConfigError("dynamics mode 'on' but no dynamic region was found: give SDI masks "
+                              "(--sdi-front/--sdi-back), draw a hair layer, or use --dynamics auto")
+        return StreamedDynamics(None, weight, empty, empty, report, world, skin, False)
+    S = skinning_transforms(character.skeleton, world).astype(np.float64)
+    joints, kin = run_chains(rig, S, world[..., :3, 3].astype(np.float64), float(fps), cfg)
+    del S
+    report["seconds"] = round(time.perf_counter() - t0, 4)
+    return StreamedDynamics(rig, weight, joints, kin, report, world, skin, cfg.collide)
 
 
 def simulate(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float,

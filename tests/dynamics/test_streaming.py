@@ -1,0 +1,35 @@
+"""The streamed dynamics (frame chunks, no (F, V, 3) arrays) reproduce simulate_detailed for any chunking."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import synth
+from rig2wave.domain import skinning_transforms
+from rig2wave.dynamics import DynamicsConfig, simulate_detailed
+from rig2wave.dynamics.simulate import Offsets, simulate_streamed
+from rig2wave.render.skinning import lbs
+
+
+@pytest.mark.parametrize("chunk", [1, 5, 64])
+def test_streamed_displacements_match_the_whole_clip(chunk):
+    ch = synth.character()
+    m = synth.motion(ch.skeleton, "spin", 0.5, 30)
+    world, skinned = synth.pose(ch, m)
+    cfg = DynamicsConfig(preset="bouncy")  # body collisions on
+    whole = simulate_detailed(ch, world, skinned, 30, cfg)
+
+    def skin(idx, w):
+        return lbs(ch.mesh.vertices[idx], ch.skin_joints[idx], ch.skin_weights[idx], skinning_transforms(ch.skeleton, w))
+
+    res = simulate_streamed(ch, world, 30, cfg, skin)
+    off = Offsets(res, chunk=chunk)
+    assert off.shape == (len(world), len(res.vertex), 3) and (np.diff(res.vertex) > 0).all()
+    expect = (whole.vertices - skinned)[:, res.vertex]
+    assert np.abs(expect).max() > 0.01  # the spin swings hair and skirt
+    got = np.stack([off[f] for f in range(len(off))])
+    np.testing.assert_allclose(got, expect, atol=1e-6)
+    others = np.setdiff1d(np.arange(ch.mesh.num_vertices), res.vertex)
+    assert np.array_equal(whole.vertices[:, others], skinned[:, others])  # nothing else moves
+    assert np.array_equal(res.joints, whole.joints) and res.report["chains"] == whole.report["chains"]
