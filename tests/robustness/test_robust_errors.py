@@ -35,8 +35,8 @@ def test_orbit_format_and_motion_values(tmp_path, capsys, drawing):
     d = str(drawing["drawing"])
     assert main(["animate", d, *ANIM, "--orbit", "1e308", "--out", str(tmp_path / "o")]) == 2
     assert "orbit_deg = 1e+308 is outside" in _error(capsys)
-    assert main(["animate", d, *ANIM, "--format", ",", "--no-guidance", "--out", str(tmp_path / "o")]) == 2
-    assert "nothing to write" in _error(capsys)  # AnimateConfig.validate (guidance alone is an output)
+    assert main(["animate", d, *ANIM, "--format", ",", "--out", str(tmp_path / "o")]) == 2
+    assert "names no output" in _error(capsys)
     args = ["animate", d, "--size", "64x64", "--end", "2", "--quiet", "--out", str(tmp_path / "o"), "--motion"]
     assert main([*args, str(tmp_path)]) == 2
     assert "is a folder; give a .bvh file" in _error(capsys)

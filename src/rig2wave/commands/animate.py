@@ -69,6 +69,8 @@ def config_from_args(args: argparse.Namespace):
         cfg.skinning = args.skinning
     if args.format is not None:
         cfg.formats = tuple(f.strip().lower() for f in args.format.split(",") if f.strip())
+        if not cfg.formats:
+            raise InputError(f"--format {args.format!r} names no output; give a comma list among mp4, gif, png")
     if args.transparent:
         cfg.transparent = True
     if args.no_guidance:
