@@ -9,6 +9,8 @@ the frames themselves do not matter. With the displacement streamed in frame chu
     python benchmarks/bench_memory.py [--frames 300,3000,10000] [--size 64x64] [--no-glb]
 
 Prints one row per F: peak RSS (MiB), CPU seconds (user + sys) of the child.
+Measured (2-core dev machine, shared): 398 / 540 / 1009 MiB at 300 / 3,000 / 10,000 frames; --no-glb 359 / 399
+at 300 / 3,000; before streaming 589 / 4418 at 300 / 3,000.
 """
 
 from __future__ import annotations
