@@ -99,7 +99,7 @@ def bake_spring_bones(character: Character, world: np.ndarray, rig, joints: np.n
         return None
     skel = character.skeleton
     J = skel.num_joints
-    C, D = rig.chains.num_chains, joints.shape[2] - 1
+    D = joints.shape[2] - 1
     a = character.skin_weights[b.vertex].astype(np.float64)  # (n, 4)
     aj = character.skin_joints[b.vertex].astype(np.int64)
     f = b.fade.astype(np.float64)[:, None]

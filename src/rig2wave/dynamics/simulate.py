@@ -56,16 +56,38 @@ class Rig:
     point_radius: np.ndarray  # (n, K) per bound vertex: never nearer a bone than at rest, nor than the body
 
 
-def _check_inputs(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float) -> None:
+def _check_inputs(character: Character, world: np.ndarray, skinned: np.ndarray | None, fps: float) -> None:
+    """world (F, J, 4, 4), skinned (F, V, 3) (None: not given) and fps checked, one-line errors."""
     J, V = character.skeleton.num_joints, character.mesh.num_vertices
     if world.ndim != 4 or world.shape[1:] != (J, 4, 4):
         raise InputError(f"dynamics: world transforms must be (F, {J}, 4, 4), got {world.shape}")
-    if skinned.shape != (world.shape[0], V, 3):
+    if skinned is not None and skinned.shape != (world.shape[0], V, 3):
         raise InputError(f"dynamics: skinned vertices must be ({world.shape[0]}, {V}, 3), got {skinned.shape}")
     if not (np.isfinite(fps) and fps > 0):
         raise InputError(f"dynamics: fps must be a positive number, got {fps!r}")
-    if not (np.isfinite(world).all() and np.isfinite(skinned).all()):
+    if not (np.isfinite(world).all() and (skinned is None or np.isfinite(skinned).all())):
         raise InputError("dynamics: the motion holds NaN/inf values; check the motion file")
+
+
+def _start(character: Character, cfg: DynamicsConfig, rig: Rig | None) -> tuple[Rig | None, np.ndarray, dict]:
+    """The rig (None with mode "off" or when no chain was found), the (V,) region weight and the report;
+    prints the region notes; mode "on" without a region is a ConfigError."""
+    V = character.mesh.num_vertices
+    if cfg.mode == "off":
+        return None, np.zeros(V, np.float32), {"mode": "off", "regions": [], "suggested": False,
+                                                "notes": ["dynamics: off"]}
+    rig = rig or build_rig(character, cfg)
+    report = {"mode": cfg.mode, "preset": cfg.preset, "regions": [r.describe() for r in rig.regions],
+              "suggested": any(r.source == "suggested" for r in rig.regions), "notes": list(rig.notes),
+              "chains": rig.chains.num_chains, "segments": cfg.segments, "time_step_s": cfg.time_step}
+    weight = np.zeros(V, np.float32)
+    weight[rig.binding.vertex] = rig.binding.fade
+    if rig.chains.num_chains == 0 and cfg.mode == "on":
+        raise ConfigError("dynamics mode 'on' but no dynamic region was found: give SDI masks "
+                          "(--sdi-front/--sdi-back), draw a hair layer, or use --dynamics auto")
+    for note in rig.notes:
+        runtime.info(note)
+    return (rig if rig.chains.num_chains else None), weight, report
 
 
 def _rest_radius(points: np.ndarray, A: np.ndarray, B: np.ndarray, body: np.ndarray, floor: np.ndarray) -> np.ndarray:
@@ -259,26 +281,10 @@ def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarr
     world = np.asarray(world)
     skinned = np.asarray(skinned)
     _check_inputs(character, world, skinned, fps)
-    V = character.mesh.num_vertices
     empty = np.zeros((world.shape[0], 0, cfg.segments + 1, 3))
-    if cfg.mode == "off":
-        return DynamicsResult(skinned, np.zeros(V, np.float32), empty, empty,
-                              {"mode": "off", "regions": [], "suggested": False, "notes": ["dynamics: off"]})
-    rig = rig or build_rig(character, cfg)
-    report = {"mode": cfg.mode, "preset": cfg.preset, "regions": [r.describe() for r in rig.regions],
-              "suggested": any(r.source == "suggested" for r in rig.regions), "notes": list(rig.notes),
-              "chains": rig.chains.num_chains, "segments": cfg.segments, "time_step_s": cfg.time_step}
-    weight = np.zeros(V, np.float32)
-    weight[rig.binding.vertex] = rig.binding.fade
-    if rig.chains.num_chains == 0:
-        if cfg.mode == "on":
-            raise ConfigError("dynamics mode 'on' but no dynamic region was found: give SDI masks "
-                              "(--sdi-front/--sdi-back), draw a hair layer, or use --dynamics auto")
-        for note in rig.notes:
-            runtime.info(note)
+    rig, weight, report = _start(character, cfg, rig)
+    if rig is None:
         return DynamicsResult(skinned, weight, empty, empty, report)
-    for note in rig.notes:
-        runtime.info(note)
     S = skinning_transforms(character.skeleton, world).astype(np.float64)
     joint_pos = world[..., :3, 3].astype(np.float64)
     joints, kin = run_chains(rig, S, joint_pos, float(fps), cfg)
@@ -363,30 +369,10 @@ def simulate_streamed(character: Character, world: np.ndarray, fps: float, cfg: 
     t0 = time.perf_counter()
     cfg.validate()
     world = np.asarray(world)
-    J, V = character.skeleton.num_joints, character.mesh.num_vertices
-    if world.ndim != 4 or world.shape[1:] != (J, 4, 4):
-        raise InputError(f"dynamics: world transforms must be (F, {J}, 4, 4), got {world.shape}")
-    if not (np.isfinite(fps) and fps > 0):
-        raise InputError(f"dynamics: fps must be a positive number, got {fps!r}")
-    if not np.isfinite(world).all():
-        raise InputError("dynamics: the motion holds NaN/inf values; check the motion file")
+    _check_inputs(character, world, None, fps)
     empty = np.zeros((world.shape[0], 0, cfg.segments + 1, 3))
-    if cfg.mode == "off":
-        return StreamedDynamics(None, np.zeros(V, np.float32), empty, empty,
-                                {"mode": "off", "regions": [], "suggested": False, "notes": ["dynamics: off"]},
-                                world, skin, False)
-    rig = rig or build_rig(character, cfg)
-    report = {"mode": cfg.mode, "preset": cfg.preset, "regions": [r.describe() for r in rig.regions],
-              "suggested": any(r.source == "suggested" for r in rig.regions), "notes": list(rig.notes),
-              "chains": rig.chains.num_chains, "segments": cfg.segments, "time_step_s": cfg.time_step}
-    weight = np.zeros(V, np.float32)
-    weight[rig.binding.vertex] = rig.binding.fade
-    for note in rig.notes:
-        runtime.info(note)
-    if rig.chains.num_chains == 0:
-        if cfg.mode == "on":
-            raise ConfigError("dynamics mode 'on' but no dynamic region was found: give SDI masks "
-                              "(--sdi-front/--sdi-back), draw a hair layer, or use --dynamics auto")
+    rig, weight, report = _start(character, cfg, rig)
+    if rig is None:
         return StreamedDynamics(None, weight, empty, empty, report, world, skin, False)
     S = skinning_transforms(character.skeleton, world).astype(np.float64)
     joints, kin = run_chains(rig, S, world[..., :3, 3].astype(np.float64), float(fps), cfg)
