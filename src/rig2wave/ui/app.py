@@ -114,6 +114,17 @@ def create_app(store: SessionStore, allowed_hosts: list[str] | None = None):
         threading.Thread(target=run, name=f"rig2wave-ui-{kind}", daemon=True).start()
         return p.to_dict()
 
+    def guarded(handler):
+        """A route of the session's work folder: ``handler(request, ws)`` returns the payload; every failure
+        becomes a one-line message in the page (``failure``), never a stack trace."""
+        async def route(request: Request):
+            token, ws = session(request)
+            try:
+                return reply(token, await handler(request, ws))
+            except BaseException as exc:  # noqa: BLE001 - every failure becomes a message in the page
+                return reply(token, failure(exc))
+        return route
+
     # ------------------------------------------------------------------ routes
     async def index(request: Request):
         token, _ = session(request)
@@ -125,28 +136,22 @@ def create_app(store: SessionStore, allowed_hosts: list[str] | None = None):
             return JSONResponse({"error": "not found"}, status_code=404)
         return FileResponse(STATIC / name, media_type=STATIC_FILES[name])
 
-    async def api_drawing(request: Request):
-        token, ws = session(request)
-        try:
-            if request.query_params.get("example"):
-                return reply(token, ws.set_drawing(None, example=True))
-            data = await body(request, ws.limits.max_upload_bytes)
-            return reply(token, ws.set_drawing(data))
-        except BaseException as exc:  # noqa: BLE001
-            return reply(token, failure(exc))
+    @guarded
+    async def api_drawing(request: Request, ws):
+        if request.query_params.get("example"):
+            return ws.set_drawing(None, example=True)
+        data = await body(request, ws.limits.max_upload_bytes)
+        return ws.set_drawing(data)
 
-    async def api_image(request: Request):
-        token, ws = session(request)
+    @guarded
+    async def api_image(request: Request, ws):
         name = request.path_params["name"]
-        try:
-            if name in LAYERS:
-                return reply(token, Response(ws.layer_png(name), media_type="image/png"))
-            if name in ("image", "image_nc", "drawing", "turntable") and (ws.folder / f"{name}.png").is_file():
-                return reply(token, FileResponse(ws.folder / f"{name}.png", media_type="image/png",
-                                                 headers={"Cache-Control": "no-store"}))
-            raise InputError(f"no image {name!r} yet")
-        except BaseException as exc:  # noqa: BLE001
-            return reply(token, failure(exc))
+        if name in LAYERS:
+            return Response(ws.layer_png(name), media_type="image/png")
+        if name in ("image", "image_nc", "drawing", "turntable") and (ws.folder / f"{name}.png").is_file():
+            return FileResponse(ws.folder / f"{name}.png", media_type="image/png",
+                                headers={"Cache-Control": "no-store"})
+        raise InputError(f"no image {name!r} yet")
 
     async def api_motions(request: Request):
         from rig2wave.motion import list_motions
@@ -179,68 +184,53 @@ def create_app(store: SessionStore, allowed_hosts: list[str] | None = None):
                     await run_in_threadpool(make)
         return reply(token, FileResponse(path, media_type="image/gif"))
 
-    async def api_bvh(request: Request):
-        token, ws = session(request)
-        try:
-            return reply(token, ws.set_bvh(await body(request, ws.limits.max_upload_bytes)))
-        except BaseException as exc:  # noqa: BLE001
-            return reply(token, failure(exc))
+    @guarded
+    async def api_bvh(request: Request, ws):
+        return ws.set_bvh(await body(request, ws.limits.max_upload_bytes))
 
-    async def api_build(request: Request):
-        token, ws = session(request)
-        try:
-            data = await json_body(request, ws)
-            layers, joints = decode_layers(data), data.get("joints")
-            return reply(token, start(ws, "build", lambda stage: {"character": ws.build(joints, layers, stage)}))
-        except BaseException as exc:  # noqa: BLE001
-            return reply(token, failure(exc))
+    @guarded
+    async def api_build(request: Request, ws):
+        data = await json_body(request, ws)
+        layers, joints = decode_layers(data), data.get("joints")
+        return start(ws, "build", lambda stage: {"character": ws.build(joints, layers, stage)})
 
-    async def api_animate(request: Request):
-        token, ws = session(request)
+    @guarded
+    async def api_animate(request: Request, ws):
+        data = await json_body(request, ws)
+        layers, joints = decode_layers(data), data.get("joints")
         try:
-            data = await json_body(request, ws)
-            layers, joints = decode_layers(data), data.get("joints")
-            try:
-                size = int(data.get("size", 256))
-                fps = None if data.get("fps") in (None, "", 0) else float(data["fps"])
-                end = None if data.get("frames") in (None, "", 0) else int(data["frames"])
-            except (TypeError, ValueError):
-                raise InputError("size, fps and frames must be numbers") from None
-            motion, dyn = str(data.get("motion", "wave")), str(data.get("dynamics", "soft"))
+            size = int(data.get("size", 256))
+            fps = None if data.get("fps") in (None, "", 0) else float(data["fps"])
+            end = None if data.get("frames") in (None, "", 0) else int(data["frames"])
+        except (TypeError, ValueError):
+            raise InputError("size, fps and frames must be numbers") from None
+        motion, dyn = str(data.get("motion", "wave")), str(data.get("dynamics", "soft"))
 
-            def work(stage):
-                info = ws.build(joints, layers, stage)
-                stage("animate")
-                return {"character": info, "animation": ws.animate(motion, size, fps, dyn, end)}
-            return reply(token, start(ws, "animation", work))
-        except BaseException as exc:  # noqa: BLE001
-            return reply(token, failure(exc))
+        def work(stage):
+            info = ws.build(joints, layers, stage)
+            stage("animate")
+            return {"character": info, "animation": ws.animate(motion, size, fps, dyn, end)}
+        return start(ws, "animation", work)
 
-    async def api_edit(request: Request):
-        token, ws = session(request)
-        try:
-            data = await json_body(request, ws)
-            png = _data_url(str(data.get("drawing", "")), "edited drawing")
-            return reply(token, start(ws, "edit", lambda stage: {"edit": ws.edit(png)}))
-        except BaseException as exc:  # noqa: BLE001
-            return reply(token, failure(exc))
+    @guarded
+    async def api_edit(request: Request, ws):
+        data = await json_body(request, ws)
+        png = _data_url(str(data.get("drawing", "")), "edited drawing")
+        return start(ws, "edit", lambda stage: {"edit": ws.edit(png)})
 
     async def api_job(request: Request):
         token, ws = session(request)
         return reply(token, ws.progress.to_dict())
 
-    async def api_download(request: Request):
-        token, ws = session(request)
+    @guarded
+    async def api_download(request: Request, ws):
         name = request.path_params["name"]
-        try:
-            if name not in DOWNLOADS:
-                raise InputError(f"no such download {name!r}")
-            path, mime = ws.download(name)
-            return reply(token, FileResponse(path, media_type=mime, filename=f"rig2wave-{name}",
-                                             content_disposition_type="inline" if name == "video.mp4" else "attachment",
-                                             headers={"Cache-Control": "no-store"}))
-        except BaseException as exc:  # noqa: BLE001
-            return reply(token, failure(exc))
+        if name not in DOWNLOADS:
+            raise InputError(f"no such download {name!r}")
+        path, mime = ws.download(name)
+        return FileResponse(path, media_type=mime, filename=f"rig2wave-{name}",
+                            content_disposition_type="inline" if name == "video.mp4" else "attachment",
+                            headers={"Cache-Control": "no-store"})
 
     routes = [
         Route("/", index), Route("/static/{name}", static),
