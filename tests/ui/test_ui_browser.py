@@ -7,8 +7,6 @@ Skips, with the reason, only when playwright, the [ui] extra or a chromium binar
 import io
 import os
 import shutil
-import threading
-import time
 import zipfile
 from pathlib import Path
 
@@ -19,7 +17,6 @@ pytest.importorskip("starlette", reason="the [ui] extra is not installed (pip in
 pytest.importorskip("uvicorn", reason="the [ui] extra is not installed (pip install -e '.[ui]')")
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e '.[ui-test]')")
 
-from rig2wave.ui.app import bound_port, make_server  # noqa: E402
 
 CHROMIUM = next((p for p in (os.environ.get("RIG2WAVE_CHROMIUM"), shutil.which("chromium"), "/usr/bin/chromium",
                              shutil.which("chromium-browser")) if p and Path(p).is_file()), None)
@@ -32,19 +29,9 @@ FIGURES = Path(__file__).resolve().parents[2] / "docs" / "figures"
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    srv, store = make_server("127.0.0.1", 0, work_root=str(tmp_path_factory.mktemp("ui-work")))
-    t = threading.Thread(target=srv.run, daemon=True)
-    t.start()
-    for _ in range(200):
-        if srv.started:
-            break
-        time.sleep(0.05)
-    assert srv.started
-    yield f"http://127.0.0.1:{bound_port(srv)}", store
-    srv.should_exit = True
-    t.join(10)
-    store.close()
+def server(tmp_path_factory, serve_ui):
+    with serve_ui(str(tmp_path_factory.mktemp("ui-work"))) as (port, store):
+        yield f"http://127.0.0.1:{port}", store
 
 
 @pytest.fixture(scope="module")

@@ -109,26 +109,21 @@ def test_busy_port_is_one_line(capsys):
     assert err.startswith("rig2wave: error: cannot listen on 127.0.0.1:") and err.count("\n") == 1
 
 
-def test_http_limits_hosts_and_private_files(tmp_path):
+def test_http_limits_hosts_and_private_files(tmp_path, serve_ui):
     """The real server over HTTP (no browser): an oversized upload is a 413 with a one-line JSON error, a
     foreign Host header is refused, the page loads nothing from elsewhere, files are per session."""
     pytest.importorskip("starlette")
     pytest.importorskip("uvicorn")
+    from rig2wave.ui.app import STATIC
+
+    with serve_ui(str(tmp_path), limits=Limits(max_upload_bytes=1000)) as (port, _store):
+        _http_checks(port, STATIC)
+
+
+def _http_checks(port, STATIC):
     import http.client
     import json
     import re
-    import threading
-
-    from rig2wave.ui.app import STATIC, bound_port, make_server
-
-    srv, store = make_server("127.0.0.1", 0, work_root=str(tmp_path), limits=Limits(max_upload_bytes=1000))
-    t = threading.Thread(target=srv.run, daemon=True)
-    t.start()
-    for _ in range(200):
-        if srv.started:
-            break
-        time.sleep(0.05)
-    port = bound_port(srv)
 
     def call(method, path, body=None, headers=None):
         c = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
@@ -136,22 +131,17 @@ def test_http_limits_hosts_and_private_files(tmp_path):
         r = c.getresponse()
         return r.status, r.read(), r.getheader("set-cookie")
 
-    try:
-        status, body, cookie = call("POST", "/api/drawing", b"x" * 5000)
-        assert status == 413 and "more than the limit of" in json.loads(body)["error"]
-        assert "HttpOnly" in cookie and "SameSite=strict" in cookie.replace("Strict", "strict")
-        status, body, _ = call("POST", "/api/drawing", b"GIF89a garbage")
-        assert status == 400 and json.loads(body)["error"].count("\n") == 0
-        assert call("GET", "/", headers={"Host": "attacker.example"})[0] == 400
-        assert call("GET", "/static/../app.py")[0] == 404
-        status, page, _ = call("GET", "/")
-        assert status == 200
-        assets = page.decode() + "".join((STATIC / n).read_text() for n in ("app.js", "app.css"))
-        assert not re.search(r"(src|href)=[\"']?(https?:)?//", assets) and "@import" not in assets
-        assert "fonts.googleapis" not in assets and "@font-face" not in assets
-        status, body, _ = call("GET", "/api/download/character.zip")
-        assert status == 400 and "build the character first" in json.loads(body)["error"]
-    finally:
-        srv.should_exit = True
-        t.join(10)
-        store.close()
+    status, body, cookie = call("POST", "/api/drawing", b"x" * 5000)
+    assert status == 413 and "more than the limit of" in json.loads(body)["error"]
+    assert "HttpOnly" in cookie and "SameSite=strict" in cookie.replace("Strict", "strict")
+    status, body, _ = call("POST", "/api/drawing", b"GIF89a garbage")
+    assert status == 400 and json.loads(body)["error"].count("\n") == 0
+    assert call("GET", "/", headers={"Host": "attacker.example"})[0] == 400
+    assert call("GET", "/static/../app.py")[0] == 404
+    status, page, _ = call("GET", "/")
+    assert status == 200
+    assets = page.decode() + "".join((STATIC / n).read_text() for n in ("app.js", "app.css"))
+    assert not re.search(r"(src|href)=[\"']?(https?:)?//", assets) and "@import" not in assets
+    assert "fonts.googleapis" not in assets and "@font-face" not in assets
+    status, body, _ = call("GET", "/api/download/character.zip")
+    assert status == 400 and "build the character first" in json.loads(body)["error"]
