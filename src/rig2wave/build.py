@@ -135,16 +135,8 @@ def build(drawing: str | Path | BuildConfig, *, mask: str | Path | None = None, 
 
 
 def versions() -> dict[str, str]:
-    """Versions of rig2wave and the packages that shape a character (read without importing)."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"rig2wave": __version__}
-    for p in _VERSION_PACKAGES:
-        try:
-            out[p] = version(p)
-        except PackageNotFoundError:
-            out[p] = "not installed"
-    return out
+    """Versions of rig2wave, Python and the packages that shape a character (read without importing)."""
+    return runtime.versions(_VERSION_PACKAGES)
 
 
 # --------------------------------------------------------------------------------------------- save

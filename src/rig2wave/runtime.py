@@ -8,7 +8,7 @@ import importlib.metadata
 import platform
 import sys
 import time
-from typing import Any, Callable, Iterable, Iterator, TypeVar
+from typing import Any, Callable, Iterable, Iterator, Sequence, TypeVar
 
 import numpy as np
 
@@ -18,7 +18,7 @@ T = TypeVar("T")
 
 #: distributions whose versions run.json and ``rig2wave env`` record (read from package metadata: nothing is imported)
 PACKAGES = ["numpy", "scipy", "opencv-python-headless", "scikit-image", "pillow", "trimesh", "pygltflib",
-            "moderngl", "imageio", "imageio-ffmpeg", "pyyaml", "tqdm", "torch", "safetensors"]
+            "fast-simplification", "moderngl", "imageio", "imageio-ffmpeg", "pyyaml", "tqdm", "torch", "safetensors"]
 
 #: Set by the CLI's --quiet; library callers pass ``quiet=`` explicitly or use :func:`output`.
 QUIET = False
@@ -122,10 +122,11 @@ class Timings:
         return float(sum(self.seconds.values()))
 
 
-def versions() -> dict[str, str]:
-    """rig2wave's, Python's and each of PACKAGES' version ("not installed" where absent)."""
+def versions(packages: Sequence[str] = tuple(PACKAGES)) -> dict[str, str]:
+    """rig2wave's, Python's and each of ``packages``' version, read without importing them ("not installed"
+    where absent)."""
     out = {"rig2wave": __version__, "python": platform.python_version()}
-    for name in PACKAGES:
+    for name in packages:
         try:
             out[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
