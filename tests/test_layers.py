@@ -112,6 +112,8 @@ def test_every_unit_has_a_layer():
     units = {unit_of(m) for m in import_graph()}
     missing = sorted(units - set(order))
     assert not missing, f"add these to the ```layers block of docs/conventions.md: {missing}"
+    stale = sorted(set(order) - units)
+    assert not stale, f"the ```layers block of docs/conventions.md names units that do not exist: {stale}"
 
 
 def violations(graph: dict[str, list[tuple[int, str]]], order: dict[str, int]) -> list[str]:
