@@ -442,3 +442,37 @@ def test_cli_exports_bvh_and_mixamo_bone_names(tmp_path):
     d = parse_bvh(bvh)
     assert d.names[0] == "mixamorig:Hips" and d.num_frames == 4
     assert main([*args[:-1], str(tmp_path / "b")]) == 2  # the BVH exists now: never replaced
+
+
+def test_every_animate_option_reaches_its_config_field():
+    """Each value option and switch of `animate` lands on the AnimateConfig field its table names (a dest or
+    field path that does not exist, or a switch that sets the default, fails here)."""
+    import argparse
+
+    from rig2wave.commands import animate as animate_cmd
+    from rig2wave.commands.animate import OPTION_FIELDS, SWITCH_FIELDS, _set
+
+    p = argparse.ArgumentParser()
+    animate_cmd.add_arguments(p)
+    dests = {a.dest for a in p._actions}
+    assert set(OPTION_FIELDS) <= dests and set(SWITCH_FIELDS) <= dests
+    default = AnimateConfig()
+
+    def field(cfg, path):
+        for name in path.split("."):
+            cfg = getattr(cfg, name)
+        return cfg
+
+    for dest, (path, value) in SWITCH_FIELDS.items():
+        flag = "--" + dest.replace("_", "-")
+        args = p.parse_args(["drawing.png", "--out", "o", "--motion", "x.bvh", flag])
+        assert field(default, path) != value
+        assert field(animate_cmd.config_from_args(args), path) == value, flag
+    args = p.parse_args(["drawing.png", "--out", "o", "--motion", "x.bvh", "--orbit", "90", "--fps", "12", "--dynamics", "off"])
+    cfg = animate_cmd.config_from_args(args)
+    assert (cfg.camera.orbit_deg, cfg.fps, cfg.dynamics.mode) == (90.0, 12.0, "off")
+    for dest, path in OPTION_FIELDS.items():
+        field(default, path)  # every path exists
+    c = AnimateConfig()
+    _set(c, "camera.orbit_deg", 45.0)
+    assert c.camera.orbit_deg == 45.0 and default.camera.orbit_deg != 45.0

@@ -53,6 +53,28 @@ def add_animate_arguments(parser: argparse.ArgumentParser, motion_default: str |
     add_motion_arguments(parser.add_argument_group("motion source (BVH reading and retargeting)"))
 
 
+#: value options (argparse dest -> AnimateConfig field path), applied when given
+OPTION_FIELDS = {
+    "size": "size", "fps": "fps", "skinning": "skinning", "dynamics": "dynamics.mode",
+    "dynamics_preset": "dynamics.preset", "glb_outline": "glb_outline", "export_bvh": "export_bvh",
+    "bone_names": "bone_names", "projection": "camera.projection", "orbit": "camera.orbit_deg",
+    "pose_channel_order": "guidance.pose_channel_order",
+}
+#: switches (argparse dest -> (field path, value set when the switch is on))
+SWITCH_FIELDS = {
+    "transparent": ("transparent", True), "no_guidance": ("write_guidance", False),
+    "no_contours": ("style.enabled", False), "no_glb": ("glb", False), "glb_lines": ("glb_lines", True),
+}
+
+
+def _set(cfg, path: str, value) -> None:
+    """Set the (dotted) field ``path`` of ``cfg``: ``_set(cfg, "camera.orbit_deg", 90.0)``."""
+    *owners, name = path.split(".")
+    for owner in owners:
+        cfg = getattr(cfg, owner)
+    setattr(cfg, name, value)
+
+
 def config_from_args(args: argparse.Namespace):
     """A validated AnimateConfig from --config and the command-line options."""
     import dataclasses
@@ -61,42 +83,16 @@ def config_from_args(args: argparse.Namespace):
     from rig2wave.config import load_yaml, validate
 
     cfg = load_yaml(AnimateConfig, args.config) if args.config else AnimateConfig()
-    if args.size is not None:
-        cfg.size = args.size
-    if args.fps is not None:
-        cfg.fps = args.fps
-    if args.skinning is not None:
-        cfg.skinning = args.skinning
+    for dest, path in OPTION_FIELDS.items():
+        if getattr(args, dest) is not None:
+            _set(cfg, path, getattr(args, dest))
+    for dest, (path, value) in SWITCH_FIELDS.items():
+        if getattr(args, dest):
+            _set(cfg, path, value)
     if args.format is not None:
         cfg.formats = tuple(f.strip().lower() for f in args.format.split(",") if f.strip())
         if not cfg.formats:
             raise InputError(f"--format {args.format!r} names no output; give a comma list among mp4, gif, png")
-    if args.transparent:
-        cfg.transparent = True
-    if args.no_guidance:
-        cfg.write_guidance = False
-    if args.dynamics is not None:
-        cfg.dynamics.mode = args.dynamics
-    if args.dynamics_preset is not None:
-        cfg.dynamics.preset = args.dynamics_preset
-    if args.no_contours:
-        cfg.style.enabled = False
-    if args.no_glb:
-        cfg.glb = False
-    if args.glb_lines:
-        cfg.glb_lines = True
-    if args.glb_outline is not None:
-        cfg.glb_outline = args.glb_outline
-    if args.export_bvh is not None:
-        cfg.export_bvh = args.export_bvh
-    if args.bone_names is not None:
-        cfg.bone_names = args.bone_names
-    if args.projection is not None:
-        cfg.camera.projection = args.projection
-    if args.orbit is not None:
-        cfg.camera.orbit_deg = args.orbit
-    if args.pose_channel_order is not None:
-        cfg.guidance.pose_channel_order = args.pose_channel_order
     over = motion_overrides(args)
     over.update({k: getattr(args, k) for k in ("start", "end") if getattr(args, k) is not None})
     if over:
