@@ -42,7 +42,8 @@ from rig2wave.style import STYLE_BUFFERS, StyleConfig, stylize
 #: Longest accepted clip (frames); longer motions are refused with a trimming hint.
 MAX_FRAMES = 10_000
 
-#: A GIF is assembled in memory (one palette byte per pixel and frame); refuse clips beyond this.
+#: GIF frames are spooled to disk (zlib) until the clip's palette is known (rig2wave.io.gif); refuse GIFs of
+#: more pixels than this in all (bounded disk and time; mp4 and png have no such bound).
 GIF_MAX_BYTES = 1_500_000_000
 
 #: Frames sampled (evenly) for the guidance contact sheet OUT/preview.png.
@@ -356,7 +357,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
         m = load_motion(motion, character, cfg)
     F = m.num_frames
     if "gif" in cfg.formats and F * W * H > GIF_MAX_BYTES:
-        raise ConfigError(f"a {W}x{H} GIF of {F} frames needs {F * W * H / 1e9:.1f} GB of memory; drop gif from "
+        raise ConfigError(f"a {W}x{H} GIF of {F} frames is {F * W * H / 1e9:.1f} G pixels, more than the GIF limit "
+                          f"{GIF_MAX_BYTES / 1e9:.1f}; drop gif from "
                           f"--format (mp4 and png stream to disk) or trim the clip with --start/--end")
     dyn_report: dict = {"mode": cfg.dynamics.mode}
     kept: dict = {}

@@ -7,10 +7,10 @@ The format follows the suffix of ``path`` (dispatch table :data:`FORMATS`):
 * ``.mp4``: H.264 (libx264, yuv420p, BT.709 limited range, tagged, CRF 18) through imageio-ffmpeg, streamed;
   odd sizes are padded to even by repeating the last row/column (yuv420p needs even sizes); RGBA is
   composited on white.
-* ``.gif``: Pillow; each frame quantised with FASTOCTREE (fast, per-frame palette, on a worker thread
-  while the caller renders on); RGBA frames keep their transparency (alpha < 128 -> the transparent
-  palette index 255).
-  Pillow stores identical consecutive frames once with their durations added (same playback).
+* ``.gif``: rig2wave.io.gif: one 255-colour palette for the clip (from evenly sampled frames), frame
+  differencing (only the changed rectangle, unchanged pixels transparent), frames spooled to disk
+  compressed until the palette is known (memory flat in clip length); RGBA frames keep their transparency
+  (alpha < 128 -> the transparent palette index 255); identical consecutive frames stored once.
 * no suffix: a folder of ``0000.png`` ... (RGB or RGBA), low compression.
 """
 
@@ -19,7 +19,6 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Iterable
 
@@ -70,49 +69,22 @@ def gif_durations(n: int, fps: float) -> list[int]:
     return [max(20, int(d)) for d in np.diff(starts)]
 
 
-def _quantize(frame: np.ndarray):
-    """One GIF frame: a Pillow "P" image with its own FASTOCTREE palette (RGBA: index 255 transparent)."""
-    from PIL import Image
-
-    if frame.ndim == 3 and frame.shape[2] == 4:
-        p = Image.fromarray(np.ascontiguousarray(frame[..., :3])).quantize(255, method=Image.Quantize.FASTOCTREE)
-        idx = np.asarray(p).copy()
-        idx[frame[..., 3] < 128] = 255
-        q = Image.fromarray(idx, mode="P")
-        pal = p.getpalette()[: 255 * 3]
-        q.putpalette(pal + [0] * (768 - len(pal)))
-        q.info["transparency"] = 255
-        return q
-    return Image.fromarray(np.ascontiguousarray(frame)).quantize(256, method=Image.Quantize.FASTOCTREE)
-
-
 class _Gif:
-    """Frames are quantised on a worker thread (Pillow releases the GIL), in order, while the
-    caller renders the next ones; the file is assembled on ``finish``."""
+    """rig2wave.io.gif.GifWriter: one palette per clip, frame differencing, frames spooled to disk."""
 
     def __init__(self, tmp: Path, fps: float) -> None:
-        self.tmp, self.fps, self.images = tmp, fps, []
-        self.pool = ThreadPoolExecutor(max_workers=1)
+        from rig2wave.io.gif import GifWriter
+
+        self.writer = GifWriter(tmp, lambda n: gif_durations(n, fps))
 
     def append(self, frame: np.ndarray) -> None:
-        self.images.append(self.pool.submit(_quantize, frame))
+        self.writer.append(frame)
 
     def finish(self) -> None:
-        try:
-            images = [f.result() for f in self.images]
-        finally:
-            self.abort()
-        if not images:
-            return
-        extra = {"transparency": 255, "disposal": 2} if "transparency" in images[0].info else {}
-        images[0].save(self.tmp, format="GIF", save_all=True, append_images=images[1:], loop=0,
-                       duration=gif_durations(len(images), self.fps), optimize=False, **extra)
+        self.writer.finish()
 
     def abort(self) -> None:
-        for f in self.images:
-            f.cancel()
-        self.pool.shutdown(wait=True)
-        self.images = []
+        self.writer.abort()
 
 
 class _PngFolder:
