@@ -97,31 +97,94 @@ def push_out(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray) ->
     return out
 
 
+class CapsuleFrames:
+    """Capsule axes A-B (F, K, 3) per frame, prepared for a float32 prefilter of exact point tests.
+
+    ``distance2`` gives squared distances from points to the segments, two matmuls instead of
+    (F, N, K, 3) arrays: with w = p - a, u the unit axis, t = w.u and s = clip(t, 0, |b - a|),
+    |w - s u|^2 = |p|^2 - 2 p.a + |a|^2 - s (2 t - s), in float32 about each frame's first capsule end
+    (the error scales with the body's size, not with the distance walked), with an error bound of
+    1e-5 x the largest squared coordinate (a few dozen float32 roundings of at most 4x its size)."""
+
+    def __init__(self, A: np.ndarray, B: np.ndarray) -> None:
+        self.origin = A[:, :1].copy()  # (F, 1, 3)
+        a = (A - self.origin).astype(np.float32)
+        ab = (B - self.origin).astype(np.float32) - a
+        self.a, self.length = a, np.sqrt(np.sum(ab * ab, -1))  # (F, K, 3), (F, K)
+        self.u = ab / np.maximum(self.length, 1e-12)[..., None]
+        self.au = np.sum(a * self.u, -1)  # (F, K)
+        self.aa = np.sum(a * a, -1)
+        self.scale = np.maximum(self.aa, np.sum((ab + a) ** 2, -1)).max(1, initial=0.0).astype(np.float64)  # (F,)
+
+    def distance2(self, p: np.ndarray, frames: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """p (F, N, 3) points of the ``frames`` -> (F, N, K) float32 squared distances and (F, N) error
+        bounds in m^2: each true squared distance lies within its bound of the value."""
+        P = (p - self.origin[frames]).astype(np.float32)
+        t = np.matmul(P, self.u[frames].transpose(0, 2, 1))  # (F, N, K) w.u
+        t -= self.au[frames, None]
+        s = np.clip(t, 0.0, self.length[frames, None])
+        t *= 2.0
+        t -= s
+        t *= s  # s (2 t - s)
+        pp = np.sum(P * P, -1)
+        d2 = np.matmul(P, self.a[frames].transpose(0, 2, 1))
+        d2 *= -2.0
+        d2 += pp[..., None]
+        d2 += self.aa[frames, None]
+        d2 -= t
+        return d2, 1e-5 * (np.maximum(pp, self.scale[frames, None]) + 1e-6)
+
+    def candidates(self, p: np.ndarray, f: np.ndarray, r2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Points p (M, 3) of frames f (M,) (sorted), squared radii r2 (M, K) -> (row, capsule) index pairs,
+        row-major, of every pair whose point may lie inside the capsule."""
+        rows, caps = [], []
+        bounds = np.searchsorted(f, np.arange(len(self.origin) + 1))
+        for g in np.nonzero(np.diff(bounds))[0]:
+            lo, hi = bounds[g], bounds[g + 1]
+            d2, tol = self.distance2(p[None, lo:hi], slice(g, g + 1))
+            a, k = np.nonzero(d2[0] < r2[lo:hi] + tol[0, :, None])
+            rows.append(a + lo)
+            caps.append(k)
+        if not rows:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return np.concatenate(rows), np.concatenate(caps)
+
+
 def push_out_frames(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray, rounds: int = 4) -> np.ndarray:
     """``push_out`` for every frame at once: points p (F, N, 3), capsules A, B (F, K, 3), radius
-    (N, K); repeated ``rounds`` times for the points still pushed (neighbouring capsules)."""
+    (N, K); repeated ``rounds`` times for the points still pushed (neighbouring capsules).
+
+    Exact (point, capsule) tests only where the float32 prefilter (``CapsuleFrames``, with its error bound)
+    says the point may be inside, so the result is the same as testing every pair."""
     from rig2wave.dynamics.chains import point_segment_distance
 
     out = p.copy()
-    c = 0.5 * (A + B)  # (F, K, 3)
-    R = 0.5 * np.linalg.norm(B - A, axis=-1)[:, None, :] + radius[None]  # (F, N, K)
-    d2 = np.sum(out * out, -1)[:, :, None] + np.sum(c * c, -1)[:, None, :] - 2.0 * out @ c.transpose(0, 2, 1)
-    f, i, k = np.nonzero(d2 < R * R)
+    F, N = p.shape[:2]
+    if F == 0 or N == 0 or A.shape[1] == 0:
+        return out
+    caps = CapsuleFrames(A, B)
+    r2 = np.where(radius > 0, radius ** 2, -np.inf)  # (N, K); a disabled capsule (radius 0) pushes nothing
+    d2, tol = caps.distance2(p)
+    f, i, k = np.nonzero(d2 < r2 + tol[..., None])
+    del d2
+    flat = out.reshape(F * N, 3)
+    K = A.shape[1]
+    A2, B2, rad = A.reshape(F * K, 3), B.reshape(F * K, 3), radius.ravel()
     for _ in range(rounds):
         if len(f) == 0:
             break
-        pts = out[f, i]
-        d, q = point_segment_distance(pts, A[f, k], B[f, k])
-        pen = radius[i, k] - d
+        idx = f * N + i  # sorted: pairs come row-major
+        pts = flat[idx]
+        d, q = point_segment_distance(pts, A2[f * K + k], B2[f * K + k])
+        pen = rad[i * K + k] - d
         hit = pen > 0
         if not hit.any():
             break
-        f, i, k, pen, d, q, pts = f[hit], i[hit], k[hit], pen[hit], d[hit], q[hit], pts[hit]
-        np.add.at(out, (f, i), pen[:, None] * (pts - q) / np.maximum(d, 1e-12)[:, None])
-        # next round: every capsule near the points that moved
-        moved = np.unique(f * out.shape[1] + i)
-        fm, im = moved // out.shape[1], moved % out.shape[1]
-        near = np.sum((out[fm, im][:, None, :] - c[fm]) ** 2, -1) < R[fm, im] ** 2  # (m, K)
-        a, k = np.nonzero(near)
+        idx, pen, d, q, pts = idx[hit], pen[hit], d[hit], q[hit], pts[hit]
+        np.add.at(flat, idx, pen[:, None] * (pts - q) / np.maximum(d, 1e-12)[:, None])
+        # next round: the points that moved, against every capsule they may now be inside
+        moved = idx[np.concatenate([[True], idx[1:] != idx[:-1]])]
+        fm, im = moved // N, moved % N
+        a, k = caps.candidates(flat[moved], fm, r2[im])
         f, i = fm[a], im[a]
     return out
