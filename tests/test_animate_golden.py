@@ -32,6 +32,8 @@ FRAME = 3
 #: units of 1/65534 of the depth range, 0.04 mm here). The pose image is geometry only: exact. With the
 #: simplified render mesh (4000 faces instead of 62668 at this size) the frames measured 0.012 / 1.04
 #: (final), 0.006 / 0.36 (coarse), 0.0024 / 0.61 (mask), 0.0016 / 0.42 (silhouette), depth 2.6 mm mean.
+#: With the lines' distances from the 5x5 chamfer transform (rig2wave.style.stylize.DISTANCE_MASK, within 0.12 px
+#: of the exact one) the final frame measured 0.0154 / 1.20 (antialiased line edges move by <= 0.12 px).
 TOLERANCE = {"final": (0.04, 3.0), "coarse": (0.03, 2.0), "mask": (0.01, 2.5), "pose": (0.0, 0.0),
              "depth": (0.03, 100.0), "silhouette": (0.01, 2.5)}
 

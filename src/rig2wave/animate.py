@@ -37,7 +37,7 @@ from rig2wave.render.guidance import GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig
 from rig2wave.render.openpose import draw_openpose, keypoints_from_world
 from rig2wave.render.skinning import SKINNING
 from rig2wave.runtime import Timings, info, progress, run_record
-from rig2wave.style import STYLE_BUFFERS, StyleConfig, stylize
+from rig2wave.style import GPU_STYLE_BUFFERS, StyleConfig, edge_params, stylize
 
 #: Longest accepted clip (frames); longer motions are refused with a trimming hint.
 MAX_FRAMES = 10_000
@@ -400,8 +400,9 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                         (stage / "guidance" / s).mkdir(parents=True)
                     _write_reference(stage, raster, character, camera, cfg, pool)
                 buffers_needed = GUIDANCE_BUFFERS if cfg.write_guidance else ("color", "alpha")
-                if cfg.style.enabled:
-                    buffers_needed = tuple(dict.fromkeys(buffers_needed + STYLE_BUFFERS))
+                if cfg.style.enabled:  # the line edges found by the rasterizer's edge pass
+                    raster.set_edges(**edge_params(cfg.style))
+                    buffers_needed = tuple(dict.fromkeys(buffers_needed + GPU_STYLE_BUFFERS))
                 sampled = set(np.linspace(0, F - 1, min(F, PREVIEW_FRAMES)).round().astype(int).tolist())
                 sheet_g, sheet_f = [], []
 

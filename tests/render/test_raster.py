@@ -163,3 +163,39 @@ def test_offsets_are_added_after_gpu_skinning():
     assert (got["alpha"] != want["alpha"]).mean() < 0.005 and (plain["alpha"] != want["alpha"]).any()
     both = got["alpha"] & want["alpha"]
     np.testing.assert_allclose(got["depth"][both], want["depth"][both], atol=1e-4)
+
+
+@pytest.mark.parametrize("style", [{}, {"crease_deg": 30.0, "depth_jump_m": 0.01}, {"occlusion": False},
+                                   {"creases": False, "parts": False}, {"silhouette": False}])
+def test_edge_pass_matches_edge_map(style):
+    """The rasterizer's edge pass finds exactly rig2wave.style.edge_map's edges on its own buffers, for
+    every kind of edge (boxes seen obliquely: creases, occlusions, parts), also where the character
+    leaves the image (the camera cut at the border)."""
+    from rig2wave.style import StyleConfig, edge_map, edge_params
+
+    cfg = StyleConfig(**style)
+    c = boxes_character()
+    cams = [Camera.fit(64, 56, c.mesh.vertices, cfg=CameraConfig(projection="perspective", orbit_deg=120.0),
+                       num_frames=3), Camera(40, 40, np.array([0.0, 0.9, 0.0]), 0.9)]
+    found = 0
+    for cam, frames in ((cams[0], (0, 1, 2)), (cams[1], (0,))):
+        with Rasterizer(cam.width, cam.height) as ras:  # one GL context at a time
+            ras.set_character(c)
+            ras.set_edges(**edge_params(cfg))
+            for f in frames:
+                b = ras.render(c.mesh.vertices, cam, f, buffers=("color", "alpha", "depth", "normal", "part", "edges"))
+                inner, sil_in, sil_out = edge_map({k: v for k, v in b.items() if k != "edges"}, cfg)
+                found += int(inner.sum())
+                np.testing.assert_array_equal((b["edges"] & 1) != 0, inner)
+                np.testing.assert_array_equal((b["edges"] & 2) != 0, sil_in)
+                np.testing.assert_array_equal((b["edges"] & 4) != 0, sil_out)
+                # without depth / normal / part read back: the same edges, the same colour
+                b2 = ras.render(c.mesh.vertices, cam, f, buffers=("color", "alpha", "edges"))
+                np.testing.assert_array_equal(b2["edges"], b["edges"])
+                np.testing.assert_array_equal(b2["color"], b["color"])
+    assert found > 20 or not (cfg.occlusion or cfg.creases or cfg.parts)
+    assert not cfg.silhouette or sil_in[0].any() or sil_in[-1].any() or sil_in[:, 0].any() or sil_in[:, -1].any()  # cut at the border
+    with Rasterizer(8, 8) as r:
+        r.set_character(c)
+        with pytest.raises(RuntimeError, match="set_edges"):
+            r.render(c.mesh.vertices, Camera.fit(8, 8, c.mesh.vertices), buffers=("edges",))

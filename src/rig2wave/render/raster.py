@@ -16,7 +16,12 @@ A draw takes the deformed vertices of one frame and returns per-pixel buffers:
   ``attr`` (H, W) float32 a per-vertex scalar (e.g. ``character.sdi_weight``), 0 background;
   ``line`` (H, W) float32 the line texture (``set_lines``: the drawing's interior lines) sampled like
   the front texture (mipmapped) on the front-facing rest surface, faded out towards grazing rest
-  normals (n_z 0.35 -> 0.1, where the projected drawing smears), 0 elsewhere and on the background.
+  normals (n_z 0.35 -> 0.1, where the projected drawing smears), 0 elsewhere and on the background;
+  ``edges`` (H, W) uint8 bit flags of the line edges between 4-neighbours, computed by a second GL pass
+  over the first one's targets (``set_edges``: the thresholds; the same rules as
+  ``rig2wave.style.edge_map`` on the depth / normal / part buffers, which then need not be read back):
+  EDGE_INNER on the nearer pixel of an occlusion / crease / layer pair, EDGE_SIL_IN and EDGE_SIL_OUT on
+  the character's and the background's side of the silhouette.
 
 :func:`reference_render` is a slow numpy rasteriser with the same conventions (pixel centres, depth
 test, attribute interpolation) used by the tests to check the fast path on tiny scenes.
@@ -30,6 +35,12 @@ from rig2wave.errors import MissingDependencyError, Rig2WaveError
 from rig2wave.render.camera import Camera
 
 BUFFERS = ("color", "alpha", "depth", "normal", "part", "face_id", "attr", "line")
+
+#: Buffers drawn only when asked for (``edges``: after ``set_edges``).
+EXTRA_BUFFERS = ("edges",)
+
+#: Bits of the ``edges`` buffer.
+EDGE_INNER, EDGE_SIL_IN, EDGE_SIL_OUT = 1, 2, 4
 
 #: Most joints the GPU skinning path takes (uniform arrays); larger skeletons skin on the CPU.
 MAX_GPU_JOINTS = 64
@@ -153,6 +164,60 @@ void main() {
 }
 """
 
+# The edge pass: one fragment per pixel of the character's box (+1), reading the first pass's targets.
+# Bit-exact with rig2wave.style.edge_map in float32 (same decode, same operation order).
+_EDGE_VERT = """
+#version 330
+void main() {  // one triangle covering the viewport
+    gl_Position = vec4(gl_VertexID == 1 ? 3.0 : -1.0, gl_VertexID == 2 ? 3.0 : -1.0, 0.0, 1.0);
+}
+"""
+
+_EDGE_FRAG = """
+#version 330
+uniform usampler2D u_geom;    // packed target: depth bits, attr bits, snorm16 normal, part + 1 (cleared: 0 = background)
+uniform ivec2 u_size;
+uniform float u_jump;         // occlusion: depth difference > u_jump metres
+uniform float u_cos;          // crease: n_p . n_q < u_cos
+uniform float u_inv;          // float32(1 / 32767), the snorm16 decode of Rasterizer._read
+uniform int u_kinds;          // 1 occlusion, 2 creases, 4 parts, 8 silhouette
+out uint out_edge;
+bool fg(uvec4 g) { return (g.w >> 16) != 0u; }
+vec3 normal(uvec4 g) {
+    ivec3 s = ivec3(int(g.z << 16) >> 16, int(g.z) >> 16, int(g.w << 16) >> 16);
+    return max(vec3(s) * u_inv, vec3(-1.0));
+}
+uint pair(ivec2 p, bool fp, uvec4 gp, vec3 np_, ivec2 q, bool tie) {
+    // flags of p from its pair with the neighbour q (0 outside the image); p is the front pixel of an
+    // inner edge if nearer, or as near and left of / above q (edge_map's a_front = depth_a <= depth_b)
+    if (q != clamp(q, ivec2(0), u_size - 1)) return 0u;
+    uvec4 gq = texelFetch(u_geom, q, 0);
+    bool fq = fg(gq);
+    if (fp != fq) return (u_kinds & 8) != 0 ? (fp ? 2u : 4u) : 0u;
+    if (!fp) return 0u;
+    float dp = uintBitsToFloat(gp.x), dq = uintBitsToFloat(gq.x);
+    bool inner = (u_kinds & 1) != 0 && abs(dp - dq) > u_jump;
+    if ((u_kinds & 2) != 0) {
+        vec3 nq = normal(gq);
+        float dot3 = np_.x * nq.x;
+        dot3 += np_.y * nq.y;
+        dot3 += np_.z * nq.z;
+        inner = inner || dot3 < u_cos;
+    }
+    inner = inner || ((u_kinds & 4) != 0 && (gp.w >> 16) != (gq.w >> 16));
+    return inner && (tie ? dp <= dq : dp < dq) ? 1u : 0u;
+}
+void main() {
+    ivec2 p = ivec2(gl_FragCoord.xy);
+    uvec4 gp = texelFetch(u_geom, p, 0);
+    bool fp = fg(gp);
+    vec3 np_ = normal(gp);
+    // right, left, the image row below (GL y - 1), the image row above (GL y + 1)
+    out_edge = pair(p, fp, gp, np_, p + ivec2(1, 0), true) | pair(p, fp, gp, np_, p + ivec2(-1, 0), false)
+             | pair(p, fp, gp, np_, p + ivec2(0, -1), true) | pair(p, fp, gp, np_, p + ivec2(0, 1), false);
+}
+"""
+
 
 def _moderngl():
     try:
@@ -168,7 +233,8 @@ def _variant_for(buffers) -> tuple[int, int, int, int]:
     the colour target's alpha, FACE = a third target with the face id (tests; the slow path)."""
     b = set(buffers)
     face = int("face_id" in b)
-    return int(face or bool({"depth", "attr", "normal", "part"} & b)), int("normal" in b), int("line" in b), face
+    return (int(face or bool({"depth", "attr", "normal", "part", "edges"} & b)), int(bool({"normal", "edges"} & b)),
+            int("line" in b), face)
 
 
 class Rasterizer:
@@ -198,7 +264,8 @@ class Rasterizer:
         self.cull_back_faces = bool(cull_back_faces)
         ctx = self.ctx
         size = (self.width, self.height)
-        # colour + line code, packed geometry (never cleared: read under the colour target's alpha), face id
+        # colour + line code, packed geometry (cleared only for the edge pass: read under the colour target's
+        # alpha), face id
         self._targets = [ctx.texture(size, 4, dtype="f1"), ctx.texture(size, 4, dtype="u4"),
                          ctx.texture(size, 1, dtype="f4")]
         self._depth = ctx.depth_renderbuffer(size)
@@ -206,6 +273,11 @@ class Rasterizer:
         self._fbos = {n: ctx.framebuffer(color_attachments=self._targets[:n], depth_attachment=self._depth)
                       for n in (1, 2, 3)}
         self._clear_face = ctx.framebuffer(color_attachments=[self._targets[2]])  # face id -1 on the background
+        self._edge_target = ctx.texture(size, 1, dtype="u1")  # written (and read) inside the character's box only
+        self._edge_fbo = ctx.framebuffer(color_attachments=[self._edge_target])
+        self._clear_geom = ctx.framebuffer(color_attachments=[self._targets[1]])  # for the edge pass: 0 = background
+        self._edge_prog = None
+        self._edge_params: dict | None = None
         self._programs: dict[tuple, object] = {}
         self._vaos: dict[tuple, object] = {}
         self._buffers: list = []
@@ -338,6 +410,14 @@ class Rasterizer:
         if character.skeleton.num_joints <= MAX_GPU_JOINTS:
             self.set_skin(rm.skin_joints, rm.skin_weights, character.skeleton.num_joints)
 
+    def set_edges(self, depth_jump_m: float, cos_crease: float, occlusion: bool = True, creases: bool = True,
+                  parts: bool = True, silhouette: bool = True) -> None:
+        """Thresholds and kinds of the ``edges`` buffer (rig2wave.style.edge_params gives them from a
+        StyleConfig): occlusion where the depths differ by more than ``depth_jump_m`` metres, creases
+        where the face normals' dot product is below ``cos_crease``, parts where ``part`` changes."""
+        self._edge_params = {"u_jump": float(np.float32(depth_jump_m)), "u_cos": float(np.float32(cos_crease)),
+                             "u_kinds": int(occlusion) | 2 * int(creases) | 4 * int(parts) | 8 * int(silhouette)}
+
     # ------------------------------------------------------------------ drawing
     def render(self, vertices: np.ndarray, camera: Camera, frame: int = 0,
                buffers: tuple[str, ...] = BUFFERS, background=(255, 255, 255)) -> dict[str, np.ndarray]:
@@ -365,9 +445,11 @@ class Rasterizer:
               background) -> dict[str, np.ndarray]:
         from rig2wave.render.skinning import dual_quaternions
 
-        unknown = set(buffers) - set(BUFFERS)
+        unknown = set(buffers) - set(BUFFERS + EXTRA_BUFFERS)
         if unknown:
-            raise ValueError(f"unknown buffers {sorted(unknown)}; valid: {BUFFERS}")
+            raise ValueError(f"unknown buffers {sorted(unknown)}; valid: {BUFFERS + EXTRA_BUFFERS}")
+        if "edges" in buffers and self._edge_params is None:
+            raise RuntimeError("Rasterizer: the edges buffer needs set_edges first")
         if self._atlas is None:
             raise RuntimeError("Rasterizer: call set_textures/set_character first")
         variant = _variant_for(buffers)
@@ -407,6 +489,8 @@ class Rasterizer:
         self._fbos[1].clear(bg[0], bg[1], bg[2], 0.0, depth=1.0)  # colour target: background, alpha 0
         if face:
             self._clear_face.clear(-1.0)
+        if "edges" in buffers:
+            self._clear_geom.clear()
         fbo.use()
         ctx.viewport = (0, 0, self.width, self.height)
         vao.render(self._triangles)
@@ -454,8 +538,43 @@ class Rasterizer:
                     out["normal"][crop] = np.where(m[..., None], n, np.float32(0.0))
                 if "part" in buffers:
                     out["part"][crop] = np.where(m, s16[..., 3].view(np.uint16).astype(np.int32) - 1, -1)
+        if "edges" in buffers:
+            out["edges"] = self._edges(fg)
         if targets >= 3 and "face_id" in buffers:
             out["face_id"] = np.rint(self._read_target(fbo, 2, 1, "f4")[..., 0]).astype(np.int32)
+        return out
+
+    def _edges(self, fg: np.ndarray) -> np.ndarray:
+        """The edge pass over the character's box grown by one pixel (the silhouette's outer side) -> (H, W)
+        uint8 EDGE_* flags, 0 elsewhere."""
+        H, W = fg.shape
+        out = np.zeros((H, W), np.uint8)
+        rows, cols = np.flatnonzero(fg.any(1)), np.flatnonzero(fg.any(0))
+        if not len(rows):
+            return out
+        y0, y1 = max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, H)
+        x0, x1 = max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, W)
+        ctx = self.ctx
+        if self._edge_prog is None:
+            self._edge_prog = ctx.program(vertex_shader=_EDGE_VERT, fragment_shader=_EDGE_FRAG)
+            self._edge_vao = ctx.vertex_array(self._edge_prog, [])
+        prog = self._edge_prog
+        for k, v in self._edge_params.items():
+            prog[k].value = v
+        prog["u_inv"].value = float(np.float32(1.0 / 32767.0))
+        prog["u_size"].value = (W, H)
+        prog["u_geom"].value = 3
+        self._targets[1].use(3)
+        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
+        self._edge_fbo.use()
+        ctx.viewport = (0, 0, W, H)
+        ctx.scissor = (x0, H - y1, x1 - x0, y1 - y0)
+        try:
+            self._edge_vao.render(self._triangles, vertices=3)
+        finally:
+            ctx.scissor = None
+        raw = self._edge_fbo.read(viewport=(x0, H - y1, x1 - x0, y1 - y0), components=1, dtype="u1")
+        out[y0:y1, x0:x1] = np.frombuffer(raw, np.uint8).reshape(y1 - y0, x1 - x0)[::-1]
         return out
 
     def release(self) -> None:
