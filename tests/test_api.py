@@ -113,3 +113,32 @@ def test_the_notebook_style_example_runs(tmp_path):
     assert r.returncode == 0, r.stderr
     assert r.stderr == ""  # quiet by default
     assert "12 frames at 30.0 fps" in r.stdout and (tmp_path / "ex" / "wave" / "video.mp4").is_file()
+
+
+def test_sprite_sheet_through_the_api_and_the_cli(built, tmp_path, capsys):
+    """format "sheet": the atlas holds the frames exactly (JSON table -> rectangles), the CLI writes the same
+    bytes, and a page smaller than a frame is refused before any work, naming the value and the fix."""
+    from PIL import Image
+
+    from rig2wave.cli import main
+
+    ch, char_dir = built
+    anim = rig2wave.animate(ch, "wave", out=tmp_path / "a", **dict(SMALL, formats=("png", "sheet")))
+    (table,) = anim.sheet
+    t = json.loads(table.read_text())
+    page = np.asarray(Image.open(table.with_suffix(".png")))
+    for key, v in t["frames"].items():
+        r = v["frame"]
+        assert np.array_equal(page[r["y"]:r["y"] + r["h"], r["x"]:r["x"] + r["w"]], anim.frames[v["index"]])
+    assert t["meta"]["frame_count"] == 3 and t["meta"]["frameTags"][0]["name"] == "wave"
+    rc = main(["animate", str(char_dir), "--motion", "wave", "--size", "48x48", "--end", "3", "--format", "sheet",
+               "--sheet-max-size", "256", "--no-glb", "--quiet", "--out", str(tmp_path / "b")])
+    assert rc == 0 and (tmp_path / "b" / "sheet" / "sheet.png").read_bytes() == table.with_suffix(".png").read_bytes()
+    capsys.readouterr()
+    rc = main(["animate", str(char_dir), "--motion", "wave", "--size", "300x300", "--end", "3", "--format", "sheet",
+               "--sheet-max-size", "256", "--no-glb", "--quiet", "--out", str(tmp_path / "c")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "sheet_max_size = 256 is smaller than a 300x300 frame; raise --sheet-max-size" in err
+    assert not (tmp_path / "c").exists()
+    with pytest.raises(ConfigError, match="sheet_max_size"):
+        rig2wave.animate(ch, "wave", out=tmp_path / "d", sheet_max_size=100)

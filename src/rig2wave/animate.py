@@ -50,13 +50,14 @@ GIF_MAX_BYTES = 1_500_000_000
 PREVIEW_FRAMES = 4
 
 #: Output format -> file or folder name in the animation folder.
-VIDEO_FORMATS = {"mp4": "video.mp4", "gif": "video.gif", "png": "frames"}
+VIDEO_FORMATS = {"mp4": "video.mp4", "gif": "video.gif", "png": "frames", "sheet": "sheet"}
 
 
 @dataclass
 class AnimateConfig:
     """size: "WxH" pixels; fps: output frame rate (None: the motion's own; overrides motion.fps);
-    skinning: "lbs" | "dqs"; formats: subset of mp4, gif, png (png = the frames/ folder);
+    skinning: "lbs" | "dqs"; formats: subset of mp4, gif, png (png = the frames/ folder), sheet (sheet/: PNG
+    atlas pages + JSON frame table, rig2wave.io.sheet; pages of at most sheet_max_size x sheet_max_size pixels);
     transparent: RGBA frames in png/gif (mp4 is composited on white); guidance: write guidance/;
     glb: also write the animated character.glb (rig2wave.io.gltf); glb_spring_bones: with dynamics, the
     GLB carries the simulated hair/skirt as baked spring-bone chains (rig2wave.dynamics.bake); glb_lines: the
@@ -87,9 +88,13 @@ class AnimateConfig:
     bone_names: str = "rig2wave"
     export_bvh: str | None = None
     simplify: bool = True
+    sheet_max_size: int = 4096
 
     def validate(self) -> None:
         self.resolution()
+        check_range("animate", "sheet_max_size", self.sheet_max_size, 256, 8192)
+        if int(self.sheet_max_size) != self.sheet_max_size:
+            raise ConfigError(f"animate.sheet_max_size = {self.sheet_max_size!r}; give a whole number of pixels")
         check_range("animate", "glb_outline", self.glb_outline, 0.0, 20.0)
         if self.fps is not None:
             check_range("animate", "fps", self.fps, 1.0, 240.0)
@@ -104,7 +109,7 @@ class AnimateConfig:
             raise ConfigError(f"animate.bone_names = {self.bone_names!r}; use one of {', '.join(BONE_NAME_STYLES)}")
         if not self.formats and not self.write_guidance:
             raise ConfigError("nothing to write: --format is empty and the guidance is off; give --format "
-                              "mp4, gif and/or png, or drop --no-guidance")
+                              "mp4, gif, png and/or sheet, or drop --no-guidance")
 
     def resolution(self) -> tuple[int, int]:
         """(W, H) from ``size``."""
@@ -297,6 +302,16 @@ def _write_reference(stage: Path, raster, character: Character, camera: Camera, 
                                                 cfg.guidance.pose_channel_order))
 
 
+def _writer(path: Path, fmt: str, m: Motion, cfg: AnimateConfig):
+    """The streaming writer of one output format (append / close / abort)."""
+    if fmt == "sheet":
+        from rig2wave.io.sheet import SheetWriter
+
+        return SheetWriter(path, m.fps, int(cfg.sheet_max_size), num_frames=m.num_frames,
+                           tag=Path(str(m.meta.get("source") or "clip")).stem or "clip")
+    return VideoWriter(path, m.fps)
+
+
 def _save_character(character: Character, source_dir: Path | None, dest: Path) -> str:
     """OUT/character: a copy of the character folder it was loaded from, else saved anew."""
     if source_dir is not None:
@@ -360,6 +375,10 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
         raise ConfigError(f"a {W}x{H} GIF of {F} frames is {F * W * H / 1e9:.1f} G pixels, more than the GIF limit "
                           f"{GIF_MAX_BYTES / 1e9:.1f}; drop gif from "
                           f"--format (mp4 and png stream to disk) or trim the clip with --start/--end")
+    if "sheet" in cfg.formats:
+        from rig2wave.io.sheet import sheet_layout
+
+        sheet_layout(F, W, H, int(cfg.sheet_max_size))  # refused before any work when it cannot fit
     dyn_report: dict = {"mode": cfg.dynamics.mode}
     kept: dict = {}
     with timings("skinning"):
@@ -393,7 +412,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
             raster.set_character(character, attr=mask_weight, max_faces=_render_faces(character, px_per_m, cfg))
             carry = raster.render_mesh.carry_subset(moved) if offsets is not None and offsets.shape[1] else None
             pool = PngPool()
-            videos = [VideoWriter(stage / VIDEO_FORMATS[f], m.fps) for f in cfg.formats]
+            videos = [_writer(stage / VIDEO_FORMATS[f], f, m, cfg) for f in cfg.formats]
             try:
                 if cfg.write_guidance:
                     for s in SEQUENCES:

@@ -84,7 +84,7 @@ class Animation:
     record: run.json as a dict (config, versions, camera, dynamics report, ...);
     character: the Character that was animated, when known (else ``load_character()`` reads
     OUT/character). ``frames`` / ``guidance[name]`` are lazy :class:`Frames`; ``mp4``, ``gif``,
-    ``glb``: the files' paths, or None when not written."""
+    ``glb``: the files' paths, or None when not written; ``sheet``: the sprite sheet's JSON tables."""
 
     path: Path
     fps: float
@@ -140,6 +140,12 @@ class Animation:
     @property
     def glb(self) -> Path | None:
         return self._file("character.glb")
+
+    @property
+    def sheet(self) -> list[Path]:
+        """The sprite sheet's JSON frame tables (one per atlas page; sheet/, format "sheet"), [] when not written."""
+        d = self.path / "sheet"
+        return sorted(d.glob("*.json")) if d.is_dir() else []
 
     def load_character(self) -> Character:
         """The animated character (OUT/character, read exactly)."""

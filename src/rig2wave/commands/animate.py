@@ -24,7 +24,11 @@ def add_animate_arguments(parser: argparse.ArgumentParser, motion_default: str |
     g.add_argument("--end", type=int, default=None, help="end output frame, exclusive")
     g.add_argument("--skinning", choices=["lbs", "dqs"], default=None, help="skinning method (default lbs)")
     g.add_argument("--format", default=None, metavar="LIST",
-                   help="comma-separated outputs among mp4, gif, png (png = frames/ folder); default png,mp4,gif")
+                   help="comma-separated outputs among mp4, gif, png (png = frames/ folder), sheet (sheet/: PNG "
+                        "atlas + JSON frame table for game engines); default png,mp4,gif")
+    g.add_argument("--sheet-max-size", type=int, default=None, metavar="PX",
+                   help="largest sprite-sheet page side in pixels, 256..8192 (default 4096); more frames go to "
+                        "further pages")
     g.add_argument("--transparent", action="store_true", help="transparent background in png/gif frames")
     g.add_argument("--projection", choices=["orthographic", "perspective"], default=None,
                    help="camera projection (default orthographic, the paper's)")
@@ -57,7 +61,7 @@ def add_animate_arguments(parser: argparse.ArgumentParser, motion_default: str |
 OPTION_FIELDS = {
     "size": "size", "fps": "fps", "skinning": "skinning", "dynamics": "dynamics.mode",
     "dynamics_preset": "dynamics.preset", "glb_outline": "glb_outline", "export_bvh": "export_bvh",
-    "bone_names": "bone_names", "projection": "camera.projection", "orbit": "camera.orbit_deg",
+    "bone_names": "bone_names", "sheet_max_size": "sheet_max_size", "projection": "camera.projection", "orbit": "camera.orbit_deg",
     "pose_channel_order": "guidance.pose_channel_order",
 }
 #: switches (argparse dest -> (field path, value set when the switch is on))
@@ -92,7 +96,7 @@ def config_from_args(args: argparse.Namespace):
     if args.format is not None:
         cfg.formats = tuple(f.strip().lower() for f in args.format.split(",") if f.strip())
         if not cfg.formats:
-            raise InputError(f"--format {args.format!r} names no output; give a comma list among mp4, gif, png")
+            raise InputError(f"--format {args.format!r} names no output; give a comma list among mp4, gif, png, sheet")
     over = motion_overrides(args)
     over.update({k: getattr(args, k) for k in ("start", "end") if getattr(args, k) is not None})
     if over:
