@@ -9,6 +9,10 @@ with dynamics, and reports (figures from rig2wave.evaluation.quality):
   torso, head, arm, shin  depth / width of the rest mesh's cross-section (as the side view shows it)
   white                   worst fraction of untextured white pixels inside the character over the
                           rendered frames, minus the drawing's own white fraction
+  hair_body               worst fraction of the body layer's rendered pixels (part 0, texture colour
+                          before lines) that are hair-coloured (nearer the hair's colour than the skin's)
+                          over the rendered frames, minus that fraction at the front rest view: hidden
+                          surfaces (arms under hair) carrying another part's colour
   frag                    line fragments of the rest render / of the drawing
   ssim                    rest-pose SSIM against the drawing
   hair_amp, hair_lag      hair secondary motion (p95 px at the render size, lag s) in jumping jacks
@@ -53,7 +57,7 @@ from rig2wave.style.stylize import STYLE_BUFFERS, StyleConfig, stylize
 
 REPO = Path(__file__).resolve().parents[1]
 AD = REPO.parent / "shared" / "data" / "animated_drawings" / "examples"
-COLUMNS = ("hair_back", "hair_front", "torso", "head", "arm", "shin", "white", "frag", "ssim",
+COLUMNS = ("hair_back", "hair_front", "torso", "head", "arm", "shin", "white", "hair_body", "frag", "ssim",
            "hair_amp", "hair_lag", "cloth_amp", "cloth_lag", "stretch", "pen_mm")
 
 
@@ -148,8 +152,14 @@ def render_views(raster, ch, verts, cam, frames, style):
     px_per_m = cam.height / cam.view_height
     for f in frames:
         b = raster.render(verts if verts.ndim == 2 else verts[f], cam, f, STYLE_BUFFERS)
-        out.append((stylize(b, ch, style, px_per_m=px_per_m), b["alpha"]))
+        out.append((stylize(b, ch, style, px_per_m=px_per_m), b["alpha"], b))
     return out
+
+
+def hair_on_body(b: dict, hair_rgb, others) -> float:
+    """Fraction of the body layer's pixels (part 0, eroded 1 px) whose texture colour is hair's."""
+    body = cv2.erode((b["part"] == 0).astype(np.uint8), np.ones((3, 3))) > 0
+    return Q.colour_coverage(b["color"], body, hair_rgb, others)
 
 
 def label(img, text):
@@ -181,11 +191,12 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
     with Rasterizer(S, S) as raster:
         raster.set_character(ch)
         views = render_views(raster, ch, rest, cam, [0, 1, 2], style)
-        for (img, alpha), t in zip(views, ("front", "side 90", "back 180")):
+        others = [skin_rgb] if skin_rgb is not None and np.isfinite(skin_rgb).all() else []
+        hair_body = [] if hair_rgb is None else [hair_on_body(views[0][2], hair_rgb, others)]
+        for (img, alpha, _), t in zip(views, ("front", "side 90", "back 180")):
             tiles.append(label(img, t))
             whites.append(Q.near_white_fraction(img, cv2.erode(alpha.astype(np.uint8), np.ones((3, 3))) > 0))
         if hair_rgb is not None:
-            others = [skin_rgb] if np.isfinite(skin_rgb).all() else []
             row["hair_front"] = Q.colour_coverage(views[0][0], head_region(ch, cam, 0, views[0][1]), hair_rgb, others)
             row["hair_back"] = Q.colour_coverage(views[2][0], head_region(ch, cam, 2, views[2][1]), hair_rgb, others)
         stretch, pen = 1.0, 0.0
@@ -218,12 +229,20 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
             else:
                 hard = [F // 4, F // 2]
             check = sorted(set(range(0, F, max(1, F // 8))) | set(hard))
-            for f, (img, alpha) in zip(check, render_views(raster, ch, dyn, mcam, check, style)):
+            worst = (-1.0, None)  # the frame whose body shows the most hair colour is a hard frame too
+            for f, (img, alpha, b) in zip(check, render_views(raster, ch, dyn, mcam, check, style)):
+                if hair_rgb is not None:
+                    hair_body.append(hair_on_body(b, hair_rgb, others))
+                    if f not in hard and hair_body[-1] > worst[0]:
+                        worst = (hair_body[-1], label(img, f"{mname} f{f} hair_body"))
                 whites.append(Q.near_white_fraction(img, cv2.erode(alpha.astype(np.uint8), np.ones((3, 3))) > 0))
                 if f in hard:
                     tiles.append(label(img, f"{mname} f{f}"))
+            if mname == "jumping_jacks" and worst[1] is not None:
+                tiles.append(worst[1])
         row["stretch"], row["pen_mm"] = stretch, pen * 1000.0
     row["white"] = max(whites) - white_ref
+    row["hair_body"] = max(hair_body) - hair_body[0] if hair_body else None
     frag_r = Q.line_fragments(views[0][0], d.line_color, views[0][1])
     frag_d = Q.line_fragments(d.image, d.line_color, d.mask)
     row["frag"] = frag_r / max(frag_d, 1)
@@ -244,7 +263,7 @@ def table(rows: list[dict]) -> str:
     head = "| drawing | " + " | ".join(COLUMNS) + " |"
     lines = [head, "|" + "---|" * (len(COLUMNS) + 1)]
     for r in rows:
-        lines.append(f"| {r['name']} | " + " | ".join(fmt(r.get(c), 3 if c == "white" else 2) for c in COLUMNS) + " |")
+        lines.append(f"| {r['name']} | " + " | ".join(fmt(r.get(c), 3 if c in ("white", "hair_body") else 2) for c in COLUMNS) + " |")
     return "\n".join(lines)
 
 

@@ -294,7 +294,8 @@ def _write_reference(stage: Path, raster, character: Character, camera: Camera, 
         b = raster.render(rest, camera, 0, ("color", "alpha"), cfg.guidance.background)
         pool.submit(ref / name, b["color"])
     pool.submit(ref / "mask.png", b["alpha"].astype(np.uint8) * 255)
-    raster.set_textures(character.texture_front, character.texture_back, character.framing)
+    raster.set_textures(character.texture_front, character.texture_back, character.framing,
+                        character.texture_body_front, character.texture_body_back)
     names = character.skeleton.names
     rest_joints = character.skeleton.rest_positions
     kp, dep, valid = keypoints_from_world(names, rest_joints, camera, 0)

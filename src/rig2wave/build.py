@@ -36,6 +36,7 @@ from rig2wave.drawing import DrawingConfig, prepare_drawing
 from rig2wave.errors import InputError
 from rig2wave.io.files import atomic_dir, write_image, write_json
 from rig2wave.reconstruct import ReconstructConfig, reconstruct
+from rig2wave.reconstruct.texture import character_body_textures
 from rig2wave.rig import RigConfig, compute_skin_weights, lift_skeleton
 from rig2wave import runtime
 from rig2wave.runtime import Timings, progress
@@ -75,15 +76,24 @@ def build_character(cfg: BuildConfig, timings: Timings | None = None) -> Charact
         state["weights"] = compute_skin_weights(state["rec"].mesh, state["skeleton"], cfg.rig,
                                                 exclude=state["drawing"].meta.get("virtual_joints", ()))
 
-    stages = [("drawing", drawing), ("reconstruct", recon), ("skeleton", skeleton), ("weights", weights)]
+    def hidden():  # body textures with the surfaces under the hair completed per limb (issue 11)
+        rec, d, (sj, sw) = state["rec"], state["drawing"], state["weights"]
+        state["hidden"] = character_body_textures(d.image_nc, d, rec.mesh, state["skeleton"].parents, sj, sw,
+                                                  rec.framing, cfg.reconstruct.texture_pad_px,
+                                                  image=np.asarray(d.image)[..., :3])
+
+    stages = [("drawing", drawing), ("reconstruct", recon), ("skeleton", skeleton), ("weights", weights),
+              ("hidden_textures", hidden)]
     for name, run in progress(stages, desc="build"):
         with timings(name):
             run()
     rec, (sj, sw) = state["rec"], state["weights"]
+    body_front, body_back = state["hidden"] or (None, None)
     return Character(
         mesh=rec.mesh, skeleton=state["skeleton"], skin_joints=sj, skin_weights=sw,
         texture_front=rec.texture_front, texture_back=rec.texture_back, framing=rec.framing,
         sdi_weight=rec.sdi_weight, drawing=state["drawing"], config=to_dict(cfg),
+        texture_body_front=body_front, texture_body_back=body_back,
         meta={"source": str(cfg.drawing.image), "timings_s": {k: round(v, 4) for k, v in timings.seconds.items()},
               "versions": versions()})
 
@@ -151,6 +161,8 @@ def _arrays(ch: Character) -> dict[str, np.ndarray]:
     }
     if ch.sdi_weight is not None:
         a["sdi_weight"] = ch.sdi_weight
+    if ch.texture_body_front is not None and ch.texture_body_back is not None:
+        a["texture_body_front"], a["texture_body_back"] = ch.texture_body_front, ch.texture_body_back
     d = ch.drawing
     if d is not None:
         names = list(d.joints2d)
@@ -280,7 +292,8 @@ def load_character(path: str | Path) -> Character:
         ch = Character(mesh=mesh, skeleton=skel, skin_joints=a["skin_joints"], skin_weights=a["skin_weights"],
                        texture_front=a["texture_front"], texture_back=a["texture_back"], framing=framing,
                        sdi_weight=a.get("sdi_weight"), drawing=drawing, config=meta.get("config", {}),
-                       meta=meta.get("meta", {}))
+                       meta=meta.get("meta", {}), texture_body_front=a.get("texture_body_front"),
+                       texture_body_back=a.get("texture_body_back"))
     except InputError:
         raise
     except Exception as exc:  # corrupt zip, missing key, wrong shapes: all mean "damaged folder"
@@ -289,7 +302,10 @@ def load_character(path: str | Path) -> Character:
     if ch.skin_joints.shape != (V, 4) or ch.skin_weights.shape != (V, 4) or \
             (ch.sdi_weight is not None and ch.sdi_weight.shape != (V,)) or \
             (len(ch.skin_joints) and int(ch.skin_joints.max()) >= J) or \
-            (len(mesh.faces) and int(mesh.faces.max()) >= V):
+            (len(mesh.faces) and int(mesh.faces.max()) >= V) or \
+            any(t is not None and np.shape(t) != np.shape(ch.texture_front)
+                for t in (ch.texture_body_front, ch.texture_body_back)) or \
+            (ch.texture_body_front is None) != (ch.texture_body_back is None):
         raise InputError(f"'{npath}' holds inconsistent arrays (vertices {V}, joints {J}); {fix}")
     return ch
 

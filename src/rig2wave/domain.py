@@ -314,6 +314,10 @@ class Character:
     it is indexed with the same (x, y) as the front).
     sdi_weight: (V,) float32 in [0, 1], the SDI masks back-projected to vertices (1 = regenerate).
     drawing: the prepared Drawing (reference image with contours, I_nc, masks, joints).
+    texture_body_front / texture_body_back: (H, W, 3) uint8 or None: the textures of the body layer
+    (``mesh.part == 0``), the same rule, with the surfaces the hair hides completed from each part's
+    own colours (rig2wave.reconstruct.texture.hidden_surface_textures); None: the body samples
+    texture_front / texture_back like every other layer.
     """
 
     mesh: Mesh
@@ -327,6 +331,8 @@ class Character:
     drawing: Drawing | None = None
     config: dict[str, Any] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    texture_body_front: np.ndarray | None = None
+    texture_body_back: np.ndarray | None = None
 
 
 def canonical_skeleton_names() -> list[str]:

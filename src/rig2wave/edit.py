@@ -99,6 +99,16 @@ def derived_textures(image_nc: np.ndarray, drawing: Drawing, pad_px: int) -> tup
     return surface_textures(image_nc, mask, hair, hair_back, drawing.joints2d, float(drawing.line_width_px), pad_px)
 
 
+def derived_body_textures(image_nc: np.ndarray, character: Character, pad_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """The build's body-layer textures (rig2wave.reconstruct.texture.character_body_textures) derived from
+    an I_nc; the character's own when it has no hair."""
+    from rig2wave.reconstruct.texture import character_body_textures
+
+    out = character_body_textures(image_nc, character.drawing, character.mesh, character.skeleton.parents,
+                                  character.skin_joints, character.skin_weights, character.framing, pad_px)
+    return out if out is not None else (character.texture_body_front, character.texture_body_back)
+
+
 def edge_length_px(character: Character, q: float = 95.0) -> float:
     """The ``q``-th percentile of the rest mesh's edge lengths in drawing pixels."""
     v, f = character.mesh.vertices, character.mesh.faces
@@ -184,8 +194,17 @@ def edit_character(character: Character, edited_rgb: np.ndarray, painted: np.nda
     tex_b = np.array(character.texture_back, copy=True)
     tex_f[front_changed] = new_f[front_changed]
     tex_b[back_changed] = new_b[back_changed]
+    # the body layer's own textures (the surfaces under the hair completed) take their deltas too
+    body_tex, body_changed = {}, [np.zeros_like(front_changed), np.zeros_like(back_changed)]
+    if character.texture_body_front is not None and character.texture_body_back is not None:
+        old_body = derived_body_textures(np.asarray(d.image_nc)[..., :3], character, int(rcfg.texture_pad_px))
+        new_body = derived_body_textures(image_nc, character, int(rcfg.texture_pad_px))
+        for k, (key, old, new) in enumerate(zip(("texture_body_front", "texture_body_back"), old_body, new_body)):
+            body_changed[k] = (old != new).any(axis=2)
+            body_tex[key] = np.array(getattr(character, key), copy=True)
+            body_tex[key][body_changed[k]] = new[body_changed[k]]
     # what the front of the surface shows changes where the texture or the interior lines change
-    front_edit = front_changed | inside | (contour != np.asarray(d.contour_mask, bool))
+    front_edit = front_changed | body_changed[0] | inside | (contour != np.asarray(d.contour_mask, bool))
     # a triangle whose texels changed must reach w >= 0.5 at its pixels: grow by the mesh's edge length
     mesh = character.mesh
     r = int(cfg.dilate_px) + int(np.ceil(edge_length_px(character)))
@@ -195,9 +214,10 @@ def edit_character(character: Character, edited_rgb: np.ndarray, painted: np.nda
     lift = np.array([0.0, 0.0, SEAM_NZ], np.float32)
     w_edit = np.maximum(
         back_project_sdi(mesh.vertices, n + lift, character.framing, grow(front_edit, r), None, mask, r),
-        back_project_sdi(mesh.vertices, n - lift, character.framing, None, grow(back_changed, r), mask, r))
+        back_project_sdi(mesh.vertices, n - lift, character.framing, None, grow(back_changed | body_changed[1], r),
+                         mask, r))
     drawing = dataclasses.replace(d, image=image, image_nc=image_nc, contour_mask=contour)
-    edited_char = dataclasses.replace(character, texture_front=tex_f, texture_back=tex_b, drawing=drawing,
+    edited_char = dataclasses.replace(character, texture_front=tex_f, texture_back=tex_b, drawing=drawing, **body_tex,
                                       meta={**character.meta, "edited": True})
     return Edit(edited_char, w_edit.astype(np.float32), E, inside, outside, front_changed, back_changed,
                 np.asarray(edited_rgb, np.uint8))

@@ -5,6 +5,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from rig2wave.assets.testset import SPECS, write_character
 from rig2wave.evaluation import quality as Q
@@ -88,3 +89,35 @@ def test_shared_character_torso_is_round_from_the_side(name):
     ch = build_character(BuildConfig(drawing=DrawingConfig(image=str(d / "texture.png"), mask=str(d / "mask.png"),
                                                            joints=str(d / "char_cfg.yaml"))))
     assert _torso_depth_width(ch) >= 0.5
+
+
+@pytest.mark.parametrize("name", ["long_dress_hidden"])
+def test_the_body_under_the_hair_carries_its_own_colours(tmp_path, name):
+    """The body layer alone (hair lifted off), seen from the front and the back: below the neck (the
+    back of the head keeps the hair colour, HLM) no pixel of it is hair-coloured or untextured white,
+    beyond what the drawing's visible body itself holds; the arm under the strands carries skin, the
+    hidden torso the dress (issue 11, hidden surfaces)."""
+    from rig2wave.reconstruct.texture import head_region
+    from rig2wave.render.camera import Camera
+    from rig2wave.render.raster import Rasterizer
+
+    ch = _build(tmp_path, name)
+    d, m = ch.drawing, ch.mesh
+    assert ch.texture_body_front is not None and ch.texture_body_back is not None
+    hair = Q.median_colour(d.image_nc, d.hair_front, 3)
+    skin = Q.median_colour(d.image_nc, head_region(d.mask, d.joints2d) & ~d.hair_front, 2)
+    visible = d.mask & ~d.hair_front
+    own = Q.colour_coverage(d.image_nc, visible, hair, [skin])  # hair-like colours of the body itself
+    body_faces = m.faces[(m.part[m.faces] == 0).all(axis=1)]
+    cam = Camera.fit(160, 160, m.vertices)
+    cam = dataclasses.replace(cam, azimuth_deg=np.array([0.0, 180.0], np.float32))
+    with Rasterizer(160, 160) as r:
+        r.set_mesh(body_faces, m.vertices, m.vertex_normals(), m.part)
+        r.set_textures(ch.texture_front, ch.texture_back, ch.framing, ch.texture_body_front, ch.texture_body_back)
+        for f in (0, 1):
+            b = r.render(m.vertices, cam, f, ("color", "alpha"))
+            (neck,), _ = cam.project(_joint(ch, "neck")[None], f)
+            inside = ndimage.binary_erosion(b["alpha"], iterations=1)
+            inside[: int(np.ceil(neck[1]))] = False
+            assert Q.colour_coverage(b["color"], inside, hair, [skin]) <= own + 0.02, f
+            assert Q.near_white_fraction(b["color"], inside) <= 0.005, f

@@ -115,3 +115,74 @@ def test_restore_hair_gives_back_hair_the_contour_removal_repainted():
     out = restore_hair(nc, img, hair)
     assert np.array_equal(out, img)
     assert np.array_equal(restore_hair(img, img, hair), img)
+
+
+def test_limb_groups_follow_the_chains_of_the_skeleton():
+    from rig2wave.domain import canonical_parents, canonical_skeleton_names
+    from rig2wave.reconstruct.texture import limb_groups
+
+    names = canonical_skeleton_names()
+    J = len(names)
+    g = limb_groups(canonical_parents(), np.arange(J)[:, None], np.ones((J, 1)))
+    of = dict(zip(names, g))
+    assert of["right_hand"] == of["right_forearm"] == of["right_arm"] == of["right_shoulder"]
+    assert of["left_foot"] == of["left_up_leg"] != of["right_up_leg"]
+    assert of["head"] == of["neck"] and of["chest"] == of["spine"] != of["hips"]
+    assert len({of["right_hand"], of["left_hand"], of["head"], of["chest"], of["hips"]}) == 5
+    # the strongest of several influences decides
+    two = limb_groups(canonical_parents(), np.array([[names.index("chest"), names.index("left_hand")]]),
+                      np.array([[0.3, 0.7]]))
+    assert two[0] == of["left_hand"]
+
+
+def test_inpaint_by_label_fills_each_part_from_its_own_colours():
+    from rig2wave.reconstruct.texture import inpaint_by_label
+
+    tex = np.zeros((20, 20, 3), np.uint8)
+    tex[:, :10] = (200, 0, 0)   # part 0 on the left
+    tex[:, 10:] = (0, 0, 200)   # part 1 on the right
+    tex[:, 6:14] = (0, 255, 0)  # hair drawn over both
+    labels = np.zeros((20, 20), np.int32)
+    labels[:, 10:] = 1
+    hidden = np.zeros((20, 20), bool)
+    hidden[:, 6:14] = True
+    out = inpaint_by_label(tex, labels, hidden, ~hidden)
+    assert (out[:, 6:10] == (200, 0, 0)).all() and (out[:, 10:14] == (0, 0, 200)).all()
+    np.testing.assert_array_equal(out[~hidden], tex[~hidden])
+    # a part with no visible pixel of its own takes the nearest visible colour of any part
+    labels[:, 8:12] = 2
+    out = inpaint_by_label(tex, labels, hidden, ~hidden)
+    assert not (out[hidden] == (0, 255, 0)).all(axis=-1).any()
+
+
+def test_hidden_surface_textures_complete_the_body_under_the_hair():
+    from rig2wave.domain import Framing
+    from rig2wave.reconstruct.texture import hidden_surface_textures, surface_textures
+
+    H = W = 40
+    mask = np.zeros((H, W), bool)
+    mask[4:36, 8:32] = True
+    img = np.full((H, W, 3), 255, np.uint8)
+    img[mask] = (230, 180, 150)          # torso (skin)
+    img[4:36, 8:14] = (40, 90, 200)      # an arm on the image's left (blue sleeve)
+    hair = np.zeros((H, W), bool)
+    hair[4:30, 8:18] = True              # long hair over the arm and the torso's side
+    img[hair] = (90, 50, 20)
+    framing = Framing((H, W), (20.0, 36.0), 0.05)
+    ys, xs = np.mgrid[4:36, 8:32]
+    px = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)
+    world = np.concatenate([(px - (20.0, 36.0)) * (0.05, -0.05), np.zeros((len(px), 1))], 1)
+    vertices = np.concatenate([world, world])
+    normals = np.concatenate([np.tile([0, 0, 1.0], (len(px), 1)), np.tile([0, 0, -1.0], (len(px), 1))])
+    group = np.tile(np.where(px[:, 0] < 14, 1, 0), 2)  # arm pixels move with the arm
+    joints = {}
+    front, back = hidden_surface_textures(img, mask, hair, joints, 1.0, 2, framing, vertices, normals, group)
+    hair_rgb = np.array((90, 50, 20))
+    for t in (front, back):
+        d = np.linalg.norm(t[mask].astype(float) - hair_rgb, axis=-1)
+        assert d.min() > 60  # no hair colour left on the body
+    assert (np.abs(front[10:28, 9:13].astype(int) - (40, 90, 200)) <= 2).all()     # the arm: its sleeve
+    assert (np.abs(front[10:28, 15:17].astype(int) - (230, 180, 150)) <= 2).all()  # the torso: skin
+    f0, _ = surface_textures(img, mask, hair, None, joints, 1.0, 2)
+    np.testing.assert_array_equal(front[mask & ~hair], f0[mask & ~hair])  # visible: unchanged
+    assert hidden_surface_textures(img, mask, None, joints, 1.0, 2, framing, vertices, normals, group) is None

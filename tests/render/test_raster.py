@@ -23,12 +23,17 @@ FRONT = _rng.integers(0, 256, (20, 16, 3), dtype=np.uint8)
 BACK = _rng.integers(0, 256, (20, 16, 3), dtype=np.uint8)
 
 
-def _compare(cam):
+BODY_FRONT = _rng.integers(0, 256, (20, 16, 3), dtype=np.uint8)
+BODY_BACK = _rng.integers(0, 256, (20, 16, 3), dtype=np.uint8)
+
+
+def _compare(cam, body=(None, None)):
     with Rasterizer(cam.width, cam.height, texture_filter="nearest") as r:
         r.set_mesh(FACES, V, N, PART, ATTR)
-        r.set_textures(FRONT, BACK, FRAMING)
+        r.set_textures(FRONT, BACK, FRAMING, *body)
         fast = r.render(V, cam)
-    ref = reference_render(V, FACES, V, N, PART, ATTR, FRONT, BACK, FRAMING, cam)
+    ref = reference_render(V, FACES, V, N, PART, ATTR, FRONT, BACK, FRAMING, cam, body_front=body[0],
+                           body_back=body[1])
     assert set(fast) == set(BUFFERS)
     a = ref["alpha"]
     assert 30 < a.sum() < a.size and (fast["face_id"] == 1).any() and (fast["face_id"] == 0).any()
@@ -38,16 +43,28 @@ def _compare(cam):
     assert np.isinf(fast["depth"][~a]).all()
     np.testing.assert_allclose(fast["attr"], ref["attr"], atol=1e-5)
     np.testing.assert_allclose(fast["normal"], ref["normal"], atol=1e-4)  # GPU derivatives in float32
+    return fast
 
 
 def test_fast_path_matches_reference_orthographic():
     _compare(Camera(24, 20, np.array([0.1, 0.5, 0.0]), 1.2))
 
 
+def test_body_layer_samples_its_own_textures():
+    cam = Camera(24, 20, np.array([0.1, 0.5, 0.0]), 1.2)
+    plain = _compare(cam)
+    own = _compare(cam, (BODY_FRONT, BODY_BACK))
+    body, hair = own["part"] == 0, own["part"] == 1
+    assert body.sum() > 10 and hair.sum() > 10
+    np.testing.assert_array_equal(own["color"][hair], plain["color"][hair])  # other layers: unchanged
+    assert (own["color"][body] != plain["color"][body]).any(axis=-1).mean() > 0.9  # body: its own texels
+
+
 def test_fast_path_matches_reference_perspective_and_rotated():
     cam = Camera.fit(24, 20, V, cfg=CameraConfig(projection="perspective", orbit_deg=120.0), num_frames=3)
     cam.azimuth_deg = cam.azimuth_deg[1:2]  # 40 degrees: the back-facing triangle is seen obliquely
     _compare(cam)
+    _compare(cam, (BODY_FRONT, BODY_BACK))
 
 
 def test_character_render_matches_reference_on_boxes():

@@ -8,6 +8,7 @@ import numpy as np
 
 from rig2wave.drawing.ad_canonical import AD_JOINTS, ad_to_canonical
 from rig2wave.errors import InputError
+from rig2wave.runtime import info
 
 #: Working height (px) of the silhouette for the skeleton graph.
 AUTO_HEIGHT_PX = 256
@@ -15,6 +16,21 @@ AUTO_HEIGHT_PX = 256
 CROTCH_RAISE = 0.05
 #: The shoulder is where the hand-to-body path's radius first exceeds this multiple of the arm's.
 SHOULDER_WIDENING = 1.5
+#: An arm is thin: its radius (median over 15-50 % of the hand-to-centre path) is at most this
+#: fraction of the silhouette's largest inscribed radius (measured: drawn arms 0.24-0.29; cloak
+#: corners, skirt hems and arms merged with the torso 0.5-0.8).
+ARM_MAX_RADIUS = 0.4
+#: Fallback arm hanging at the side (fractions of the shoulder-to-root drop): shoulder below the
+#: neck, elbow and hand below the shoulder; the shoulder inset from the torso's edge (fraction of
+#: its half-width), elbow and hand a little outward.
+HANG_SHOULDER, HANG_ELBOW, HANG_HAND = 0.15, 0.5, 0.95
+HANG_INSET, HANG_OUT_ELBOW, HANG_OUT_HAND = 0.85, 0.1, 0.2
+#: A skeleton end branching off the head path above the neck within this multiple of the head's radius
+#: from its centre is a fork of the head's skeleton, not a hand.
+HEAD_FORK_REACH = 2.0
+#: The root lies at most this fraction of the neck-to-feet drop below the neck (hips are about half-way;
+#: binding only where a long dress or cloak hides the crotch).
+ROOT_MAX_DROP = 0.62
 
 
 def auto_joints(mask: np.ndarray, image: np.ndarray | None = None,
@@ -125,19 +141,40 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
     if not len(lhs) or not len(rhs):
         raise InputError(fail.format("two separate legs"))
     RF, LF = int(lhs[np.argmax(ys[lhs])]), int(rhs[np.argmax(ys[rhs])])
-    arm_zone = max(ys[RF], ys[LF]) - 0.25 * h
-    cand_r = [e for e in lhs if e != RF and ys[e] < arm_zone]
-    cand_l = [e for e in rhs if e != LF and ys[e] < arm_zone]
-    if not cand_r or not cand_l:
-        raise InputError(fail.format("two arms"))
-    RH = int(cand_r[np.argmin(xs[cand_r])])
-    LH = int(cand_l[np.argmax(xs[cand_l])])
-    rest = [e for e in ends if e not in (RF, LF, RH, LH) and ys[e] < cy]
-    if not rest:
-        raise InputError(fail.format("head"))
-    HT = int(rest[np.argmin(ys[rest] + 0.5 * np.abs(xs[rest] - cx))])
-
     _, pred = dijkstra(A, directed=False, indices=[c, RF], return_predecessors=True)
+    arm_zone = max(ys[RF], ys[LF]) - 0.25 * h
+    r_max = float(dt.max())
+
+    above = [e for e in ends if e not in (RF, LF) and ys[e] < cy]
+    if not above:
+        raise InputError(fail.format("head"))
+    central = [e for e in above if abs(xs[e] - cx) <= r[c]]  # the head end is not lateral
+    HT = int(min(central or above, key=lambda e: ys[e] + 0.5 * abs(xs[e] - cx)))
+    head_path = _path(pred[0], c, HT)  # centre -> head end
+    on_head = np.full(len(ys), -1.0)
+    on_head[head_path] = _arclen(XY[head_path])
+    k_head, k_neck = _neck(XY, r, head_path[::-1])
+    neck, s_neck = XY[k_neck], float(on_head[k_neck])
+
+    def is_arm(e: int) -> bool:
+        """A hand end: lateral beyond the torso's half-width at the centre, on a thin limb, not a fork of
+        the head's skeleton (branching off above the neck and ending within the head)."""
+        if e == HT or abs(xs[e] - cx) <= r[c]:
+            return False
+        path = _path(pred[0], c, e)
+        if float(on_head[path].max()) > s_neck and \
+                np.linalg.norm(XY[e] - XY[k_head]) <= HEAD_FORK_REACH * r[k_head]:
+            return False
+        path = path[::-1]
+        s = _arclen(XY[path])
+        zone = (s > 0.15 * s[-1]) & (s <= 0.5 * s[-1])
+        return bool(zone.any()) and float(np.median(r[path][zone])) <= ARM_MAX_RADIUS * r_max
+
+    cand_r = [e for e in lhs if e != RF and ys[e] < arm_zone and is_arm(e)]
+    cand_l = [e for e in rhs if e != LF and ys[e] < arm_zone and is_arm(e)]
+    RH = int(cand_r[np.argmin(xs[cand_r])]) if cand_r else -1
+    LH = int(cand_l[np.argmax(xs[cand_l])]) if cand_l else -1
+
     legs = _path(pred[1], RF, LF)
     crotch = int(legs[np.argmin(ys[legs])])
     root = XY[crotch].copy()
@@ -153,6 +190,10 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
         fg_rows = np.nonzero(col)[0]
         if len(fg_rows):
             root[1] = max(root[1], fg_rows[-1] - CROTCH_RAISE * h)
+    # a long dress or cloak hides the crotch: its gap begins at the hem; the root stays within
+    # ROOT_MAX_DROP of the neck-to-feet drop below the neck
+    y_feet = max(ys[RF], ys[LF])
+    root[1] = min(root[1], neck[1] + ROOT_MAX_DROP * max(y_feet - neck[1], 1.0))
     ad: dict[str, np.ndarray] = {}
     hip_x = []
     for side, path in (("right", legs[: k_crotch + 1][::-1]), ("left", legs[k_crotch:])):
@@ -173,6 +214,8 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
     ad["root"] = ad["hip"] = to_image(np.array([np.mean(hip_x), root[1]]))
     shoulder_y = []
     for side, end in (("right", RH), ("left", LH)):
+        if end < 0:
+            continue
         path = _path(pred[0], c, end)[::-1]  # hand -> centre
         pts, rad = XY[path], r[path]
         s = _arclen(pts)
@@ -189,6 +232,16 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
         ad[f"{side}_shoulder"], ad[f"{side}_elbow"], ad[f"{side}_hand"] = (
             to_image(shoulder), to_image(pts[k_el]), to_image(hand))
         shoulder_y.append(shoulder[1])
+    missing = [side for side, end in (("right", RH), ("left", LH)) if end < 0]
+    if missing:
+        hung = _hanging_arms(small, XY[head_path], neck, root, missing)
+        for side, (shoulder, elbow, hand) in hung.items():
+            ad[f"{side}_shoulder"], ad[f"{side}_elbow"], ad[f"{side}_hand"] = (
+                to_image(shoulder), to_image(elbow), to_image(hand))
+            shoulder_y.append(shoulder[1])
+        info(f"warning: automatic joints found no {' and no '.join(missing)} arm (hidden under hair or "
+             "clothes, or crossed over the body); placed hanging at the side. Give --joints char_cfg.yaml "
+             "to place the arms yourself")
     # spine: root -> centre -> head end; chest at the shoulders' mean height, neck hint halfway to the head end
     spine = np.concatenate([_path(pred[0], c, crotch)[::-1], _path(pred[0], c, HT)[1:]])
     pts = XY[spine]
@@ -200,3 +253,46 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
     ad["torso"], ad["neck"] = to_image(pts[k_chest]), to_image(pts[k_hint])
     return {n: ad[n] for n in AD_JOINTS}
 
+
+
+def _neck(XY: np.ndarray, r: np.ndarray, head_path: np.ndarray) -> tuple[int, int]:
+    """(head, neck) skeleton nodes on the skeleton path from the head end to the centre (head_path: node
+    indices): the head's widest node (radius r; the widest of the path's first 60 %) and the narrowest
+    node between it and 85 % of the way to the centre."""
+    s = _arclen(XY[head_path])
+    rad = r[head_path]
+    first = np.nonzero(s <= 0.6 * s[-1])[0]
+    k_head = int(first[np.argmax(rad[first])]) if len(first) else 0
+    mid = np.nonzero((np.arange(len(s)) > k_head) & (s <= 0.85 * s[-1]))[0]
+    k_neck = int(mid[np.argmin(rad[mid])]) if len(mid) else len(head_path) // 2
+    return int(head_path[k_head]), int(head_path[k_neck])
+
+
+def _hanging_arms(small: np.ndarray, spine: np.ndarray, neck: np.ndarray, root: np.ndarray,
+                  sides: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """A plausible pose for arms the silhouette does not show: (shoulder, elbow, hand) (x, y) per side,
+    in the working image ``small``, hanging along the sides of the torso.
+
+    spine: (n, 2) skeleton points from the centre to the head end; neck: :func:`_neck`. The shoulders lie
+    HANG_SHOULDER of the neck-to-root drop below the neck, HANG_INSET of the torso's half-width (the
+    silhouette's run around the spine at that row) out from the spine; elbow and hand HANG_ELBOW /
+    HANG_HAND of the shoulder-to-root drop below, moved out by HANG_OUT_* of the half-width."""
+    pts = spine
+    drop = max(float(root[1] - neck[1]), 1.0)
+    y_s = neck[1] + HANG_SHOULDER * drop
+    row = int(np.clip(round(y_s), 0, small.shape[0] - 1))
+    x_spine = float(pts[np.argmin(np.abs(pts[:, 1] - y_s)), 0])
+    xs = np.nonzero(small[row])[0]
+    runs = np.split(xs, np.nonzero(np.diff(xs) > 1)[0] + 1) if len(xs) else []
+    run = next((u for u in runs if u[0] <= x_spine <= u[-1]), None)
+    out = {}
+    drop_s = max(float(root[1] - y_s), 1.0)
+    for side in sides:
+        sgn = -1.0 if side == "right" else 1.0  # the character's right is the image's left
+        edge = (run[0] if sgn < 0 else run[-1]) if run is not None else x_spine + sgn * 0.1 * drop
+        half = max(abs(float(edge) - x_spine), 1.0)
+        shoulder = np.array([x_spine + sgn * HANG_INSET * half, y_s])
+        elbow = np.array([shoulder[0] + sgn * HANG_OUT_ELBOW * half, y_s + HANG_ELBOW * drop_s])
+        hand = np.array([shoulder[0] + sgn * HANG_OUT_HAND * half, y_s + HANG_HAND * drop_s])
+        out[side] = (shoulder, elbow, hand)
+    return out

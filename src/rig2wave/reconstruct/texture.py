@@ -213,27 +213,41 @@ def torso_behind_arms(image: np.ndarray, mask: np.ndarray, joints2d: dict[str, n
     return out
 
 
+def plain_back(front: np.ndarray, mask: np.ndarray, joints2d: dict[str, np.ndarray]) -> np.ndarray:
+    """(H, W, 3) uint8: the back of the body in the parts' own colours, before any hair: the front's
+    small dark features wiped (:func:`wipe_dark_features`) and arms drawn across the torso replaced
+    by the torso's colours (:func:`torso_behind_arms`)."""
+    mask = np.asarray(mask, bool)
+    return torso_behind_arms(wipe_dark_features(front, mask, joints2d), mask, joints2d)
+
+
 def back_texture(front: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
                  hair_back: np.ndarray | None, joints2d: dict[str, np.ndarray],
                  line_width_px: float = 2.0) -> np.ndarray:
     """(H, W, 3) uint8 back texture, indexed with the front's (x, y) (not mirrored).
 
-    Heuristics: (1) the back of the body shows the parts' own colours: the front's small dark
-    features (face, buttons, interior lines left in I_nc) are wiped (:func:`wipe_dark_features`),
-    so no face or smile appears behind, and arms drawn across the torso are replaced by the
-    torso's colours (:func:`torso_behind_arms`); (2) with hair, S_back^hair together with the back of the
-    head (:func:`back_of_head`) takes hair colour (:func:`hair_fill`, HLM), so the back of the head
-    carries hair; (3) elsewhere the back repeats the front's colours (clothes continue round the body).
+    Heuristics: (1) the back of the body shows the parts' own colours (:func:`plain_back`): no face
+    or smile appears behind, and arms drawn across the torso are replaced by the torso's colours;
+    (2) with hair, S_back^hair together with the back of the head (:func:`back_of_head`) takes hair
+    colour (:func:`hair_fill`, HLM), so the back of the head carries hair; (3) elsewhere the back
+    repeats the front's colours (clothes continue round the body).
     """
     mask = np.asarray(mask, bool)
-    plain = torso_behind_arms(wipe_dark_features(front, mask, joints2d), mask, joints2d)
+    plain = plain_back(front, mask, joints2d)
     if hair_front is not None and hair_front.any():
         hair_front = np.asarray(hair_front, bool)
         plain[hair_front] = np.asarray(front)[..., :3][hair_front]  # hair keeps its strands
-        back = np.asarray(hair_back, bool) if hair_back is not None else np.zeros(mask.shape, bool)
-        back = back | back_of_head(mask.shape, joints2d, hair_front, mask)
-        return hair_fill(plain, mask, hair_front, back, line_width_px)
+        return hair_fill(plain, mask, hair_front, hair_covered_back(mask, hair_front, hair_back, joints2d),
+                         line_width_px)
     return plain
+
+
+def hair_covered_back(mask: np.ndarray, hair_front: np.ndarray, hair_back: np.ndarray | None,
+                      joints2d: dict[str, np.ndarray]) -> np.ndarray:
+    """(H, W) bool: what the hair covers seen from behind, S_back^hair with the back of the head
+    (:func:`back_of_head`)."""
+    back = np.asarray(hair_back, bool) if hair_back is not None else np.zeros(mask.shape, bool)
+    return back | back_of_head(mask.shape, joints2d, hair_front, mask)
 
 
 def restore_hair(image_nc: np.ndarray, image: np.ndarray, hair_front: np.ndarray) -> np.ndarray:
@@ -256,19 +270,129 @@ def restore_hair(image_nc: np.ndarray, image: np.ndarray, hair_front: np.ndarray
     return out
 
 
+def front_texture(image_nc: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None, line_width_px: float,
+                  image: np.ndarray | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 unpadded front texture from I_nc: hair pixels the contour removal repainted
+    given back from the drawing ``image`` when given (:func:`restore_hair`), paper-white texels of
+    the outline band completed (:func:`complete_rim`, line width + 2 px)."""
+    if image is not None and hair_front is not None:
+        image_nc = restore_hair(image_nc, image, hair_front)
+    return complete_rim(image_nc, np.asarray(mask, bool), float(line_width_px) + 2.0)
+
+
 def surface_textures(image_nc: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
                      hair_back: np.ndarray | None, joints2d: dict[str, np.ndarray], line_width_px: float,
                      pad_px: int, image: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The character's (front, back) textures, (H, W, 3) uint8 each, from I_nc: hair pixels the
-    contour removal repainted given back from the drawing ``image`` when given (:func:`restore_hair`),
-    paper-white texels of the outline band completed (:func:`complete_rim`, line width + 2 px), the
-    back from :func:`back_texture`, both padded past the silhouette (:func:`pad_texture`)."""
+    """The character's (front, back) textures, (H, W, 3) uint8 each: :func:`front_texture`, the back
+    from :func:`back_texture`, both padded past the silhouette (:func:`pad_texture`)."""
     mask = np.asarray(mask, bool)
-    if image is not None and hair_front is not None:
-        image_nc = restore_hair(image_nc, image, hair_front)
-    front = complete_rim(image_nc, mask, float(line_width_px) + 2.0)
+    front = front_texture(image_nc, mask, hair_front, line_width_px, image)
     back = back_texture(front, mask, hair_front, hair_back, joints2d, line_width_px)
     return pad_texture(front, mask, pad_px), pad_texture(back, mask, pad_px)
+
+
+# ---------------------------------------------------------------- hidden surfaces (issue 11)
+#: Blur (px) of the nearest-pixel fill of hidden texels, hiding its streaks.
+_HIDDEN_BLUR_PX = 2.0
+#: Fewest visible pixels a part needs to be its own colour source (else the whole visible body is).
+_MIN_SOURCE_PX = 16
+
+
+def limb_groups(parents: np.ndarray, skin_joints: np.ndarray, skin_weights: np.ndarray) -> np.ndarray:
+    """(V,) int32 part of every vertex: the limb its strongest skin joint belongs to.
+
+    A limb is the chain that ends at a branching joint: from the joint, walk up while the parent has
+    a single child; the group is the joint reached (its index), so an arm (shoulder .. hand), a leg,
+    the neck and head, the spine and chest, and the root form one group each. parents: (J,) int, -1
+    at the root; skin_joints / skin_weights: (V, K)."""
+    parents = np.asarray(parents, np.int64)
+    J = len(parents)
+    children = np.bincount(parents[parents >= 0], minlength=J)
+    group = np.arange(J)
+    for j in range(J):
+        a = j
+        while parents[a] >= 0 and children[parents[a]] < 2:
+            a = int(parents[a])
+        group[j] = a
+    sj = np.asarray(skin_joints, np.int64)
+    strongest = sj[np.arange(len(sj)), np.argmax(np.asarray(skin_weights), axis=1)]
+    return group[strongest].astype(np.int32)
+
+
+def splat_labels(shape: tuple[int, int], px: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """(H, W) int32 label of every pixel: that of the nearest splatted point. px: (N, 2) pixel
+    (x, y); labels: (N,) int >= 0. All -1 when no point falls inside the image."""
+    H, W = shape
+    out = np.full(shape, -1, np.int32)
+    ij = np.round(np.asarray(px, np.float64)).astype(np.int64)
+    ok = (ij[:, 0] >= 0) & (ij[:, 0] < W) & (ij[:, 1] >= 0) & (ij[:, 1] < H)
+    if not ok.any():
+        return out
+    out[ij[ok, 1], ij[ok, 0]] = np.asarray(labels)[ok]
+    _, (iy, ix) = ndimage.distance_transform_edt(out < 0, return_indices=True)
+    return out[iy, ix]
+
+
+def inpaint_by_label(texture: np.ndarray, labels: np.ndarray, hidden: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 ``texture`` whose ``hidden`` pixels take, per label, the colour of the nearest
+    ``source`` pixel of the same label (blurred, sigma ``_HIDDEN_BLUR_PX``): every part is completed
+    from its own visible colours. A label with fewer than ``_MIN_SOURCE_PX`` source pixels takes the
+    nearest source pixel of any label. labels: (H, W) int; hidden, source: (H, W) bool."""
+    out = np.array(texture[..., :3], np.uint8, copy=True)
+    hidden, source = np.asarray(hidden, bool), np.asarray(source, bool)
+    if not hidden.any() or source.sum() < _MIN_SOURCE_PX:
+        return out
+    for g in np.unique(labels[hidden]):
+        src = source & (labels == g)
+        if src.sum() < _MIN_SOURCE_PX:
+            src = source
+        _, (iy, ix) = ndimage.distance_transform_edt(~src, return_indices=True)
+        filled = cv2.GaussianBlur(np.ascontiguousarray(out[iy, ix]), (0, 0), _HIDDEN_BLUR_PX)
+        sel = hidden & (labels == g)
+        out[sel] = filled[sel]
+    return out
+
+
+def hidden_surface_textures(image_nc: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
+                            joints2d: dict[str, np.ndarray], line_width_px: float, pad_px: int,
+                            framing: Framing, vertices: np.ndarray, normals: np.ndarray, group: np.ndarray,
+                            image: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    """(front, back) textures of the body layer, (H, W, 3) uint8 each, with the surfaces the hair
+    hides completed; None without hair (the body then samples the character's own textures).
+
+    The drawing shows the hair where the body under it is hidden (the arm under long hair, the back
+    under S_back^hair), so the body sampling the drawing there carries hair colour when it moves out.
+    Here every hidden texel takes the colours of its own part: ``group`` (V,) labels the body's
+    vertices (e.g. :func:`limb_groups`, the limbs they move with); the front-facing (n_z >= 0)
+    vertices, splatted at their rest pixels, label the front texture (:func:`splat_labels`), the
+    others the back; then the hair's pixels (front: S_front^hair; back: S_front^hair and S_back^hair)
+    are inpainted per label from the visible body (:func:`inpaint_by_label`; sources eroded 1 px).
+    Front: :func:`front_texture`; back: :func:`plain_back` (no face, no arms across the torso), but the
+    back of the head (:func:`back_of_head`, the scalp, which moves with the head) keeps the hair
+    colour of :func:`back_texture`. Elsewhere both equal the character's own textures.
+    vertices / normals: (V, 3) rest, metres, of the body layer only."""
+    if hair_front is None or not np.asarray(hair_front).any():
+        return None
+    from rig2wave.reconstruct.hlm import back_hair_mask
+
+    mask, hair = np.asarray(mask, bool), np.asarray(hair_front, bool)
+    front = front_texture(image_nc, mask, hair, line_width_px, image)
+    hair_back = back_hair_mask(hair)
+    scalp = back_of_head(mask.shape, joints2d, hair, mask)
+    back = plain_back(front, mask, joints2d)
+    back[scalp] = back_texture(front, mask, hair, hair_back, joints2d, line_width_px)[scalp]
+    px = framing.to_pixels(np.asarray(vertices))
+    facing = np.asarray(normals)[:, 2] >= 0
+    out = []
+    for tex, sel, covered, keep in ((front, facing, hair, np.zeros_like(mask)),
+                                    (back, ~facing, hair | hair_back | scalp, scalp)):
+        hidden = covered & mask & ~keep
+        labels = splat_labels(mask.shape, px[sel], np.asarray(group)[sel]) if sel.any() else None
+        if labels is not None:
+            source = cv2.erode((mask & ~covered).astype(np.uint8), disk(1)) > 0
+            tex = inpaint_by_label(tex, labels, hidden, source)
+        out.append(pad_texture(tex, mask, pad_px))
+    return out[0], out[1]
 
 
 def dilate_outside(sdi: np.ndarray, mask: np.ndarray, radius: int) -> np.ndarray:
@@ -300,3 +424,16 @@ def back_project_sdi(vertices: np.ndarray, normals: np.ndarray, framing: Framing
         p = px[sel]
         w[sel] = ndimage.map_coordinates(img, [p[:, 1], p[:, 0]], order=1, mode="constant", cval=0.0)
     return np.clip(w, 0.0, 1.0)
+
+
+def character_body_textures(image_nc: np.ndarray, drawing, mesh, parents: np.ndarray, skin_joints: np.ndarray,
+                            skin_weights: np.ndarray, framing: Framing, pad_px: int,
+                            image: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`hidden_surface_textures` of a rigged character: the body layer (``mesh.part == 0``) of
+    ``mesh`` (domain.Mesh), grouped by :func:`limb_groups` of its skin; ``drawing`` the prepared
+    domain.Drawing (mask, hair, joints, line width); None without hair."""
+    body = np.asarray(mesh.part) == 0
+    group = limb_groups(parents, np.asarray(skin_joints)[body], np.asarray(skin_weights)[body])
+    return hidden_surface_textures(np.asarray(image_nc)[..., :3], drawing.mask, drawing.hair_front, drawing.joints2d,
+                                   float(drawing.line_width_px), pad_px, framing, mesh.vertices[body],
+                                   mesh.vertex_normals()[body], group, image=image)

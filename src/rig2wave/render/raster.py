@@ -5,8 +5,11 @@ A draw takes the deformed vertices of one frame and returns per-pixel buffers:
 
 * ``color`` (H, W, 3) uint8 — the texture rule of :class:`rig2wave.domain.Character`: the front
   texture where the *rest* normal faces the camera (n_z >= 0), else the back texture, both indexed
-  by the *rest* position through ``character.framing``; evaluated per fragment from the interpolated
-  Framing pixel of the rest position and the rest normal's z (one look-up in a front|back atlas).
+  by the *rest* position through ``character.framing``; the body layer (part 0) samples the body's
+  own pair (``texture_body_front`` / ``_back``, the surfaces hidden under the hair completed) when
+  the character has them; evaluated per fragment from the interpolated Framing pixel of the rest
+  position and the rest normal's z (one look-up in a 2 x 2 atlas: front | back over body front |
+  body back).
   Background is ``background`` (default white).
 * ``alpha`` (H, W) bool; ``depth`` (H, W) float32 camera-space metres, +inf on the background;
   ``normal`` (H, W, 3) float32 camera-space unit *face* normal of the visible triangle (outward,
@@ -74,6 +77,7 @@ in vec4 in_weights;
 in vec3 in_offset;            // per-frame displacement added after skinning (secondary dynamics)
 out vec2 v_px;                // Framing.to_pixels(rest position)
 out float v_side;             // rest normal z: front texture where >= 0
+flat out float v_row;         // atlas row: 1 = the body's own textures (part 0), 0 = the others
 #if GEOM
 out vec3 v_cam;
 flat out float v_part;
@@ -106,6 +110,7 @@ void main() {
     vec4 cam = u_view * vec4(skinned(), 1.0);
     v_px = vec2(in_rest.x / u_metres_per_px + u_origin_px.x, u_origin_px.y - in_rest.y / u_metres_per_px);
     v_side = in_rest_normal.z;
+    v_row = in_part == 0.0 ? 1.0 : 0.0;
 #if GEOM
     v_cam = cam.xyz;
     v_part = in_part;
@@ -116,13 +121,14 @@ void main() {
 """
 
 _FRAG = """
-uniform sampler2D u_atlas;    // front | back texture side by side, (2W, H)
+uniform sampler2D u_atlas;    // [front | back] over [body front | body back], (2W, 2H)
 uniform vec2 u_tex_size;      // (W, H) of one texture
 #if LINE
 uniform sampler2D u_lines;    // line coverage (R), front side, (W, H)
 #endif
 in vec2 v_px;
 in float v_side;
+flat in float v_row;
 #if GEOM
 in vec3 v_cam;
 flat in float v_part;
@@ -146,8 +152,8 @@ void main() {
     float line = texture(u_lines, (px + 0.5) / u_tex_size).r;  // outside the branch: implicit LOD
     code += 254.0 * line * smoothstep(0.1, 0.35, v_side);
 #endif
-    px.x += v_side >= 0.0 ? 0.0 : u_tex_size.x;
-    out_color = vec4(texture(u_atlas, (px + 0.5) / vec2(2.0 * u_tex_size.x, u_tex_size.y)).rgb, code / 255.0);
+    px += vec2(v_side >= 0.0 ? 0.0 : u_tex_size.x, v_row * u_tex_size.y);
+    out_color = vec4(texture(u_atlas, (px + 0.5) / (2.0 * u_tex_size)).rgb, code / 255.0);
 #if GEOM
     vec3 n = vec3(0.0);
 #if NORMAL
@@ -360,13 +366,20 @@ class Rasterizer:
         """Replace the per-vertex scalar attribute (V,)."""
         self._vbo_attr.write(np.ascontiguousarray(attr, np.float32).tobytes())
 
-    def set_textures(self, front: np.ndarray, back: np.ndarray, framing) -> None:
-        """front/back (H, W, 3) uint8 of one size, in the drawing's framing (domain.Framing)."""
-        if front.shape[:2] != back.shape[:2]:
-            raise ValueError(f"front texture {front.shape} and back texture {back.shape} differ in size")
+    def set_textures(self, front: np.ndarray, back: np.ndarray, framing, body_front: np.ndarray | None = None,
+                     body_back: np.ndarray | None = None) -> None:
+        """front/back (H, W, 3) uint8 of one size, in the drawing's framing (domain.Framing); body_front /
+        body_back: the body layer's own pair (Character.texture_body_*), None: the body samples front/back."""
+        body_front = front if body_front is None else body_front
+        body_back = back if body_back is None else body_back
+        for name, t in (("back", back), ("body front", body_front), ("body back", body_back)):
+            if t.shape[:2] != front.shape[:2]:
+                raise ValueError(f"front texture {front.shape} and {name} texture {t.shape} differ in size")
         if self._atlas is not None:
             self._atlas.release()
-        atlas = np.ascontiguousarray(np.concatenate([front[..., :3], back[..., :3]], axis=1), np.uint8)
+        atlas = np.ascontiguousarray(np.concatenate([np.concatenate([front[..., :3], back[..., :3]], axis=1),
+                                                     np.concatenate([body_front[..., :3], body_back[..., :3]], axis=1)],
+                                                    axis=0), np.uint8)
         self._atlas = self.ctx.texture((atlas.shape[1], atlas.shape[0]), 3, atlas.tobytes())
         self._atlas.filter = (self._filter, self._filter)
         self._atlas.repeat_x = self._atlas.repeat_y = False
@@ -403,7 +416,8 @@ class Rasterizer:
                       len(mesh.faces) if max_faces is None else max_faces)
         self.set_mesh(rm.faces, rm.vertices, rm.normals, rm.part, rm.attr)
         self.render_mesh = rm
-        self.set_textures(character.texture_front, character.texture_back, character.framing)
+        self.set_textures(character.texture_front, character.texture_back, character.framing,
+                          character.texture_body_front, character.texture_body_back)
         d = character.drawing
         ok = d is not None and d.contour_mask is not None and d.mask.shape == character.texture_front.shape[:2]
         self.set_lines(interior_lines(d) if ok else None)
@@ -588,9 +602,11 @@ class Rasterizer:
 
 
 def reference_render(vertices, faces, rest_vertices, rest_normals, part, attr, front, back,
-                     framing, camera: Camera, frame: int = 0, background=(255, 255, 255)) -> dict[str, np.ndarray]:
+                     framing, camera: Camera, frame: int = 0, background=(255, 255, 255),
+                     body_front=None, body_back=None) -> dict[str, np.ndarray]:
     """Slow numpy rasteriser with the conventions of :class:`Rasterizer` (nearest texel look-up,
-    orthographic or perspective-correct interpolation, less-than depth test in face order).
+    orthographic or perspective-correct interpolation, less-than depth test in face order; part 0
+    samples body_front / body_back when given).
     For tests on tiny meshes only: a Python loop over triangles, vectorised over each bounding box."""
     W, H = camera.width, camera.height
     px, depth_v = camera.project(vertices, frame)
@@ -633,7 +649,9 @@ def reference_render(vertices, faces, rest_vertices, rest_normals, part, attr, f
         tp = framing.to_pixels(rest)
         tx = np.clip(np.floor(tp[:, 0] + 0.5).astype(int), 0, front.shape[1] - 1)
         ty = np.clip(np.floor(tp[:, 1] + 0.5).astype(int), 0, front.shape[0] - 1)
-        color[yy, xx] = np.where((rn[:, 2] >= 0)[:, None], front[ty, tx], back[ty, tx])
+        f_tex, b_tex = (front, back) if int(part[c]) != 0 else (
+            front if body_front is None else body_front, back if body_back is None else body_back)
+        color[yy, xx] = np.where((rn[:, 2] >= 0)[:, None], f_tex[ty, tx], b_tex[ty, tx])
         n = np.cross(cam_v[b] - cam_v[a], cam_v[c] - cam_v[a])
         out["normal"][yy, xx] = n / np.linalg.norm(n)
         out["alpha"][yy, xx] = True

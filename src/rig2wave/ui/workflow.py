@@ -335,9 +335,14 @@ class Workspace:
             sk = lift_skeleton(d.joints2d, rec.mesh, rec.framing)
             sj, sw = compute_skin_weights(rec.mesh, sk, cfg.rig)
             timings["rig"] = time.perf_counter() - t
+        from rig2wave.reconstruct.texture import character_body_textures
+
+        body = character_body_textures(d.image_nc, d, rec.mesh, sk.parents, sj, sw, rec.framing,
+                                       cfg.reconstruct.texture_pad_px, image=np.asarray(d.image)[..., :3])
         self.character = Character(
             mesh=rec.mesh, skeleton=sk, skin_joints=sj, skin_weights=sw, texture_front=rec.texture_front,
             texture_back=rec.texture_back, framing=rec.framing, sdi_weight=rec.sdi_weight, drawing=d,
+            texture_body_front=None if body is None else body[0], texture_body_back=None if body is None else body[1],
             config=to_dict(cfg), meta={"source": "rig2wave ui", "versions": versions(),
                                        "timings_s": {k: round(v, 4) for k, v in timings.items()}})
         self.keys, self.reused = keys, reused
