@@ -161,7 +161,9 @@ def dynamics_offsets(character: Character, motion: Motion, cfg: AnimateConfig, r
     vertices the secondary dynamics drive and their displacements from plain skinning, (F, n, 3) float32
     metres read frame by frame and computed in frame chunks (rig2wave.dynamics.simulate.Offsets: memory
     flat in clip length; n = 0 with dynamics off or no dynamic region); ``report``, ``keep`` as in
-    :func:`deform`."""
+    :func:`deform`, except that with ``keep`` the secondary-motion figure is gathered from the chunks as the
+    renderer reads them (``keep["motion_figure"]``, a :class:`_StreamedMotion`: its ``result()`` once every
+    frame was read), without ``keep`` at once (one more pass over the displacements)."""
     from rig2wave.dynamics.simulate import Offsets, simulate_streamed
 
     world = forward_kinematics(character.skeleton, motion)
@@ -173,41 +175,63 @@ def dynamics_offsets(character: Character, motion: Motion, cfg: AnimateConfig, r
                                       character.skin_weights[idx], skinning_transforms(character.skeleton, w))
 
     res = simulate_streamed(character, world, motion.fps, cfg.dynamics, skin)
+    offsets = Offsets(res)
     if keep is not None:
         keep["dynamics"] = res
-    offsets = Offsets(res)
     if report is not None:
-        report.update(res.report, secondary_motion_m=_streamed_motion(character, res, offsets))
+        figure = _StreamedMotion(character, res, offsets)
+        report.update(res.report)
+        if keep is not None:
+            keep["motion_figure"] = figure
+        else:
+            report["secondary_motion_m"] = figure.result()
     if len(res.vertex) == 0:
         return world, res.vertex, np.zeros((len(world), 0, 3), np.float32)
     return world, res.vertex, offsets
 
 
-def _streamed_motion(character: Character, res, offsets, max_samples: int = 4_000_000) -> dict:
-    """The secondary-motion figure of :func:`deform` (metres, rig2wave.dynamics.metrics) from the streamed
-    displacements: mean and max exact; p95 over at most ``max_samples`` (frame-strided beyond)."""
-    sdi = character.sdi_weight
-    w = sdi if sdi is not None and np.any(sdi > 0) else res.weight
-    inside_all = int((w >= 0.5).sum())
-    if inside_all == 0:
-        return {"mean_m": 0.0, "p95_m": 0.0, "max_m": 0.0, "vertices": 0, "leak_max_m": 0.0}
-    wv = w[res.vertex]
-    inside, outside = wv >= 0.5, wv == 0
-    F = len(offsets)
-    stride = max(1, -(-F * inside_all // max_samples))
-    total, peak, leak, kept = 0.0, 0.0, 0.0, []
-    for start, d in offsets.chunks():
-        dist = np.linalg.norm(d[:, inside, :2], axis=-1)
-        total += float(dist.sum())
-        peak = max(peak, float(dist.max(initial=0.0)))
-        if outside.any():
-            leak = max(leak, float(np.abs(d[:, outside]).max(initial=0.0)))
-        kept.append(dist[(start + np.arange(len(d))) % stride == 0])
-    sample = np.concatenate(kept) if kept else np.zeros((0, int(inside.sum())), np.float32)
-    zeros = np.zeros(len(sample) * (inside_all - int(inside.sum())), np.float32)
-    p95 = float(np.percentile(np.concatenate([sample.ravel(), zeros]), 95)) if len(sample) else 0.0
-    return {"mean_m": total / (F * inside_all), "p95_m": p95, "max_m": peak, "vertices": inside_all,
-            "leak_max_m": leak}
+class _StreamedMotion:
+    """The secondary-motion figure of :func:`deform` (metres, rig2wave.dynamics.metrics) of the streamed
+    displacements ``offsets`` (rig2wave.dynamics.simulate.Offsets), gathered from its chunks as they are
+    computed (``add``: each chunk once, any order): mean and max exact; p95 over at most ``max_samples``
+    (frame-strided beyond)."""
+
+    def __init__(self, character: Character, res, offsets, max_samples: int = 4_000_000) -> None:
+        sdi = character.sdi_weight
+        w = sdi if sdi is not None and np.any(sdi > 0) else res.weight
+        self.inside_all = int((w >= 0.5).sum())
+        wv = w[res.vertex]
+        self.inside, self.outside = wv >= 0.5, wv == 0
+        self.offsets, self.F = offsets, len(offsets)
+        self.stride = max(1, -(-self.F * self.inside_all // max_samples))
+        self.total, self.peak, self.leak, self.kept = 0.0, 0.0, 0.0, {}
+        offsets.on_chunk = self.add
+
+    def add(self, start: int, d: np.ndarray) -> None:
+        """d (f, n, 3): the displacements of frames start .. start + f."""
+        if self.inside_all == 0 or start in self.kept:
+            return
+        dist = np.linalg.norm(d[:, self.inside, :2], axis=-1)
+        self.total += float(dist.sum())
+        self.peak = max(self.peak, float(dist.max(initial=0.0)))
+        if self.outside.any():
+            self.leak = max(self.leak, float(np.abs(d[:, self.outside]).max(initial=0.0)))
+        self.kept[start] = dist[(start + np.arange(len(d))) % self.stride == 0]
+
+    def result(self) -> dict:
+        """The figure; the chunks not read yet are computed first."""
+        if self.inside_all == 0:
+            return {"mean_m": 0.0, "p95_m": 0.0, "max_m": 0.0, "vertices": 0, "leak_max_m": 0.0}
+        for start in range(0, self.F, self.offsets.chunk):
+            if start not in self.kept:
+                self.offsets.compute_chunk(start)
+        n_in = int(self.inside.sum())
+        chunks = [self.kept[k] for k in sorted(self.kept)]
+        sample = np.concatenate(chunks) if chunks else np.zeros((0, n_in), np.float32)
+        zeros = np.zeros(len(sample) * (self.inside_all - n_in), np.float32)
+        p95 = float(np.percentile(np.concatenate([sample.ravel(), zeros]), 95)) if len(sample) else 0.0
+        return {"mean_m": self.total / (self.F * self.inside_all), "p95_m": p95, "max_m": self.peak,
+                "vertices": self.inside_all, "leak_max_m": self.leak}
 
 
 def _skin_and_simulate(character: Character, motion: Motion, cfg: AnimateConfig, report: dict | None,
@@ -400,10 +424,6 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
         pts = extreme_points(lambda sl: clip_points(character, S[sl], cfg), F)
     camera = Camera.fit(W, H, character.mesh.vertices, pts, cfg.camera, F)
     px_per_m = camera.height / camera.view_height
-    if "secondary_motion_m" in dyn_report:  # the figure in this animation's pixels
-        dyn_report["secondary_motion_px"] = {k.replace("_m", "_px"): v * px_per_m for k, v in
-                                             dyn_report["secondary_motion_m"].items() if k.endswith("_m")
-                                             and k != "leak_max_m"}
 
     with atomic_dir(out_dir, protect, sealed=sealed) as stage:
         with timings("character"):
@@ -477,6 +497,12 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                 for v in videos:
                     v.abort()
                 raise
+        if "motion_figure" in kept:  # gathered while the frames read the displacements
+            dyn_report["secondary_motion_m"] = kept["motion_figure"].result()
+        if "secondary_motion_m" in dyn_report:  # the figure in this animation's pixels
+            dyn_report["secondary_motion_px"] = {k.replace("_m", "_px"): v * px_per_m for k, v in
+                                                 dyn_report["secondary_motion_m"].items() if k.endswith("_m")
+                                                 and k != "leak_max_m"}
         if cfg.write_guidance:
             write_json(stage / "guidance" / "meta.json", guidance_meta(cfg, camera, m, F))
         glb = "off"

@@ -87,3 +87,29 @@ def test_dynamics_offsets_rebuild_the_simulated_vertices():
     np.testing.assert_allclose(plain, verts, atol=1e-6)
     _, idx_off, off_off = dynamics_offsets(ch, m, small_cfg("off"))
     assert len(idx_off) == 0 and off_off.shape[1] == 0
+
+
+def test_motion_figure_gathered_while_rendering_equals_the_figure_at_once():
+    """With keep, the secondary-motion figure comes from the chunks the renderer reads (no second pass over
+    the displacements); it equals the figure of one pass over the clip, and deform's on the same vertices."""
+    from rig2wave.animate import dynamics_offsets
+
+    ch = synth.character()
+    m = synth.motion(ch.skeleton, "sway", 2.5, 30)  # 75 frames: two chunks of 64
+    cfg = small_cfg("auto")
+    at_once, lazy, kept, calls = {}, {}, {}, []
+    dynamics_offsets(ch, m, cfg, at_once)
+    _, _, off = dynamics_offsets(ch, m, cfg, lazy, kept)
+    assert "secondary_motion_m" not in lazy
+    dyn = off.dyn
+    real = dyn.displacement
+    dyn.displacement = lambda frames: calls.append(frames.start) or real(frames)
+    for f in range(len(off)):  # the renderer reads every frame in order: each chunk computed once
+        off[f]
+    assert kept["motion_figure"].result() == at_once["secondary_motion_m"] and calls == [0, 64]
+    fig = at_once["secondary_motion_m"]
+    report: dict = {}
+    deform(ch, m, cfg, report)
+    for k in ("mean_m", "p95_m", "max_m", "leak_max_m"):
+        assert abs(fig[k] - report["secondary_motion_m"][k]) < 1e-6, k
+    assert fig["mean_m"] > 0.002 and fig["vertices"] == report["secondary_motion_m"]["vertices"]

@@ -328,11 +328,19 @@ class StreamedDynamics:
 
 class Offsets:
     """The displacements (F, n, 3) float32 of a StreamedDynamics, read frame by frame (``offsets[f]``) and
-    computed ``chunk`` frames at a time (one chunk cached): what a renderer consumes in frame order."""
+    computed ``chunk`` frames at a time (one chunk cached): what a renderer consumes in frame order.
+    ``on_chunk(start, d)``, when given, sees every chunk computed (a figure gathered while rendering)."""
 
-    def __init__(self, dyn: StreamedDynamics, chunk: int = 64) -> None:
-        self.dyn, self.chunk = dyn, int(chunk)
+    def __init__(self, dyn: StreamedDynamics, chunk: int = 64, on_chunk=None) -> None:
+        self.dyn, self.chunk, self.on_chunk = dyn, int(chunk), on_chunk
         self._start, self._data = -1, None
+
+    def compute_chunk(self, start: int) -> np.ndarray:
+        """The displacements of frames start .. start + chunk (on_chunk sees them)."""
+        d = self.dyn.displacement(slice(start, start + self.chunk))
+        if self.on_chunk is not None:
+            self.on_chunk(start, d)
+        return d
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -347,13 +355,13 @@ class Offsets:
             raise IndexError(f)
         start = f - f % self.chunk
         if start != self._start:
-            self._data, self._start = self.dyn.displacement(slice(start, start + self.chunk)), start
+            self._data, self._start = self.compute_chunk(start), start
         return self._data[f - start]
 
     def chunks(self):
         """(first frame, (f, n, 3) displacements) over the clip."""
         for start in range(0, len(self), self.chunk):
-            yield start, self.dyn.displacement(slice(start, start + self.chunk))
+            yield start, self.compute_chunk(start)
 
     def __array__(self, dtype=None, copy=None):
         out = np.empty(self.shape, np.float32)
