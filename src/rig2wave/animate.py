@@ -33,7 +33,8 @@ from rig2wave.io.png import PngPool
 from rig2wave.io.video import VideoWriter
 from rig2wave.motion import MotionConfig, load_source, retarget
 from rig2wave.render.camera import Camera, CameraConfig, extreme_points
-from rig2wave.render.guidance import GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, contact_sheet, frame_guidance
+from rig2wave.render.guidance import (GUIDANCE_BUFFERS, SEQUENCES, GuidanceConfig, contact_sheet, frame_guidance,
+                                      sheet_row)
 from rig2wave.render.openpose import draw_openpose, keypoints_from_world
 from rig2wave.render.skinning import SKINNING
 from rig2wave.runtime import Timings, info, progress, run_record
@@ -444,7 +445,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                     raster.set_edges(**edge_params(cfg.style))
                     buffers_needed = tuple(dict.fromkeys(buffers_needed + GPU_STYLE_BUFFERS))
                 sampled = set(np.linspace(0, F - 1, min(F, PREVIEW_FRAMES)).round().astype(int).tolist())
-                sheet_g, sheet_f = [], []
+                sheet_rows = []  # shrunk rows only: no sampled frame's full-size buffers are held
 
                 def finish(f: int, b: dict):  # guidance PNGs and the styled frame of frame f
                     g = None
@@ -461,8 +462,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                     for v in videos:
                         v.append(frame)
                     if g is not None and f in sampled:
-                        sheet_g.append(g)
-                        sheet_f.append(frame)
+                        sheet_rows.append(sheet_row(g, frame))
 
                 # frame f is finished on one worker thread (numpy, cv2 and zlib release the GIL) while
                 # the rasterizer draws frame f + 1
@@ -487,8 +487,8 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
                     finally:
                         for _, fut in pending:
                             fut.cancel()
-                if sheet_g:
-                    pool.submit(stage / "preview.png", contact_sheet(sheet_g, sheet_f))
+                if sheet_rows:
+                    pool.submit(stage / "preview.png", contact_sheet(sheet_rows))
                 pool.close()
                 for v in videos:
                     v.close()

@@ -168,3 +168,29 @@ def test_hundreds_of_extra_limbs_are_refused_from_the_file(tmp_path, capsys):
     (tmp_path / "many.yaml").write_text(yaml.safe_dump(cfg))
     assert main(["build", str(p["drawing"]), "--joints", str(tmp_path / "many.yaml"), "--out", str(tmp_path / "c")]) == 2
     assert f"616 joints, more than the {MAX_CHAR_CFG_JOINTS}" in _error(capsys)
+
+
+def test_ad_motion_config_reads_its_long_bvh_header_first(tmp_path):
+    """issue 9 item 9 through an AnimatedDrawings motion config: the cut and the output window decide
+    the frames read, the frame limit is checked from the BVH header."""
+    from rig2wave.motion import export_builtin
+
+    wave = [p for p in export_builtin(tmp_path) if p.stem == "wave"][0].read_text().splitlines()
+    m = wave.index("MOTION")
+    F = 100_000
+    (tmp_path / "long.bvh").write_text("\n".join(wave[:m] + ["MOTION", f"Frames: {F}", "Frame Time: 0.0333333"])
+                                       + "\n" + (wave[m + 3] + "\n") * F + "this line is never read\n")
+    cfg = tmp_path / "motion.yaml"
+    cfg.write_text("filepath: long.bvh\nstart_frame_idx: 5\nend_frame_idx: null\nup: +y\n")
+    src = load_source(cfg, MotionConfig(end=10))
+    assert src.num_frames == 11 and src.meta["frames_in_file"] == F and src.meta["frames_read"] == 16
+    assert src.meta["format"] == "ad_motion" and src.meta["trimmed"] == [5, 16]
+    with pytest.raises(InputError, match=r"motion config '.*motion.yaml' has 99995 frames at 30 fps \(100000 in "
+                                         r"the file\), more than the limit"):
+        load_source(cfg, MotionConfig())
+    cfg.write_text("filepath: long.bvh\nstart_frame_idx: 100\nend_frame_idx: 140\nup: +y\n")
+    src = load_source(cfg, MotionConfig())  # the cut alone: its 40 frames are read, not the file's 100,000
+    assert src.num_frames == 40 and src.meta["frames_read"] == 140
+    cfg.write_text("filepath: long.bvh\nstart_frame_idx: 100000\nup: +y\n")
+    with pytest.raises(InputError, match=r"start_frame_idx 100000 is past the end of .*long.bvh' \(100000 frames\)"):
+        load_source(cfg, MotionConfig(end=10))

@@ -28,6 +28,9 @@ _KINDS = {(2, 1, "uint8"): (8, 0), (2, 1, "uint16"): (16, 0), (3, 3, "uint8"): (
 
 _UP = 2  # PNG filter type "Up"
 
+#: Bytes of images a PngPool holds queued before submit waits (2-3 frames of 4096x4096 RGB).
+MAX_PENDING_BYTES = 128 << 20
+
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
     return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
@@ -74,24 +77,30 @@ class PngPool:
     """Encode PNGs on worker threads (zlib releases the GIL). Paths go into a staging folder that
     the caller renames atomically; ``close`` waits and re-raises the first error."""
 
-    def __init__(self, workers: int | None = None) -> None:
+    def __init__(self, workers: int | None = None, max_bytes: int = MAX_PENDING_BYTES) -> None:
         self.pool = ThreadPoolExecutor(max_workers=workers or min(4, (os.cpu_count() or 2)))
-        self.futures: list[Future] = []
+        self.futures: list[tuple[Future, int]] = []
+        self.max_bytes = max_bytes
+        self.pending_bytes = 0  # bytes of the submitted images not yet known to be written
 
     def submit(self, path: Path, img: np.ndarray) -> None:
-        self.futures.append(self.pool.submit(write_png, Path(path), np.asarray(img)))
-        if len(self.futures) > 256:  # bound memory: wait for the oldest
-            done, self.futures = self.futures[:128], self.futures[128:]
-            for f in done:
-                f.result()
+        """Queue ``img`` for ``path``; waits for the oldest images while more than ``max_bytes`` (or
+        256 images) are queued, so memory stays bounded at any frame size (a 4096x4096 RGB frame is 50 MB)."""
+        img = np.asarray(img)
+        self.futures.append((self.pool.submit(write_png, Path(path), img), img.nbytes))
+        self.pending_bytes += img.nbytes
+        while len(self.futures) > 1 and (self.pending_bytes > self.max_bytes or len(self.futures) > 256):
+            f, n = self.futures.pop(0)
+            f.result()
+            self.pending_bytes -= n
 
     def close(self, raise_errors: bool = True) -> None:
         try:
-            for f in self.futures:
+            for f, _ in self.futures:
                 if raise_errors:
                     f.result()
                 else:
                     f.exception()
         finally:
-            self.futures = []
+            self.futures, self.pending_bytes = [], 0
             self.pool.shutdown(wait=True)

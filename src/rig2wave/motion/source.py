@@ -176,34 +176,45 @@ def read_settings(cfg: MotionConfig) -> dict[str, Any]:
             "frames": [cfg.start, cfg.end, cfg.fps, cfg.max_frames]}
 
 
-def frames_wanted(cfg: MotionConfig, path: str | Path):
+def frames_wanted(cfg: MotionConfig, path: str | Path, cut: tuple[int, int | None] = (0, None),
+                  what: str | None = None):
     """For parse_bvh: from the MOTION header alone, refuse a clip whose output (cfg.fps, [start, end))
-    exceeds cfg.max_frames, and read only the source frames that output needs."""
+    exceeds cfg.max_frames, and read only the source frames that output needs. ``cut``: the clip is
+    the file's source frames [first, last) (an AnimatedDrawings motion config's start/end_frame_idx;
+    last None = to the end); ``what``: the file named in messages (default ``path``)."""
     import math
 
+    first, last = cut
+    what = what or f"motion '{path}'"
+
     def wanted(declared: int, frame_time: float) -> int | None:
+        if first >= declared:
+            raise InputError(f"{what}: start_frame_idx {first} is past the end of '{path}' ({declared} "
+                             f"frames); lower it")
+        clip = (declared if last is None else min(last, declared)) - first  # source frames of the clip
         src_fps = _snap_fps(frame_time)
         fps = float(cfg.fps or src_fps)
-        n_out = int(math.floor((declared - 1) * fps / src_fps + 1e-9)) + 1  # retarget's _count_output_frames
+        n_out = int(math.floor((clip - 1) * fps / src_fps + 1e-9)) + 1  # retarget's _count_output_frames
         end = n_out if cfg.end is None else min(cfg.end, n_out)
         if end - cfg.start > cfg.max_frames:
-            raise InputError(f"motion '{path}' has {end - cfg.start} frames at {fps:g} fps ({declared} in the "
+            raise InputError(f"{what} has {end - cfg.start} frames at {fps:g} fps ({declared} in the "
                              f"file), more than the limit of {cfg.max_frames}; pick a part with --start/--end "
                              f"(output frames), e.g. --start 0 --end {cfg.max_frames}")
         if cfg.end is None:
-            return None
-        return int(math.ceil((end - 1) * src_fps / fps)) + 2  # the last output frame interpolates two
+            return None if last is None else first + clip
+        return first + min(clip, int(math.ceil((end - 1) * src_fps / fps)) + 2)  # the last output frame interpolates two
 
     return wanted
 
 
-def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None) -> SourceMotion:
-    """Read a BVH file into a SourceMotion (mapped, Y-up, metres)."""
+def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None, wanted=None) -> SourceMotion:
+    """Read a BVH file into a SourceMotion (mapped, Y-up, metres); ``wanted``: parse_bvh's frames_wanted
+    callback (default ``frames_wanted(cfg, path)``: the output window of ``cfg``)."""
     from rig2wave.motion.bvh import parse_bvh
     from rig2wave.motion.mapping import load_mapping_file, map_joints
 
     cfg = cfg or MotionConfig()
-    data = parse_bvh(path, frames_wanted(cfg, path))
+    data = parse_bvh(path, wanted or frames_wanted(cfg, path))
     R, T = data.local_transforms()
     rest_file = np.zeros_like(data.offsets)
     for j, p in enumerate(data.parents):
@@ -278,12 +289,9 @@ def source_from_ad_motion(path: str | Path, cfg: MotionConfig | None = None) -> 
                          f"filepath, start_frame_idx, end_frame_idx, up, scale); give that or a .bvh file")
     ad = read_motion_config(path)
     read_cfg = cfg if cfg.up_axis != "auto" else dc_replace(cfg, up_axis=ad.up)
-    # the output window applies after the AD cut: read the file's frames up to the cut's end
-    read_cfg = dc_replace(read_cfg, start=0, end=ad.end, fps=None, max_frames=10_000_000)
-    src = source_from_bvh(ad.bvh, read_cfg)
-    if ad.start >= src.num_frames:
-        raise InputError(f"motion config '{path}': start_frame_idx {ad.start} is past the end of '{ad.bvh}' "
-                         f"({src.num_frames} frames); lower it")
+    # the output window applies after the AD cut: from the BVH's header, refuse a clip over the frame limit and
+    # read only the frames up to the output window's end inside the cut (header-first, like a plain BVH)
+    src = source_from_bvh(ad.bvh, read_cfg, frames_wanted(cfg, ad.bvh, (ad.start, ad.end), f"motion config '{path}'"))
     src = src.trimmed(ad.start, ad.end)
     src.meta.update({"source": str(path), "format": "ad_motion", "bvh": str(ad.bvh), "read_with": read_settings(cfg),
                      "ad_frames": [ad.start, ad.end], "ad_recorded": ad.recorded})

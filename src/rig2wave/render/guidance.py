@@ -82,22 +82,42 @@ def frame_guidance(buffers: dict[str, np.ndarray], pose: np.ndarray, near: float
 
 #: Columns of the guidance contact sheet (preview.png).
 PREVIEW_COLUMNS = ("coarse", "mask", "coarse_masked", "pose", "depth")
+#: Longest side of one contact-sheet cell in pixels: larger frames are shrunk (area average), so the
+#: preview of a 4096x4096 clip is 3072 pixels wide, not 24576, and the sampled rows stay small.
+PREVIEW_CELL_SIDE = 512
 
 
-def contact_sheet(frames: list[dict[str, np.ndarray]], final: list[np.ndarray] | None = None) -> np.ndarray:
+def _cell(img: np.ndarray, scale: float) -> np.ndarray:
+    """(h, w, 3) uint8 cell of one guidance image (grey and 16-bit depth shown as grey), shrunk by ``scale``."""
+    if img.dtype == np.uint16:
+        img = (img >> 8).astype(np.uint8)
+    if scale < 1.0:
+        import cv2
+
+        h, w = img.shape[:2]
+        img = cv2.resize(img, (max(1, round(w * scale)), max(1, round(h * scale))), interpolation=cv2.INTER_AREA)
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    return img[..., :3]
+
+
+def sheet_row(g: dict[str, np.ndarray], final: np.ndarray | None = None,
+              max_side: int = PREVIEW_CELL_SIDE) -> np.ndarray:
+    """One contact-sheet row (h, 5 or 6 w, 3) uint8: C, M, C(1-M), P, depth (and the final frame) of one
+    frame, each cell shrunk to at most ``max_side`` pixels on its long side (the caller keeps only rows,
+    never a sampled frame's full-size buffers)."""
+    H, W = g["coarse"].shape[:2]
+    scale = min(1.0, max_side / max(H, W))
+    cells = [_cell(g[k], scale) for k in PREVIEW_COLUMNS]
+    if final is not None:
+        cells.append(_cell(as_rgb(final), scale))  # RGBA (transparent) frames composited on white
+    return np.concatenate(cells, axis=1)
+
+
+def contact_sheet(frames: list[dict[str, np.ndarray]] | list[np.ndarray],
+                  final: list[np.ndarray] | None = None) -> np.ndarray:
     """One RGB uint8 image: a row per sampled frame with C, M, C(1-M), P, depth (and the final frame),
-    depth shown as grey (near = bright)."""
-    rows = []
-    for i, g in enumerate(frames):
-        cells = []
-        for k in PREVIEW_COLUMNS:
-            img = g[k]
-            if k == "depth":
-                img = (img >> 8).astype(np.uint8)
-            if img.ndim == 2:
-                img = np.repeat(img[..., None], 3, axis=2)
-            cells.append(img[..., :3])
-        if final is not None:
-            cells.append(as_rgb(final[i]))  # RGBA (transparent) frames composited on white
-        rows.append(np.concatenate(cells, axis=1))
+    depth shown as grey (near = bright). ``frames``: guidance dicts, or rows made by :func:`sheet_row`."""
+    rows = [g if isinstance(g, np.ndarray) else sheet_row(g, None if final is None else final[i])
+            for i, g in enumerate(frames)]
     return np.concatenate(rows, axis=0)

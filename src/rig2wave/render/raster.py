@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rig2wave.errors import MissingDependencyError, Rig2WaveError
+from rig2wave.errors import ConfigError, MissingDependencyError, Rig2WaveError
 from rig2wave.render.camera import Camera
 
 BUFFERS = ("color", "alpha", "depth", "normal", "part", "face_id", "attr", "line")
@@ -243,6 +243,18 @@ def _variant_for(buffers) -> tuple[int, int, int, int]:
             int("line" in b), face)
 
 
+def check_render_size(info: dict, width: int, height: int) -> None:
+    """Refuse (ConfigError, one line) a render target larger than the OpenGL driver's limits
+    (``info``: moderngl ``Context.info``: GL_MAX_TEXTURE_SIZE, GL_MAX_RENDERBUFFER_SIZE, GL_MAX_VIEWPORT_DIMS)."""
+    limits = [int(info.get(k, 1 << 30)) for k in ("GL_MAX_TEXTURE_SIZE", "GL_MAX_RENDERBUFFER_SIZE")]
+    vp = info.get("GL_MAX_VIEWPORT_DIMS") or (1 << 30, 1 << 30)
+    max_w, max_h = min(limits + [int(vp[0])]), min(limits + [int(vp[1])])
+    if width > max_w or height > max_h:
+        raise ConfigError(f"animate.size = '{width}x{height}' is larger than this OpenGL driver renders "
+                          f"({max_w}x{max_h} at most); choose a smaller --size, e.g. {min(width, max_w)}x"
+                          f"{min(height, max_h)}")
+
+
 class Rasterizer:
     """A reusable headless GL context of size (width, height) pixels.
 
@@ -265,6 +277,11 @@ class Rasterizer:
                 "install Mesa's EGL and llvmpipe (Debian: apt-get install libegl1 libgl1-mesa-dri) "
                 "and check with 'rig2wave env'"
             ) from None
+        try:
+            check_render_size(self.ctx.info, self.width, self.height)
+        except ConfigError:
+            self.ctx.release()
+            raise
         self._filter = {"linear": mgl.LINEAR, "nearest": mgl.NEAREST}[texture_filter]
         self._triangles = mgl.TRIANGLES
         self.cull_back_faces = bool(cull_back_faces)
@@ -529,7 +546,10 @@ class Rasterizer:
         if "alpha" in buffers:
             out["alpha"] = fg
         if "line" in buffers:  # alpha = 1 + 254 * line on the character
-            out["line"] = np.where(fg, (c[..., 3].astype(np.float32) - 1.0) * np.float32(1.0 / 254.0), np.float32(0.0))
+            line = np.zeros(fg.shape, np.float32)  # computed in place: no full-frame temporaries (4096^2: 67 MB each)
+            np.subtract(c[..., 3], np.float32(1.0), out=line, where=fg, casting="unsafe")
+            np.multiply(line, np.float32(1.0 / 254.0), out=line)
+            out["line"] = line
         geom = [k for k in ("depth", "attr", "normal", "part") if k in buffers] if targets >= 2 else []
         if geom:
             H, W = fg.shape
@@ -540,18 +560,21 @@ class Rasterizer:
             if len(rows):
                 box = (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
                 crop = (slice(box[0], box[1]), slice(box[2], box[3]))
-                g = np.ascontiguousarray(self._read_target(fbo, 1, 4, "u4", box))
+                g = self._read_target(fbo, 1, 4, "u4", box)  # a view of the read-back, rows flipped, no copy
                 m = fg[crop]
+                # written in place into the background-filled buffers, only where m (no full-frame temporaries)
                 if "depth" in buffers:
-                    out["depth"][crop] = np.where(m, g[..., 0].view(np.float32), np.float32(np.inf))
+                    np.copyto(out["depth"][crop], g[..., 0].view(np.float32), where=m)
                 if "attr" in buffers:
-                    out["attr"][crop] = np.where(m, g[..., 1].view(np.float32), np.float32(0.0))
+                    np.copyto(out["attr"][crop], g[..., 1].view(np.float32), where=m)
                 s16 = g[..., 2:].view(np.int16)  # (h, w, 4): nx, ny, nz (snorm16), part + 1 (uint16)
                 if "normal" in buffers:
-                    n = np.maximum(s16[..., :3].astype(np.float32) * np.float32(1.0 / 32767.0), np.float32(-1.0))
-                    out["normal"][crop] = np.where(m[..., None], n, np.float32(0.0))
-                if "part" in buffers:
-                    out["part"][crop] = np.where(m, s16[..., 3].view(np.uint16).astype(np.int32) - 1, -1)
+                    n = out["normal"][crop]
+                    np.multiply(s16[..., :3], np.float32(1.0 / 32767.0), out=n, where=m[..., None], casting="unsafe")
+                    np.maximum(n, np.float32(-1.0), out=n)
+                if "part" in buffers:  # uint16 part + 1 minus 1 into int16 (0 - 1 wraps to -1, as before)
+                    np.subtract(s16[..., 3].view(np.uint16), np.uint16(1), out=out["part"][crop], where=m,
+                                casting="unsafe")
         if "edges" in buffers:
             out["edges"] = self._edges(fg)
         if targets >= 3 and "face_id" in buffers:
