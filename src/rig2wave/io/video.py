@@ -4,7 +4,7 @@ inside ``with``) removes it, so a failure leaves no partial video and keeps an e
 
 The format follows the suffix of ``path`` (dispatch table :data:`FORMATS`):
 
-* ``.mp4``: H.264 (libx264, yuv420p, BT.709 limited range, tagged, CRF 18) through imageio-ffmpeg, streamed;
+* ``.mp4``: H.264 (libx264, yuv420p, BT.709 limited range, tagged, :data:`MP4_X264`) through imageio-ffmpeg, streamed;
   odd sizes are padded to even by repeating the last row/column (yuv420p needs even sizes); RGBA is
   composited on white.
 * ``.gif``: rig2wave.io.gif: one 255-colour palette for the clip (from evenly sampled frames), frame
@@ -35,6 +35,12 @@ BT709 = ["-vf", "scale=out_color_matrix=bt709:out_range=tv,"
          "setparams=range=tv:color_primaries=bt709:color_trc=bt709:colorspace=bt709"]
 
 
+#: libx264 settings: the ultrafast preset at CRF 22 on one thread costs about half the CPU of veryfast at CRF 18
+#: (char1, 500x500: 4.4 vs 7.8 CPU-ms per frame) for the same look (PSNR to the frames 40.7 vs 39.5 dB,
+#: worst frame 39.3 vs 38.6; the 4:2:0 chroma of the coloured lines bounds both) in 2.4x the bytes.
+MP4_X264 = ["-crf", "22", "-preset", "ultrafast", "-threads", "1"]
+
+
 class _Mp4:
     def __init__(self, tmp: Path, fps: float) -> None:
         self.tmp, self.fps, self.gen = tmp, fps, None
@@ -50,7 +56,7 @@ class _Mp4:
             self.gen = imageio_ffmpeg.write_frames(
                 str(self.tmp), (rgb.shape[1], rgb.shape[0]), fps=self.fps, codec="libx264",
                 pix_fmt_out="yuv420p", quality=None, macro_block_size=1, ffmpeg_log_level="error",
-                output_params=["-crf", "18", "-preset", "veryfast", "-movflags", "+faststart", *BT709])
+                output_params=[*MP4_X264, "-movflags", "+faststart", *BT709])
             self.gen.send(None)
         self.gen.send(np.ascontiguousarray(rgb))
 

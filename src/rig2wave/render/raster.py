@@ -32,12 +32,17 @@ test, attribute interpolation) used by the tests to check the fast path on tiny 
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from rig2wave.errors import ConfigError, MissingDependencyError, Rig2WaveError
 from rig2wave.render.camera import Camera
 
 BUFFERS = ("color", "alpha", "depth", "normal", "part", "face_id", "attr", "line")
+
+#: The line buffer of a colour-target alpha code: 0 off the character, (code - 1) / 254 on it.
+_LINE_OF_CODE = np.where(np.arange(256) > 0, (np.arange(256, dtype=np.float32) - 1.0) * np.float32(1.0 / 254.0),
+                         np.float32(0.0)).astype(np.float32)
 
 #: Buffers drawn only when asked for (``edges``: after ``set_edges``).
 EXTRA_BUFFERS = ("edges",)
@@ -539,17 +544,16 @@ class Rasterizer:
         # The packed target is not cleared: it is read only inside the character's bounding box (from the
         # colour target's alpha) and its pixels off the character are set to the background values.
         out: dict[str, np.ndarray] = {}
-        c = self._read_target(fbo, 0, 4, "f1")
-        if "color" in buffers:
-            out["color"] = np.ascontiguousarray(c[..., :3])
-        fg = c[..., 3] > 0
+        raw = fbo.read(viewport=(0, 0, self.width, self.height), components=4, attachment=0, dtype="f1")
+        rgba = np.frombuffer(raw, np.uint8).reshape(self.height, self.width, 4)  # rows bottom-up
+        if "color" in buffers:  # cv2: the channel drop and the row flip as two fast contiguous passes
+            out["color"] = cv2.flip(cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB), 0)
+        code = rgba[::-1, :, 3]
+        fg = code > 0
         if "alpha" in buffers:
             out["alpha"] = fg
-        if "line" in buffers:  # alpha = 1 + 254 * line on the character
-            line = np.zeros(fg.shape, np.float32)  # computed in place: no full-frame temporaries (4096^2: 67 MB each)
-            np.subtract(c[..., 3], np.float32(1.0), out=line, where=fg, casting="unsafe")
-            np.multiply(line, np.float32(1.0 / 254.0), out=line)
-            out["line"] = line
+        if "line" in buffers:  # alpha = 1 + 254 * line on the character, 0 off it (a table: no temporaries)
+            out["line"] = _LINE_OF_CODE[code]
         geom = [k for k in ("depth", "attr", "normal", "part") if k in buffers] if targets >= 2 else []
         if geom:
             H, W = fg.shape

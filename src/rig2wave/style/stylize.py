@@ -215,20 +215,32 @@ def _draw_lines(buffers: dict, cfg: StyleConfig, line_rgb: np.ndarray, width: fl
     # distance (px) to the line centre: inner lines are centred on their front pixels; the
     # silhouette line runs along the boundary (half-way between its inside and outside pixels),
     # centred on it or, with silhouette_inside, lying inside it like a drawn outline
-    boundary = 0.5 * (_distance(sil_in) + _distance(sil_out))
-    if cfg.silhouette_inside:
+    # (float32 throughout, in place: the same values as the plain expressions in the comments)
+    boundary = _distance(sil_in)
+    boundary += _distance(sil_out)
+    boundary *= np.float32(0.5)  # 0.5 * (d_in + d_out)
+    if cfg.silhouette_inside:  # where(fg, |b - w / 2|, b + w / 2)
         fg = np.asarray(buffers["alpha"], bool)
-        boundary = np.where(fg, np.abs(boundary - 0.5 * width), boundary + 0.5 * width)
-    dist = np.minimum(_distance(inner), boundary)
-    coverage = np.clip(0.5 * width + 0.5 - dist, 0.0, 1.0)
-    if drawn is not None:
-        coverage = np.maximum(coverage, np.clip(drawn, 0.0, 1.0))
-    # colour * (1 - c) + line * c over the whole crop (where c = 0 it is the colour itself, exactly):
-    # cheaper than gathering the covered pixels
-    cov = coverage.astype(np.float32, copy=False)[..., None]
-    out = color.astype(np.float32)
-    out *= np.float32(1.0) - cov
-    out += line_rgb * cov
-    np.rint(out, out=out)
-    np.clip(out, 0, 255, out=out)
-    return out.astype(np.uint8)
+        half = np.float32(0.5 * width)
+        inside = boundary - half
+        np.abs(inside, out=inside)
+        boundary += half
+        np.copyto(boundary, inside, where=fg)
+    dist = np.minimum(_distance(inner), boundary, out=boundary)
+    coverage = np.subtract(np.float32(0.5 * width + 0.5), dist, out=dist)  # clip(w / 2 + 1 / 2 - dist, 0, 1)
+    if drawn is not None:  # max(clip(c), clip(drawn)) = clip(max(c, drawn))
+        np.maximum(coverage, drawn, out=coverage)
+    np.maximum(coverage, np.float32(0.0), out=coverage)
+    np.minimum(coverage, np.float32(1.0), out=coverage)
+    # colour * (1 - c) + line * c over the whole crop (where c = 0 it is the colour itself, exactly), one
+    # channel plane at a time (numpy broadcasting a (.., 1) factor over (.., 3) is 4x slower)
+    keep = np.float32(1.0) - coverage
+    planes = []
+    for k in range(3):
+        p = color[..., k].astype(np.float32)
+        p *= keep
+        p += line_rgb[k] * coverage
+        np.rint(p, out=p)
+        np.clip(p, 0, 255, out=p)
+        planes.append(p.astype(np.uint8))
+    return cv2.merge(planes)
