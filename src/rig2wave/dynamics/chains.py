@@ -133,10 +133,12 @@ def lateral_links(chains: Chains) -> tuple[np.ndarray, np.ndarray]:
 
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance from points p (..., 3) to segments a-b (..., 3) (broadcast) and the closest points."""
-    ab = b - a
-    t = np.clip(np.sum((p - a) * ab, -1) / np.maximum(np.sum(ab * ab, -1), 1e-18), 0.0, 1.0)
+    ab = b - a  # np.add.reduce / minimum-maximum: np.sum / np.clip / np.linalg.norm bit for bit, less overhead
+    t = np.minimum(np.maximum(np.add.reduce((p - a) * ab, -1) / np.maximum(np.add.reduce(ab * ab, -1), 1e-18), 0.0),
+                   1.0)
     q = a + t[..., None] * ab
-    return np.linalg.norm(p - q, axis=-1), q
+    e = p - q
+    return np.sqrt(np.add.reduce(e * e, -1)), q
 
 
 @dataclass

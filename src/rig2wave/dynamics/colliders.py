@@ -79,15 +79,15 @@ def push_out(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray) ->
     of all penetrated capsules are summed (capsules rarely overlap at a point)."""
     from rig2wave.dynamics.chains import point_segment_distance
 
-    radius = np.broadcast_to(radius, (len(p), len(A)))
     c = 0.5 * (A + B)
-    R = 0.5 * np.linalg.norm(B - A, axis=-1)[None] + radius
-    d2 = np.sum(p * p, 1)[:, None] + np.sum(c * c, 1)[None] - 2.0 * p @ c.T
+    e = B - A
+    R = 0.5 * np.sqrt(np.add.reduce(e * e, 1))[None] + radius
+    d2 = np.add.reduce(p * p, 1)[:, None] + np.add.reduce(c * c, 1)[None] - 2.0 * p @ c.T
     i, k = np.nonzero((d2 < R * R) & (radius > 0))
     if len(i) == 0:
         return p
     d, q = point_segment_distance(p[i], A[k], B[k])
-    pen = radius[i, k] - d
+    pen = (radius[i, k] if radius.ndim == 2 else radius[k]) - d
     hit = pen > 0
     if not hit.any():
         return p

@@ -53,8 +53,19 @@ class ChainParams:
     link_k: float = 0.0
 
 
+def _norm(v: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (..., 1) lengths: np.linalg.norm(v, axis=-1, keepdims=True) bit for bit, without its
+    per-call checks (this is the simulation's hot loop, on arrays of a few dozen particles)."""
+    return np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))
+
+
+def _clip(x: np.ndarray, lo, hi) -> np.ndarray:
+    """np.clip(x, lo, hi) bit for bit (lo <= hi), without its wrapper's overhead."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+    return v / np.maximum(_norm(v), 1e-12)
 
 
 def link_force(X: np.ndarray, p: ChainParams) -> np.ndarray:
@@ -66,8 +77,8 @@ def link_force(X: np.ndarray, p: ChainParams) -> np.ndarray:
         return out
     a, b = p.links[:, 0], p.links[:, 1]
     d = X[b, 1:] - X[a, 1:]  # (P, D, 3)
-    n = np.linalg.norm(d, axis=-1)
-    excess = n - np.clip(n, p.link_range[:, :1] * p.link_rest, p.link_range[:, 1:] * p.link_rest)
+    n = _norm(d)[..., 0]
+    excess = n - _clip(n, p.link_range[:, :1] * p.link_rest, p.link_range[:, 1:] * p.link_rest)
     f = (p.link_k * excess / np.maximum(n, 1e-12))[..., None] * d
     np.add.at(out, a, f)
     np.add.at(out, b, -f)
@@ -85,23 +96,27 @@ def constrain(Y: np.ndarray, p: ChainParams, cap_a: np.ndarray | None, cap_b: np
     """Segment lengths (two-way Gauss-Seidel, strain ~1e-2 at dt = 1/120 s), then collisions,
     then the strain clamped to 10 % root to tip; Y in place."""
     C, D = p.length.shape
+    L = p.length.T[:, :, None]  # (D, C, 1)
+    Z = Y.transpose(1, 0, 2).copy()  # (D+1, C, 3): each joint's row contiguous (same arithmetic as on Y)
     for _ in range(iterations):
         for k in range(D):
-            d = Y[:, k + 1] - Y[:, k]
-            corr = (1.0 - p.length[:, k, None] / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)) * d
+            d = Z[k + 1] - Z[k]
+            corr = (1.0 - L[k] / np.maximum(_norm(d), 1e-12)) * d
             if k == 0:
-                Y[:, 1] -= corr
+                Z[1] -= corr
             else:
-                Y[:, k] += 0.5 * corr
-                Y[:, k + 1] -= 0.5 * corr
+                corr *= 0.5
+                Z[k] += corr
+                Z[k + 1] -= corr
     if cap_a is not None and len(cap_a):
-        rad = np.repeat(p.collide_radius, D, axis=0)
-        Y[:, 1:] = push_out(Y[:, 1:].reshape(-1, 3), cap_a, cap_b, rad).reshape(C, D, 3)
+        rad = np.concatenate([p.collide_radius] * D)  # particle (k, c) -> its chain's radii
+        Z[1:] = push_out(Z[1:].reshape(-1, 3), cap_a, cap_b, rad).reshape(D, C, 3)
+    lo, hi = 0.9 * L, 1.1 * L
     for k in range(D):  # safety net for violent motion (teleports): strain never above 10 %
-        d = Y[:, k + 1] - Y[:, k]
-        n = np.linalg.norm(d, axis=-1, keepdims=True)
-        L = p.length[:, k, None]
-        Y[:, k + 1] = Y[:, k] + d / np.maximum(n, 1e-12) * np.clip(n, 0.9 * L, 1.1 * L)
+        d = Z[k + 1] - Z[k]
+        n = _norm(d)
+        Z[k + 1] = Z[k] + d / np.maximum(n, 1e-12) * _clip(n, lo[k], hi[k])
+    Y[:] = Z.transpose(1, 0, 2)
     return Y
 
 
@@ -130,7 +145,7 @@ def step(X: np.ndarray, X_prev: np.ndarray, xhat: np.ndarray, R: np.ndarray,
     damp = np.exp(-p.drag * dt)[:, None, None]
     v_root = (X[:, 0] - X_prev[:, 0])[:, None, :]
     rel = (X[:, 1:] - X_prev[:, 1:] - v_root) * damp
-    speed = np.linalg.norm(rel, axis=-1, keepdims=True)
+    speed = _norm(rel)
     vmax = max_speed * dt
     rel = np.where(speed > vmax, rel * (vmax / np.maximum(speed, 1e-12)), rel)
     Y = np.empty_like(X)
