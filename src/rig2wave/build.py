@@ -74,7 +74,8 @@ def build_character(cfg: BuildConfig, timings: Timings | None = None) -> Charact
 
     def weights():
         state["weights"] = compute_skin_weights(state["rec"].mesh, state["skeleton"], cfg.rig,
-                                                exclude=state["drawing"].meta.get("virtual_joints", ()))
+                                                exclude=state["drawing"].meta.get("virtual_joints", ()),
+                                                cloth=state["rec"].sdi_weight)
 
     def hidden():  # body textures with the surfaces under the hair completed per limb (issue 11)
         rec, d, (sj, sw) = state["rec"], state["drawing"], state["weights"]

@@ -34,7 +34,8 @@ def sim():
     ch = _blend(synth.character())
     m = synth.motion(ch.skeleton, "sway", 1.0, 30)
     world, skinned = synth.pose(ch, m)
-    res = simulate_detailed(ch, world, skinned, 30, DynamicsConfig(collide=False, preset="bouncy"))
+    # cloth_smooth_m=0: the cloth's sheet smoothing and strain limit, like the push-out, are not bones
+    res = simulate_detailed(ch, world, skinned, 30, DynamicsConfig(collide=False, preset="bouncy", cloth_smooth_m=0.0))
     return ch, world, skinned, res
 
 

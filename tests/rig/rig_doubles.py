@@ -52,8 +52,26 @@ def _mc(sdf, origin, h):
     return v.astype(np.float32), f.astype(np.int32)  # skimage: CCW seen from outside for -inside fields
 
 
-def make_mesh(h: float = 0.02, extra_arm: bool = False) -> Mesh:
-    """Body (part 0) and hair (part 1) as two closed components; h = grid spacing in metres."""
+#: a skirt (make_mesh(skirt=True)): a solid cone around the hips, (y top, radius top, y hem, radius hem)
+SKIRT = (1.0, 0.14, 0.55, 0.26)
+
+
+def _skirt(p):
+    """Signed distance (approximately) to the SKIRT cone: its side, capped at the waist and the hem."""
+    y0, r0, y1, r1 = SKIRT
+    t = np.clip((y0 - p[..., 1]) / (y0 - y1), 0.0, 1.0)
+    side = np.hypot(p[..., 0], p[..., 2]) - (r0 + t * (r1 - r0))
+    return np.maximum(side, np.maximum(p[..., 1] - y0, y1 - p[..., 1]))
+
+
+def skirt_sdi(mesh: Mesh, h: float) -> np.ndarray:
+    """(V,) float32 SDI weight of the skirt double: 1 on the cone's surface (within a grid cell), else 0."""
+    return ((mesh.part == 0) & (np.abs(_skirt(mesh.vertices.astype(np.float64))) < h)).astype(np.float32)
+
+
+def make_mesh(h: float = 0.02, extra_arm: bool = False, skirt: bool = False) -> Mesh:
+    """Body (part 0) and hair (part 1) as two closed components; h = grid spacing in metres; skirt: a
+    skirt around the thighs (SKIRT, skirt_sdi gives its mask)."""
     origin = np.array([-0.85, -0.05, -0.25]) + 0.0037
     n = np.ceil(np.array([1.7, 1.85, 0.5]) / h).astype(int)
     g = np.stack(np.meshgrid(*[origin[k] + h * np.arange(n[k]) for k in range(3)], indexing="ij"), -1)
@@ -64,6 +82,8 @@ def make_mesh(h: float = 0.02, extra_arm: bool = False) -> Mesh:
         e = EXTRA_ARM
         body = np.minimum(body, _capsule(g, e["right_arm_2"], e["right_forearm_2"], 0.04))
         body = np.minimum(body, _capsule(g, e["right_forearm_2"], e["right_hand_2"], 0.035))
+    if skirt:
+        body = np.minimum(body, _skirt(g))
     c, rad = np.array(HAIR[0]), np.array(HAIR[1])
     hair = (np.linalg.norm((g - c) / rad, axis=-1) - 1.0) * rad.min()
     vb, fb = _mc(body, origin, h)

@@ -16,7 +16,8 @@ joint k). Each vertex keeps its 4 largest coefficients (renormalised); every spr
 them uses brings its whole chain (segments 0..D-1 of chain c carried by joint k), a bone chain hanging
 from joint k whose rest frames are the segments' rest heads (identity rotation) and whose world
 transforms are G_{c,d,k}(t) = T_{c,d}(t) S_k(t) [I | h_rest_{c,d}]. Body collisions of the region
-vertices (a per-vertex push-out) are not representable by bones and are left out.
+vertices (a per-vertex push-out) and the cloth's sheet smoothing and strain limit
+(``simulate.Sheet``) are not representable by bones and are left out.
 """
 
 from __future__ import annotations

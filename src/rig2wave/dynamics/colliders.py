@@ -1,8 +1,9 @@
 """Body colliders: capsules along the skeleton's bones, radius from the body mesh's thickness.
 
 Each capsule follows its bone (joint a -> joint b) in every frame.  Its radius is a low
-percentile of the distance of the body vertices skinned mainly to joint a from the bone, so
-the capsule stays inside the body; per region it is further shrunk so that the region's rest
+percentile of the distance of the body vertices skinned mainly to joint a from the bone (of the
+body vertices nearest to the bone when hardly any are: a thigh inside a dress skinned to the hips),
+so the capsule stays inside the body; per region it is further shrunk so that the region's rest
 vertices and chain joints lie outside it (the rest pose is collision-free by construction).
 """
 
@@ -47,11 +48,17 @@ def body_capsules(character: Character, percentile: float = 30.0) -> Capsules:
     body = mesh.part == 0
     joints, radius = [], []
     P = sk.rest_positions.astype(np.float64)
-    for a, b in CAPSULE_BONES:
-        if a not in names or b not in names:
-            continue
-        ia, ib = names[a], names[b]
+    bones = [(names[a], names[b]) for a, b in CAPSULE_BONES if a in names and b in names]
+    nearest = None
+    for ia, ib in bones:
         sel = body & (dom == ia)
+        if sel.sum() < 4:  # covered by cloth skinned to the trunk (a thigh inside a long dress):
+            if nearest is None:  # the body vertices nearest to the bone instead
+                ends = np.array(bones)
+                d_all, _ = point_segment_distance(mesh.vertices[:, None, :].astype(np.float64), P[ends[:, 0]][None],
+                                                  P[ends[:, 1]][None])
+                nearest = np.argmin(d_all, axis=1)
+            sel = body & (nearest == bones.index((ia, ib)))
         if sel.sum() < 4:
             continue
         d, _ = point_segment_distance(mesh.vertices[sel].astype(np.float64), P[ia], P[ib])

@@ -96,6 +96,8 @@ class DynamicsConfig:
     spacing_m: metres of arc per chain (a narrow region gets fewer chains; 0: always the chain count).
     links: tie neighbouring chains of a region (LINK_RANGE), so a sheet stays connected.
     smooth_binding: mesh-smoothing iterations of the vertex-to-chain weights (0: nearest segments only).
+    cloth_smooth_m: radius (metres) over which a cloth region's displacement and its collision push-out are
+    diffused along the mesh, so the sheet moves as one piece (0: per vertex).
     """
 
     mode: str = "auto"
@@ -114,6 +116,7 @@ class DynamicsConfig:
     spacing_m: float = 0.04
     links: bool = True
     smooth_binding: int = 4
+    cloth_smooth_m: float = 0.05
 
     def validate(self) -> None:
         if self.mode not in MODES:
@@ -132,6 +135,7 @@ class DynamicsConfig:
         check_range("dynamics", "max_speed", self.max_speed, 0.1, 1e3)
         check_range("dynamics", "spacing_m", self.spacing_m, 0.0, 1.0)
         check_range("dynamics", "smooth_binding", self.smooth_binding, 0, 64)
+        check_range("dynamics", "cloth_smooth_m", self.cloth_smooth_m, 0.0, 0.5)
         self.hair.validate("dynamics.hair")
         self.skirt.validate("dynamics.skirt")
 

@@ -5,7 +5,8 @@ driven by the chains) plus an anchor joint.  Sources, in order (``DynamicsConfig
 
 * the user's SDI masks back-projected to vertices (``character.sdi_weight``, 1 = regenerate, the
   paper's M_sdi): each connected piece of it is a region, of kind "hair" on the hair layer and
-  "skirt" (cloth) on the body, hanging from the trunk joint above its top's skinning joint;
+  "skirt" (cloth) on the body below the waist (``rig.cloth.cloth_sheet``), hanging from the trunk
+  joint above its top's skinning joint;
 * suggestions when no SDI mask is given: the hair layer (``mesh.part == 1``) below mid-head, and
   a skirt, i.e. mesh that fills the gap between the legs below the hips.
 
@@ -22,6 +23,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from rig2wave.domain import Character
+from rig2wave.rig.cloth import TRUNK, cloth_sheet, skirt_mask
 
 HAIR, BODY = 1, 0
 
@@ -99,38 +101,9 @@ def suggest_hair(character: Character) -> np.ndarray | None:
 
 def suggest_skirt(character: Character) -> np.ndarray | None:
     """Weights on a skirt: body mesh that fills the gap between the thighs well below the hip joints
-    (a plain pair of legs parts there). 0 at the hips, 1 at the hem; arms are excluded."""
-    mesh, sk = character.mesh, character.skeleton
-    idx = {n: _joint(character, n) for n in ("hips", "left_up_leg", "right_up_leg", "left_leg", "right_leg")}
-    if any(v is None for v in idx.values()):
-        return None
-    P = sk.rest_positions
-    body = mesh.part == BODY
-    v = mesh.vertices
-    x_mid = 0.5 * (P[idx["left_up_leg"], 0] + P[idx["right_up_leg"], 0])
-    half_gap = 0.5 * abs(P[idx["left_up_leg"], 0] - P[idx["right_up_leg"], 0])
-    y_hip = float(min(P[idx["left_up_leg"], 1], P[idx["right_up_leg"], 1]))
-    y_knee = float(max(P[idx["left_leg"], 1], P[idx["right_leg"], 1]))
-    thigh = y_hip - y_knee
-    if thigh <= 0 or half_gap <= 0:
-        return None
-    centre = body & (np.abs(v[:, 0] - x_mid) < 0.35 * half_gap) & (v[:, 1] < y_hip) & (v[:, 1] > y_knee - thigh)
-    if not centre.any():
-        return None
-    y_hem = float(v[centre, 1].min())
-    if y_hem > y_hip - 0.4 * thigh:  # the legs part close below the hips: no skirt
-        return None
-    names = character.skeleton.names
-    leg_or_trunk = {i for i, n in enumerate(names) if n in ("hips", "spine", "left_up_leg", "right_up_leg",
-                                                              "left_leg", "right_leg")}
-    dom = _dominant_joint(character)
-    y_top = float(P[idx["hips"], 1])
-    sel = body & (v[:, 1] <= y_top) & (v[:, 1] >= y_hem) & np.isin(dom, list(leg_or_trunk))
-    w = np.where(sel, smoothstep((y_top - v[:, 1]) / max(y_top - y_hem, 1e-3)), 0.0).astype(np.float32)
-    return w if (w > 0).any() else None
-
-
-TRUNK = ("hips", "spine", "chest", "neck", "head")
+    (``rig.cloth.skirt_mask``: the build skins the same cloth to the trunk). 0 at the hips, 1 at the hem."""
+    mesh = character.mesh
+    return skirt_mask(mesh.vertices, mesh.part, character.skeleton, _dominant_joint(character))
 
 
 def _anchor(character: Character, w: np.ndarray, default: str) -> int:
@@ -175,7 +148,9 @@ def find_regions(character: Character, source: str, fade_m: float) -> tuple[list
         sdi = np.clip(np.asarray(sdi, np.float32), 0.0, 1.0)
         dropped = 0
         for kind, part, default in (("hair", HAIR, "head"), ("skirt", BODY, "hips")):
-            w_all = np.where(mesh.part == part, sdi, 0.0).astype(np.float32)
+            # cloth: the body's SDI below the waist (above it: the torso behind long hair, tight cloth)
+            on = mesh.part == HAIR if part == HAIR else cloth_sheet(mesh.vertices, mesh.part, sdi, character.skeleton)
+            w_all = np.where(on, sdi, 0.0).astype(np.float32)
             pieces = components(w_all, mesh.faces)
             dropped += int((w_all > 0).sum()) - sum(len(c) for c in pieces)
             for k, piece in enumerate(pieces):  # each connected piece hangs from its own anchor

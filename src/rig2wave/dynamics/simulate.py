@@ -54,6 +54,86 @@ class Rig:
     params: ChainParams
     vertex_radius: np.ndarray  # (R, K) capsule radii for region vertices, per region (the floor)
     point_radius: np.ndarray  # (n, K) per bound vertex: never nearer a bone than at rest, nor than the body
+    sheet: "Sheet | None" = None  # the cloth vertices' mesh smoothing (None: no cloth region)
+
+
+@dataclass
+class Sheet:
+    """The bound vertices of the cloth ("skirt") regions as one sheet: index (m,) into the binding's
+    order; average (m, m) sparse: row i = the kernel-weighted mean, over every body vertex u within
+    ``DynamicsConfig.cloth_smooth_m`` of vertex i, of a field that is 0 off the sheet (so the sheet's
+    border stays put), kernel (1 - r^2 / R^2)^2 of the rest distance r; ``smooth`` applies it."""
+
+    index: np.ndarray
+    average: "object"
+    edges: np.ndarray  # (E, 2) local indices of the mesh edges inside the sheet
+    rest: np.ndarray  # (E,) their rest lengths (m), slivers floored at a quarter of the median edge
+
+    def limit(self, y: np.ndarray, stretch: float, iterations: int, relax: float = 1.0) -> np.ndarray:
+        """Strain limiting (Provot 1995): y (F, m, 3) with every sheet edge longer than ``stretch`` x its
+        rest length pulled back, both ends halfway, Jacobi-averaged over a vertex's violated edges,
+        ``iterations`` times, each step scaled by ``relax`` (over-relaxation). -> (F, m, 3)."""
+        import scipy.sparse as sp
+
+        if len(self.edges) == 0:
+            return y
+        a, b = self.edges[:, 0], self.edges[:, 1]
+        F, m, _ = y.shape
+        E = len(a)
+        # incidence (m, E): +1 at b, -1 at a, so inc @ k moves both ends of each edge together
+        inc = sp.csr_matrix((np.concatenate([np.ones(E), -np.ones(E)]), (np.concatenate([b, a]), np.tile(np.arange(E), 2))),
+                            shape=(m, E))
+        ends = abs(inc)
+        Y = np.ascontiguousarray(y.transpose(1, 0, 2)).reshape(m, F * 3)
+        cap = stretch * self.rest[:, None]
+        for _ in range(iterations):
+            v = (Y[a] - Y[b]).reshape(E, F, 3)
+            L = np.linalg.norm(v, axis=-1)  # (E, F)
+            over = L > cap
+            if not over.any():
+                break
+            k = np.where(over, 0.5 * (L - cap) / np.maximum(L, 1e-12), 0.0)[..., None] * v
+            cnt = ends @ over.astype(np.float64)  # (m, F) violated edges per vertex
+            Y += ((inc @ k.reshape(E, F * 3)).reshape(m, F, 3) * (relax / np.maximum(cnt, 1.0))[..., None]).reshape(m, F * 3)
+        return Y.reshape(m, F, 3).transpose(1, 0, 2)
+
+    def smooth(self, d: np.ndarray, iterations: int = 1) -> np.ndarray:
+        """d (F, m, 3) -> (F, m, 3): the field averaged over the sheet ``iterations`` times."""
+        F, m, _ = d.shape
+        D = np.ascontiguousarray(d.transpose(1, 0, 2).reshape(m, F * 3))
+        for _ in range(iterations):
+            D = self.average @ D
+        return D.reshape(m, F, 3).transpose(1, 0, 2)
+
+
+def _sheet(regions: list[Region], binding: Binding, vertices: np.ndarray, faces: np.ndarray, part: np.ndarray,
+           radius_m: float) -> Sheet | None:
+    """The Sheet of the bound vertices of every "skirt" region (None when there are none or radius_m is 0)."""
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
+
+    kinds = np.array([r.kind == "skirt" for r in regions] + [False])
+    idx = np.nonzero(kinds[binding.region])[0]
+    if len(idx) == 0 or radius_m <= 0:
+        return None
+    V = len(vertices)
+    body = np.nonzero(part == 0)[0]
+    local = np.full(V, -1)
+    local[binding.vertex[idx]] = np.arange(len(idx))
+    P = vertices[binding.vertex[idx]]
+    D = cKDTree(P).sparse_distance_matrix(cKDTree(vertices[body]), radius_m, output_type="coo_matrix")
+    k = (1.0 - (D.data / radius_m) ** 2) ** 2
+    total = np.bincount(D.row, weights=k, minlength=len(idx))  # over all body vertices near i
+    col = local[body[D.col]]
+    on = col >= 0
+    n = len(idx)
+    avg = sp.coo_matrix((k[on] / total[D.row[on]], (D.row[on], col[on])), shape=(n, n)).tocsr()
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]).astype(np.int64)
+    e = np.unique(np.sort(local[e], axis=1), axis=0)
+    e = e[e[:, 0] >= 0]
+    L0 = np.linalg.norm(P[e[:, 0]] - P[e[:, 1]], axis=1)
+    L0 = np.maximum(L0, 0.25 * float(np.median(L0))) if len(L0) else L0
+    return Sheet(idx, avg, e, L0)
 
 
 def _check_inputs(character: Character, world: np.ndarray, skinned: np.ndarray | None, fps: float) -> None:
@@ -142,7 +222,8 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
     link_range = np.array([LINK_RANGE[k] for k in kinds], np.float64).reshape(-1, 2)
     params = ChainParams(K, grav, hold, drag, chains.lengths, collide, links, link_rest, link_range,
                          LINK_STIFFNESS / cfg.time_step ** 2)
-    return Rig(regions, notes, chains, binding, capsules, params, vertex_radius, point_radius)
+    sheet = _sheet(regions, binding, mesh.vertices.astype(np.float64), mesh.faces, mesh.part, cfg.cloth_smooth_m)
+    return Rig(regions, notes, chains, binding, capsules, params, vertex_radius, point_radius, sheet)
 
 
 def _chain_drivers(rig: Rig, S: np.ndarray, joint_pos: np.ndarray):
@@ -259,17 +340,46 @@ def drive_region(rig: Rig, x: np.ndarray, joints: np.ndarray, kin: np.ndarray, j
         Mb = blend[..., :9].reshape(blend.shape[:2] + (3, 3))
         dc = Mb[..., 0] * xc[..., :1] + Mb[..., 1] * xc[..., 1:2] + Mb[..., 2] * xc[..., 2:] + blend[..., 9:]
         disp[f0:f0 + chunk] = dc.transpose(1, 0, 2)
-    y = x.astype(np.float64) + b.fade[None, :, None] * disp
+    d = b.fade[None, :, None] * disp.astype(np.float64)
+    sh = rig.sheet
+    if sh is not None:  # cloth moves as one sheet: its displacement diffused over the mesh
+        d[:, sh.index] = sh.smooth(d[:, sh.index])
+    y = x.astype(np.float64) + d
     if collide and len(rig.capsules.radius):
         # every region vertex, moved by the dynamics or by skinning alone (a knee bending into a skirt),
         # is kept as far from each bone as at rest, up to the body radius (rig.point_radius)
         A_all, B_all = rig.capsules.endpoints(joint_pos)
         live = np.nonzero(b.fade > 0)[0]
         rad = rig.point_radius[live]
+        if sh is not None:  # the cloth's push-out spread over the sheet: a bulge, not a dent per vertex
+            y[:, sh.index] = _push_sheet(y[:, sh.index], A_all, B_all, rig.point_radius[sh.index], sh, chunk)
         for f0 in range(0, F, chunk):
             sl = slice(f0, f0 + chunk)
             y[sl, live] = push_out_frames(y[sl, live], A_all[sl], B_all[sl], rad)
+    if sh is not None:  # and does not tear: bounded edge stretch
+        y[:, sh.index] = sh.limit(y[:, sh.index], SHEET_STRETCH, SHEET_LIMIT_ITERATIONS, SHEET_RELAX)
     return y
+
+
+#: rounds of (push out, spread the correction over the sheet) before the final per-vertex push-out
+SHEET_PUSH_ROUNDS = 6
+#: strain limit of the cloth's edges (x rest length) and the iterations spent on it
+SHEET_STRETCH, SHEET_LIMIT_ITERATIONS, SHEET_RELAX = 1.5, 40, 1.8
+
+
+def _push_sheet(y: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray, sheet: Sheet,
+                chunk: int) -> np.ndarray:
+    """Cloth vertices y (F, m, 3) pushed out of the capsules A-B (F, K, 3) (radius (m, K)) by a smooth
+    correction c: each round adds what the per-vertex push-out still asks for and diffuses c over the
+    sheet (``sheet.smooth``), so the correction converges to a bulge that clears the limbs."""
+    c = np.zeros_like(y)
+    for _ in range(SHEET_PUSH_ROUNDS):
+        z = y + c
+        for f0 in range(0, len(y), chunk):
+            sl = slice(f0, f0 + chunk)
+            c[sl] += push_out_frames(z[sl], A[sl], B[sl], radius, rounds=1) - z[sl]
+        c = sheet.smooth(c)
+    return sheet.limit(y + c, SHEET_STRETCH, SHEET_LIMIT_ITERATIONS // 4, SHEET_RELAX)
 
 
 def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float,

@@ -46,6 +46,9 @@ class RigConfig:
     instead of 0.10), at the price of sharper bends;
     candidates: nearest bones tested for visibility per vertex;
     visibility_samples: points tested along each vertex-to-bone segment;
+    cloth_falloff: metres over which the bone-heat weights of the rigid parts around a cloth sheet
+    (skirt, dress, cape: the SDI mask's body part, or the suggested skirt) fade into the sheet's trunk
+    weights (``rig.cloth``); 0 keeps plain bone heat on cloth;
     hand_extension / foot_extension: length of the end bone past the wrist / ankle, as a fraction
     of the forearm / shin length.
     """
@@ -57,6 +60,7 @@ class RigConfig:
     visibility_samples: int = 10
     hand_extension: float = 0.5
     foot_extension: float = 0.3
+    cloth_falloff: float = 0.12
 
     def validate(self) -> None:
         if not 1 <= int(self.max_influences) <= 4:
@@ -67,6 +71,7 @@ class RigConfig:
         check_range("rig", "visibility_samples", self.visibility_samples, 2, 64)
         check_range("rig", "hand_extension", self.hand_extension, 0.0, 2.0)
         check_range("rig", "foot_extension", self.foot_extension, 0.0, 2.0)
+        check_range("rig", "cloth_falloff", self.cloth_falloff, 0.0, 10.0)
 
 
 def bone_segments(skeleton: Skeleton, cfg: RigConfig, exclude=()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -132,9 +137,11 @@ def _heat_solve(vertices, faces, H, P) -> np.ndarray:
     return W
 
 
-def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None = None, exclude=()):
+def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None = None, exclude=(),
+                         cloth: np.ndarray | None = None):
     """Bone-heat skinning weights with at most ``cfg.max_influences`` joints per vertex (joints in
-    ``exclude``, e.g. virtual limbs, get no weight).
+    ``exclude``, e.g. virtual limbs, get no weight); on cloth the weights of ``rig.cloth`` (cloth: (V,)
+    SDI weight, its body vertices > 0 are the sheet; None or all 0: the suggested skirt, if any).
 
     Returns (skin_joints (V, 4) int32 joint indices, skin_weights (V, 4) float32): rows sum to 1,
     weights in [0, 1] sorted in decreasing order, unused slots weight 0 and joint 0.
@@ -205,7 +212,26 @@ def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None =
         empty = Wc.sum(axis=1) <= 0.0  # heat reached nothing: rigid with the nearest bone
         Wc[np.nonzero(empty)[0], fallback[empty]] = 1.0
         W[vids] = Wc
+    if cfg.cloth_falloff > 0:
+        W = _cloth(mesh, skeleton, W, skin_j, cloth, cfg.cloth_falloff)
     return _top_k(W, skin_j, cfg)
+
+
+def _cloth(mesh: Mesh, skeleton: Skeleton, W: np.ndarray, skin_j: np.ndarray, cloth, falloff: float) -> np.ndarray:
+    """W (V, B) with the cloth sheet's rows replaced by the (cloth weights) field of ``rig.cloth``."""
+    from rig2wave.rig.cloth import cloth_sheet, cloth_weights, skirt_mask, trunk_target
+
+    given = cloth is not None and np.any(np.asarray(cloth) > 0)
+    if not given:
+        cloth = skirt_mask(mesh.vertices, mesh.part, skeleton, skin_j[np.argmax(W, axis=1)])
+        if cloth is None:
+            return W
+    sheet = cloth_sheet(mesh.vertices, mesh.part, cloth, skeleton)
+    if not sheet.any():
+        return W
+    return cloth_weights(mesh.vertices.astype(np.float64), mesh.faces, sheet, W,
+                         trunk_target(W, skin_j, skeleton), falloff,
+                         border=trunk_target(W, skin_j, skeleton, keep_legs=True))
 
 
 def _nearest_visible(p, lf, d_seg, t_seg, a, b, cols, cfg):
