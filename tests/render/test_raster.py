@@ -216,3 +216,39 @@ def test_edge_pass_matches_edge_map(style):
         r.set_character(c)
         with pytest.raises(RuntimeError, match="set_edges"):
             r.render(c.mesh.vertices, Camera.fit(8, 8, c.mesh.vertices), buffers=("edges",))
+
+
+@pytest.mark.parametrize("method", ["lbs", "dqs"])
+def test_gpu_skinning_takes_up_to_eight_influences(method):
+    """A simplified render mesh keeps up to 8 influences per vertex (rig2wave.render.decimate): the vertex
+    shader skins with all of them, as the CPU does; more than 8 is refused."""
+    from scipy.spatial.transform import Rotation
+
+    from rig2wave.domain import forward_kinematics, rest_motion, skinning_transforms
+    from rig2wave.render.raster import MAX_INFLUENCES
+    from rig2wave.render.skinning import SKINNING
+
+    c = boxes_character()
+    rng = np.random.default_rng(7)
+    V, J = c.mesh.num_vertices, c.skeleton.num_joints
+    joints = np.stack([rng.permutation(J)[:7] for _ in range(V)]).astype(np.int32)  # 7 distinct joints each
+    weights = rng.random((V, 7)).astype(np.float32) + np.float32(0.2)
+    weights /= weights.sum(1, keepdims=True)
+    m = rest_motion(c.skeleton, 2)
+    m.rotations[:, 0] = Rotation.from_euler("y", [[0.0], [0.9]]).as_matrix()
+    m.rotations[:, 3] = Rotation.from_euler("z", [[0.4], [1.2]]).as_matrix()
+    S = skinning_transforms(c.skeleton, forward_kinematics(c.skeleton, m))
+    verts = SKINNING[method](c.mesh.vertices, joints, weights, S)
+    cam = Camera.fit(64, 64, c.mesh.vertices, verts, num_frames=2)
+    with Rasterizer(64, 64) as r:
+        r.set_mesh(c.mesh.faces, c.mesh.vertices, c.mesh.vertex_normals(), c.mesh.part)
+        r.set_textures(c.texture_front, c.texture_back, c.framing)
+        r.set_skin(joints, weights, J)
+        for f in range(2):
+            cpu = r.render(verts[f], cam, f, buffers=("alpha", "depth"))
+            gpu = r.render_skinned(S[f], cam, f, method, buffers=("alpha", "depth"))
+            assert cpu["alpha"].sum() > 100 and (cpu["alpha"] != gpu["alpha"]).mean() < 0.005
+            both = cpu["alpha"] & gpu["alpha"]
+            np.testing.assert_allclose(cpu["depth"][both], gpu["depth"][both], atol=1e-4)
+        with pytest.raises(ValueError, match="influences"):
+            r.set_skin(np.zeros((V, MAX_INFLUENCES + 1), np.int32), np.zeros((V, MAX_INFLUENCES + 1), np.float32), J)

@@ -11,7 +11,7 @@ skinned, simulated and exported; the render mesh only draws it:
 * every other per-vertex quantity is carried from the build vertices that collapsed into a render vertex,
   as their mean: the rest normal (renormalised), ``part`` (the group's rounded mean; groups never mix
   parts in practice, since parts are separate surfaces), the ``attr`` scalar (``sdi_weight``), the skinning
-  weights (the dense mean, then the 4 strongest, renormalised) and, per frame, the secondary-dynamics
+  weights (the dense mean, then the 8 strongest, renormalised) and, per frame, the secondary-dynamics
   displacements (:meth:`RenderMesh.carry`).
 
 Without ``fast-simplification`` installed, or when the mesh is within the budget, the render mesh is the
@@ -29,6 +29,12 @@ import numpy as np
 #: benchmarks/bench_animate.py): silhouettes within 0.5 % of their area of the unsimplified render.
 FACES_PER_PX = 16.0
 
+#: Influences kept per render vertex (the strongest of its group's mean weights, renormalised). Up to 8, not
+#: 4: a render vertex averages build vertices bound to different joints, and cutting that mean at 4 drops a
+#: different 5th joint on neighbouring vertices (head on one, hips on the next), which folds the coarse
+#: triangles between them in a pose: a short dark crease line on a flat chest (char3, frame 0 of dab.bvh).
+MAX_INFLUENCES = 8
+
 #: Never simplify below this many faces.
 MIN_FACES = 4000
 
@@ -36,8 +42,8 @@ MIN_FACES = 4000
 @dataclass
 class RenderMesh:
     """vertices (Vr, 3) float32 rest positions, metres; faces (Tr, 3) int32; normals (Vr, 3) float32
-    unit rest normals; part (Vr,) float32; attr (Vr,) float32; skin_joints (Vr, 4) int32 and
-    skin_weights (Vr, 4) float32 (strongest first); groups (V,) int64: the render vertex each build
+    unit rest normals; part (Vr,) float32; attr (Vr,) float32; skin_joints (Vr, K) int32 and
+    skin_weights (Vr, K) float32 (strongest first; K = 4 for the build mesh itself, MAX_INFLUENCES simplified); groups (V,) int64: the render vertex each build
     vertex collapsed into, or None when the render mesh is the build mesh."""
 
     vertices: np.ndarray
@@ -140,9 +146,9 @@ def simplify(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, part:
     scalars = _group_mean(np.stack([np.asarray(part, np.float32), np.asarray(attr, np.float32)], 1), groups, n)
     W = _group_mean(weight_matrix(np.asarray(skin_joints), np.asarray(skin_weights, np.float32), num_joints),
                     groups, n)
-    k = min(4, num_joints)
-    j = np.zeros((n, 4), np.int32)
-    w = np.zeros((n, 4), np.float32)
+    k = min(MAX_INFLUENCES, num_joints)
+    j = np.zeros((n, MAX_INFLUENCES), np.int32)
+    w = np.zeros((n, MAX_INFLUENCES), np.float32)
     j[:, :k] = np.argsort(-W, axis=1, kind="stable")[:, :k]
     w[:, :k] = np.take_along_axis(W, j[:, :k], 1)
     w /= np.maximum(w.sum(1, keepdims=True), 1e-12)

@@ -53,6 +53,9 @@ EDGE_INNER, EDGE_SIL_IN, EDGE_SIL_OUT = 1, 2, 4
 #: Most joints the GPU skinning path takes (uniform arrays); larger skeletons skin on the CPU.
 MAX_GPU_JOINTS = 64
 
+#: Most influences per vertex the GPU skinning path takes (two ivec4 / vec4 attributes).
+MAX_INFLUENCES = 8
+
 #: Vertex positions: given per frame, or skinned in the vertex shader (LBS / DQS).
 MODES = {"given": 0, "lbs": 1, "dqs": 2}
 
@@ -77,8 +80,10 @@ in vec3 in_rest;
 in vec3 in_rest_normal;
 in float in_part;
 in float in_attr;
-in ivec4 in_joints;           // influences sorted by decreasing weight
+in ivec4 in_joints;           // influences sorted by decreasing weight: the 4 strongest
 in vec4 in_weights;
+in ivec4 in_joints2;          // and the next 4 (a simplified render mesh's vertices average several)
+in vec4 in_weights2;
 in vec3 in_offset;            // per-frame displacement added after skinning (secondary dynamics)
 out vec2 v_px;                // Framing.to_pixels(rest position)
 out float v_side;             // rest normal z: front texture where >= 0
@@ -91,16 +96,20 @@ out float v_attr;
 vec3 skinned() {
 #if MODE == 1
     mat4 M = in_weights.x * u_S[in_joints.x] + in_weights.y * u_S[in_joints.y]
-           + in_weights.z * u_S[in_joints.z] + in_weights.w * u_S[in_joints.w];
+           + in_weights.z * u_S[in_joints.z] + in_weights.w * u_S[in_joints.w]
+           + in_weights2.x * u_S[in_joints2.x] + in_weights2.y * u_S[in_joints2.y]
+           + in_weights2.z * u_S[in_joints2.z] + in_weights2.w * u_S[in_joints2.w];
     return (M * vec4(in_rest, 1.0)).xyz + in_offset;
 #elif MODE == 2
     vec4 r0 = u_qr[in_joints.x];
     vec4 br = vec4(0.0), bd = vec4(0.0);
-    for (int k = 0; k < 4; k++) {
-        vec4 qr = u_qr[in_joints[k]];
-        float s = dot(qr, r0) < 0.0 ? -in_weights[k] : in_weights[k];
+    for (int k = 0; k < 8; k++) {
+        int jk = k < 4 ? in_joints[k] : in_joints2[k - 4];
+        float wk = k < 4 ? in_weights[k] : in_weights2[k - 4];
+        vec4 qr = u_qr[jk];
+        float s = dot(qr, r0) < 0.0 ? -wk : wk;
         br += s * qr;
-        bd += s * u_qd[in_joints[k]];
+        bd += s * u_qd[jk];
     }
     float n = length(br);
     br /= n;
@@ -330,7 +339,7 @@ class Rasterizer:
                 prog, [(self._vbo_dyn, "3f", "in_pos"),
                        (self._vbo_static, "3f 3f 1f", "in_rest", "in_rest_normal", "in_part"),
                        (self._vbo_attr, "1f", "in_attr"),
-                       (self._vbo_skin, "4i 4f", "in_joints", "in_weights"),
+                       (self._vbo_skin, "4i 4f 4i 4f", "in_joints", "in_weights", "in_joints2", "in_weights2"),
                        (self._vbo_offset, "3f", "in_offset")],
                 index_buffer=self._ibo, index_element_size=4, skip_errors=True)  # unused inputs are optimised out
         return self._programs[key], self._vaos[key]
@@ -355,24 +364,26 @@ class Rasterizer:
         self._vbo_static = ctx.buffer(np.ascontiguousarray(static, np.float32).tobytes())
         self._vbo_attr = ctx.buffer(np.ascontiguousarray(attr, np.float32).tobytes())
         self._ibo = ctx.buffer(np.ascontiguousarray(faces, np.int32).tobytes())
-        self._vbo_skin = ctx.buffer(reserve=V * 32)  # zeros until set_skin
+        self._vbo_skin = ctx.buffer(reserve=V * 64)  # zeros until set_skin
         self._vbo_offset = ctx.buffer(np.zeros(V * 3, np.float32).tobytes())  # zeros until set_offsets
         self._buffers = [self._vbo_dyn, self._vbo_static, self._vbo_attr, self._ibo, self._vbo_skin, self._vbo_offset]
         self.num_joints = 0
 
     def set_skin(self, skin_joints: np.ndarray, skin_weights: np.ndarray, num_joints: int) -> None:
-        """Upload the (V, K <= 4) influences for :meth:`render_skinned` (GPU skinning)."""
+        """Upload the (V, K <= MAX_INFLUENCES) influences for :meth:`render_skinned` (GPU skinning)."""
         if num_joints > MAX_GPU_JOINTS:
             raise ValueError(f"GPU skinning takes at most {MAX_GPU_JOINTS} joints, got {num_joints}")
-        j = np.zeros((self.num_vertices, 4), np.int32)
-        w = np.zeros((self.num_vertices, 4), np.float32)
         K = skin_joints.shape[1]
+        if K > MAX_INFLUENCES:
+            raise ValueError(f"GPU skinning takes at most {MAX_INFLUENCES} influences per vertex, got {K}")
+        j = np.zeros((self.num_vertices, MAX_INFLUENCES), np.int32)
+        w = np.zeros((self.num_vertices, MAX_INFLUENCES), np.float32)
         order = np.argsort(-np.asarray(skin_weights), axis=1, kind="stable")  # strongest first (DQS sign)
         j[:, :K] = np.take_along_axis(np.asarray(skin_joints, np.int32), order, 1)
         w[:, :K] = np.take_along_axis(np.asarray(skin_weights, np.float32), order, 1)
-        data = np.empty((self.num_vertices, 8), np.int32)
-        data[:, :4] = j
-        data[:, 4:] = w.view(np.int32)
+        data = np.empty((self.num_vertices, 16), np.int32)  # in_joints, in_weights, in_joints2, in_weights2
+        data[:, 0:4], data[:, 4:8] = j[:, :4], w[:, :4].view(np.int32)
+        data[:, 8:12], data[:, 12:16] = j[:, 4:], w[:, 4:].view(np.int32)
         self._vbo_skin.write(data.tobytes())
         self.num_joints = int(num_joints)
 
