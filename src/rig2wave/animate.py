@@ -67,6 +67,7 @@ class AnimateConfig:
     back-facing triangles in the rasterizer (exact for the build's closed meshes, about 2x faster);
     bone_names: joint names in the GLB and the exported BVH, "rig2wave" or "mixamo" (Mixamo / Unity
     Humanoid auto-mappers recognise them); export_bvh: also write the retargeted motion to this BVH file;
+    overwrite: replace an existing export_bvh file (never an input);
     simplify: draw a simplified copy of the mesh sized to the character's height on screen
     (rig2wave.render.decimate; frames within the golden-frame tolerances, about 1.5x faster)."""
 
@@ -88,6 +89,7 @@ class AnimateConfig:
     cull_back_faces: bool = True
     bone_names: str = "rig2wave"
     export_bvh: str | None = None
+    overwrite: bool = False
     simplify: bool = True
     sheet_max_size: int = 4096
 
@@ -391,7 +393,7 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
     if cfg.export_bvh:
         from rig2wave.motion.export import check_export_path
 
-        check_export_path(cfg.export_bvh, protect)
+        check_export_path(cfg.export_bvh, protect, cfg.overwrite)
     W, H = cfg.resolution()
 
     with timings("motion"):

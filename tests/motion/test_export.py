@@ -40,12 +40,15 @@ def test_mixamo_names_cover_extra_limbs_and_free_joints():
     assert bone_names(["hips", "mixamorig:Hips"], "mixamo") == ["mixamorig:Hips", "mixamorig:Hips_1"]
 
 
-def test_export_path_never_replaces_a_file(tmp_path):
+def test_export_path_replaces_a_file_only_with_overwrite(tmp_path):
     (tmp_path / "old.bvh").write_text("HIERARCHY\n")
-    with pytest.raises(InputError, match="is an existing file; rig2wave does not replace it"):
+    with pytest.raises(InputError, match="'.*old.bvh' exists; pass --overwrite to replace it"):
         check_export_path(tmp_path / "old.bvh")
-    with pytest.raises(InputError, match="is one of the inputs"):
-        check_export_path(tmp_path / "old.bvh", protect=[tmp_path / "old.bvh"])
+    assert check_export_path(tmp_path / "old.bvh", overwrite=True) == tmp_path / "old.bvh"
+    with pytest.raises(InputError, match="it is the input"):  # an input never, --overwrite or not
+        check_export_path(tmp_path / "old.bvh", protect=[None, tmp_path / "old.bvh"], overwrite=True)
+    with pytest.raises(InputError, match="is a folder"):
+        check_export_path(tmp_path)
     with pytest.raises(InputError, match="does not exist; create it"):
         check_export_path(tmp_path / "no" / "m.bvh")
     assert check_export_path(tmp_path / "new.bvh") == tmp_path / "new.bvh"

@@ -193,3 +193,90 @@ def test_a_dead_runs_moved_aside_output_is_restored(tmp_path):
     (old / "run.json").write_text(json.dumps(RUN))
     remove_stale_temps(tmp_path / "anim")
     assert json.loads((tmp_path / "anim" / "run.json").read_text()) == RUN and not old.exists()
+
+
+def test_killed_single_file_write_leaves_a_temp_the_next_write_removes(tmp_path):
+    from rig2wave.io.files import write_json
+
+    code = ("import os, sys\nfrom rig2wave.io.files import atomic_path\n"
+            "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'x' * 1000)\n    os.kill(os.getpid(), 9)\n")
+    r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "report.json")], env={**os.environ, "PYTHONPATH":
+                       os.pathsep.join([str(Path(__file__).parents[2] / "src"), os.environ.get("PYTHONPATH", "")])})
+    assert r.returncode == -9
+    stale = [p.name for p in tmp_path.iterdir()]
+    assert len(stale) == 1 and stale[0].startswith(f".report.tmp.{_host()}.") and stale[0].endswith(".json")
+    keep = [f".report.tmp.{_host()}.{os.getpid()}.abcdefgh.json",  # a running process's
+            f".report.tmp.otherhost.{pid_of_dead_child()}.abcdefgh.json",  # another machine's
+            ".report.json.tmp", ".notes.tmp.txt", "report.tmp.json"]  # not our naming: the user's
+    for n in keep:
+        (tmp_path / n).write_text("someone's")
+    dead = pid_of_dead_child()
+    (tmp_path / f".old.tmp.{_host()}.{dead}.abcdefgh").mkdir()  # a folder is not a temp file
+    (tmp_path / f".link.tmp.{_host()}.{dead}.abcdefgh.json").symlink_to(tmp_path / "report.tmp.json")
+    write_json(tmp_path / "other.json", {"a": 1})  # any write into the folder cleans it
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        keep + ["other.json", f".old.tmp.{_host()}.{dead}.abcdefgh", f".link.tmp.{_host()}.{dead}.abcdefgh.json"])
+    assert all((tmp_path / n).read_text() == "someone's" for n in keep)
+
+
+def test_old_named_temp_folders_are_removed_only_when_provably_ours(tmp_path):
+    import time
+
+    def old_temp(name: str, marker: bool, age_s: float) -> Path:
+        d = tmp_path / name
+        (d / "frames").mkdir(parents=True)
+        (d / "frames" / "0000.png").write_bytes(b"x")
+        if marker:
+            (d / "character").mkdir()
+            (d / "character" / "character.json").write_text(json.dumps({"format_version": 1, "rig2wave": "0.1"}))
+        t = time.time() - age_s
+        for p in [d, *d.rglob("*")]:
+            os.utime(p, (t, t))
+        return d
+
+    day = 24 * 3600
+    gone = old_temp(".anim.tmp.k3j_x9a2", True, 2 * day)  # an earlier version's kill -9 leftover
+    kept = [old_temp(".anim.tmp.abcdefgh", False, 2 * day),  # no rig2wave marker: not provably ours
+            old_temp(".anim.tmp.zzzzzzzz", True, 60),  # changed a minute ago: may be a live run
+            old_temp(".other.tmp.abcdefgh", True, 2 * day),  # another output's
+            old_temp(".anim.tmp.abcdefghi", True, 2 * day)]  # not tempfile's naming
+    with atomic_dir(tmp_path / "anim") as tmp:
+        (tmp / "run.json").write_text(json.dumps(RUN))
+    assert not gone.exists() and all(d.is_dir() for d in kept)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["anim"] + [d.name for d in kept])
+
+
+def test_video_and_sheet_writers_name_their_temp_folders_for_cleanup(tmp_path):
+    import numpy as np
+
+    from rig2wave.io.sheet import SheetWriter
+    from rig2wave.io.video import VideoWriter
+
+    w = VideoWriter(tmp_path / "v.gif", 10)
+    s = SheetWriter(tmp_path / "sheet", 10)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert [n.split(".")[:5] for n in names] == [["", "sheet", "tmp", _host(), str(os.getpid())],
+                                                 ["", "v", "gif", "tmp", _host()]]
+    w.append(np.zeros((16, 16, 3), np.uint8))
+    w.close()
+    s.append(np.zeros((16, 16, 3), np.uint8))
+    s.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sheet", "v.gif"]
+
+
+def test_export_bvh_replaces_an_existing_file_only_with_overwrite(tmp_path):
+    sys.path.insert(0, str(Path(__file__).parents[1] / "render"))
+    from synthetic import boxes_character
+
+    from rig2wave.animate import AnimateConfig, animate
+    from rig2wave.domain import rest_motion
+
+    c = boxes_character()
+    bvh = tmp_path / "mine.bvh"
+    bvh.write_text("my own motion")
+    cfg = dict(size="32x32", glb=False, formats=("png",), write_guidance=False, export_bvh=str(bvh))
+    with pytest.raises(InputError, match="--export-bvh '.*mine.bvh' exists; pass --overwrite to replace it"):
+        animate(c, rest_motion(c.skeleton, 2, fps=8.0), AnimateConfig(**cfg), tmp_path / "a")
+    assert bvh.read_text() == "my own motion" and not (tmp_path / "a").exists()
+    animate(c, rest_motion(c.skeleton, 2, fps=8.0), AnimateConfig(**cfg, overwrite=True), tmp_path / "a")
+    assert bvh.read_text().startswith("HIERARCHY")

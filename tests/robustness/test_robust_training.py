@@ -75,3 +75,42 @@ def test_train_device_cuda_without_cuda(tmp_path, capsys):
     assert main(["train", "--dataset", str(tmp_path), "--out", str(tmp_path / "o"), "--device", "cuda"]) == 2
     assert "torch sees 0 CUDA device(s) (no CUDA); use --device cpu" in _error(capsys)
     assert json.dumps(sorted(p.name for p in tmp_path.iterdir())) == "[]"
+
+
+@pytest.mark.parametrize("device", ["cuda:x", "mps", "npu", "CUDA", "cuda:300", "", " cuda", "cuda:-1",
+                                    "cuda:2147483648", "cpu:0"])
+def test_refine_device_values_are_one_line(tmp_path, capsys, device):
+    argv = ["refine", str(tmp_path / "anim"), "--weights", str(tmp_path / "w"), "--device", device,
+            "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    assert f"refine.device = {device!r}; refine runs on cpu, cuda or cuda:N (N = 0..99, e.g. cuda:0)" in _error(capsys)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("device", ["cuda", "cuda:7"])
+def test_refine_device_cuda_without_cuda(tmp_path, capsys, device):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    argv = ["refine", str(tmp_path / "anim"), "--weights", str(tmp_path / "w"), "--device", device,
+            "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    err = _error(capsys)
+    assert f"refine.device = {device!r}, but torch" in err and "sees no CUDA device; use --device cpu" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_refine_device_index_is_checked_before_torch_parses_it(monkeypatch):
+    import torch
+
+    from rig2wave.diffusion.pipeline import check_device
+    from rig2wave.errors import ConfigError
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)  # a machine with 2 GPUs
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    assert check_device("cuda:1") == torch.device("cuda", 1) and check_device("cuda") == torch.device("cuda", 0)
+    with pytest.raises(ConfigError, match=r"'cuda:7', but torch sees 2 CUDA device\(s\) \(cuda:0..cuda:1\)"):
+        check_device("cuda:7")
+    with pytest.raises(ConfigError, match="refine runs on cpu, cuda or cuda:N"):
+        check_device("cuda:300")  # torch.device would read it as cuda:44

@@ -51,6 +51,8 @@ def add_animate_arguments(parser: argparse.ArgumentParser, motion_default: str |
                         "drawing's line width (default 1 when given)")
     g.add_argument("--export-bvh", metavar="FILE", default=None,
                    help="also write the retargeted motion as a BVH file (Blender and bvh parsers read it)")
+    g.add_argument("--overwrite", action="store_true",
+                   help="replace an existing --export-bvh file (--out folders: only earlier animations are replaced)")
     g.add_argument("--bone-names", choices=["rig2wave", "mixamo"], default=None,
                    help="joint names in the GLB and BVH: rig2wave (default) or mixamo (Mixamo / Unity Humanoid)")
     g.add_argument("--config", metavar="YAML", help="AnimateConfig YAML; command-line options override it")
@@ -68,6 +70,7 @@ OPTION_FIELDS = {
 SWITCH_FIELDS = {
     "transparent": ("transparent", True), "no_guidance": ("write_guidance", False),
     "no_contours": ("style.enabled", False), "no_glb": ("glb", False), "glb_lines": ("glb_lines", True),
+    "overwrite": ("overwrite", True),
 }
 
 

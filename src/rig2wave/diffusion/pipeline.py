@@ -47,7 +47,7 @@ import numpy as np
 from rig2wave.config import check_range, to_dict, validate
 from rig2wave.diffusion.sdi import VARIANTS, Reference, SDIConfig, SDIInputs, sample_sdi
 from rig2wave.diffusion.windows import OverlapAverager, plan_windows, select_frames
-from rig2wave.errors import ConfigError, InputError, WeightsError, require
+from rig2wave.errors import ConfigError, InputError, WeightsError, require, shorten
 from rig2wave.io.files import (atomic_dir, check_out_dir, check_writable_dir, read_image, read_mask, write_image,
                                write_run_json)
 from rig2wave.runtime import Timings, info, progress, run_record
@@ -112,8 +112,9 @@ class RefineConfig:
             raise ConfigError(f"refine.precision = {self.precision!r}; choose one of {sorted(DTYPES)}")
         check_range("refine", "vae_chunk", self.vae_chunk, 1)
         plan_windows(max(self.context, 1), self.context, self.overlap)  # checks context / overlap
-        if not re.fullmatch(r"cpu|cuda(:\d+)?", str(self.device)):
-            raise ConfigError(f"refine.device = {self.device!r}; use cpu, cuda or cuda:N")
+        if not isinstance(self.device, str) or not re.fullmatch(r"cpu|cuda(:\d{1,2})?", self.device):
+            raise ConfigError(f"refine.device = {shorten(self.device)}; refine runs on cpu, cuda or cuda:N "
+                              f"(N = 0..99, e.g. cuda:0); use one of those")
         if self.device == "cpu" and self.precision == "fp16":
             raise ConfigError("refine.precision = 'fp16' needs a CUDA device; on the CPU use bf16 or fp32")
 
@@ -351,17 +352,20 @@ def load_models(weights_dir: str | Path | None, device: str, precision: str):
 
 def check_device(device: str) -> "torch.device":
     """The torch device for ``refine.device``, or a one-line ConfigError when it is not there."""
+    if not isinstance(device, str) or not re.fullmatch(r"cpu|cuda(:\d{1,2})?", device):
+        raise ConfigError(f"refine.device = {shorten(device)}; refine runs on cpu, cuda or cuda:N (N = 0..99, "
+                          f"e.g. cuda:0); use one of those")
     if device.startswith("cuda"):
         if not torch.cuda.is_available():
             build = f"built for CUDA {torch.version.cuda}" if torch.version.cuda else "a CPU-only build"
             raise ConfigError(f"refine.device = {device!r}, but torch {torch.__version__} ({build}) sees no CUDA "
                               f"device; use --device cpu")
-        dev = torch.device(device)
         count = torch.cuda.device_count()
-        if (dev.index or 0) >= count:
+        index = int(device.split(":")[1]) if ":" in device else 0  # parsed here: torch.device wraps 300 to 44
+        if index >= count:
             raise ConfigError(f"refine.device = {device!r}, but torch sees {count} CUDA device(s) "
                               f"(cuda:0..cuda:{count - 1}); pick one of those")
-        return dev
+        return torch.device("cuda", index)
     return torch.device(device)
 
 
@@ -420,13 +424,13 @@ def refine(animation_dir: str | Path, weights_dir: str | Path | None, cfg: Refin
     memory is printed and found to fit).
     """
     cfg = validate(cfg or RefineConfig())
+    device = check_device(cfg.device)  # first: a missing GPU is told before any file is read
     timings = timings or Timings()
     guidance = Guidance(animation_dir)
     out_dir = Path(out_dir) if out_dir is not None else guidance.root / "refined"
     protect = [guidance.root] + ([] if weights_dir is None else [weights_dir])
     check_out_dir(out_dir, protect)  # before the models load: never replace the inputs or foreign files
     check_writable_dir(out_dir.parent)
-    device = check_device(cfg.device)
     W, H = (int(s) for s in cfg.model_size)
     N = guidance.num_frames
     sel = select_frames(N, cfg.frame_interval, cfg.max_frames)  # guidance frame of each refined frame

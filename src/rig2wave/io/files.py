@@ -37,15 +37,19 @@ MIN_IMAGE_SIDE = 16
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it is renamed onto ``path``.
 
-    The temporary name keeps the suffix, so libraries that dispatch on it still work.
-    On an exception the temporary file is removed and ``path`` is left untouched.
+    The temporary name keeps the suffix, so libraries that dispatch on it still work; it is
+    ``.STEM.tmp.HOST.PID.XXXXXXXX.SUFFIX``, so one a killed process left is removed by the next write into
+    the same folder (_remove_stale_temp_files). On an exception the temporary file is removed and ``path``
+    is left untouched.
     """
     path = Path(path)
     if path.is_dir():
         raise InputError(f"output '{path}' is a folder; give a file path (e.g. '{path / 'out.json'}')")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+        _remove_stale_temp_files(path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.tmp.{_host()}.{os.getpid()}.", suffix=path.suffix,
+                                   dir=path.parent)
     except OSError as exc:
         raise InputError(f"cannot write '{path}' ({exc.strerror or exc}); choose another output path") from None
     os.close(fd)
@@ -196,9 +200,61 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+#: folders whose stale temporary files this process has removed already (each folder is scanned once, so
+#: writing F files into one folder stays O(F))
+_SCANNED: set[str] = set()
+#: an atomic_path temporary file: .STEM.tmp.HOST.PID.XXXXXXXX(.SUFFIX), XXXXXXXX from tempfile's alphabet
+_TEMP_FILE = re.compile(r"^\..+\.tmp\.([A-Za-z0-9-]+)\.(\d+)\.[a-z0-9_]{8}(\.[^.]+)?$")
+#: a temporary folder named as before host and process id were added: .NAME.tmp.XXXXXXXX (tempfile.mkdtemp)
+_OLD_TEMP_DIR = re.compile(r"^\.(.+)\.tmp\.[a-z0-9_]{8}$")
+#: an old-named temporary folder is removed only when nothing in it changed for this long (no live run idles so)
+OLD_TEMP_IDLE_S = 24 * 3600
+
+
+def _remove_stale_temp_files(folder: Path) -> list[Path]:
+    """Remove the atomic_path temporary files in ``folder`` that dead processes on this host left (our name
+    pattern, this host, a process id that no longer runs; regular files only); returns them."""
+    key = str(folder.absolute())
+    if os.name != "posix" or key in _SCANNED:
+        return []
+    _SCANNED.add(key)
+    removed = []
+    try:
+        entries = [e for e in os.scandir(folder) if e.name.startswith(".") and ".tmp." in e.name]
+    except OSError:
+        return []
+    for e in entries:
+        m = _TEMP_FILE.match(e.name)
+        if m is None or m.group(1) != _host() or _pid_alive(int(m.group(2))) or not e.is_file(follow_symlinks=False):
+            continue
+        with contextlib.suppress(OSError):
+            os.unlink(e.path)
+            removed.append(Path(e.path))
+            info(f"removed '{e.path}', left by an interrupted run (process {m.group(2)})")
+    return removed
+
+
+def _old_temp_is_ours(e: Path) -> bool:
+    """An old-named temporary folder (no process id in its name) counts as an interrupted rig2wave run's when
+    it is ours (same user), holds a rig2wave marker (its run.json / character.json / ..., or character/'s)
+    and nothing in it changed for OLD_TEMP_IDLE_S."""
+    import time
+
+    try:
+        if e.is_symlink() or not e.is_dir() or e.stat().st_uid != os.getuid():
+            return False
+        if not (is_rig2wave_output(e) or is_rig2wave_output(e / "character")):
+            return False
+        newest = max([e.stat().st_mtime] + [p.stat().st_mtime for p in e.rglob("*") if not p.is_symlink()])
+    except OSError:
+        return False
+    return time.time() - newest > OLD_TEMP_IDLE_S
+
+
 def remove_stale_temps(path: str | os.PathLike) -> list[Path]:
     """Remove the hidden ``.NAME.tmp.HOST.PID.*`` folders beside ``path`` that atomic_dir runs of dead
-    processes (``kill -9``, power loss) on this host left; returns them. A dead run's ``.NAME.old.*``
+    processes (``kill -9``, power loss) on this host left, and old-named ``.NAME.tmp.XXXXXXXX`` ones of
+    earlier versions when provably ours (_old_temp_is_ours); returns them. Nothing else is touched. A dead run's ``.NAME.old.*``
     folder (the previous output, moved aside during the swap) is moved back when ``path`` is missing."""
     path = Path(path)
     if os.name != "posix" or not path.parent.is_dir():
@@ -206,6 +262,12 @@ def remove_stale_temps(path: str | os.PathLike) -> list[Path]:
     pat = re.compile(rf"^\.{re.escape(path.name)}\.(tmp|old)\.([A-Za-z0-9-]+)\.(\d+)\.")
     removed = []
     for e in sorted(path.parent.iterdir()):
+        o = _OLD_TEMP_DIR.match(e.name)
+        if o is not None and o.group(1) == path.name and _old_temp_is_ours(e):
+            shutil.rmtree(e, ignore_errors=True)
+            removed.append(e)
+            info(f"removed '{e}', left by an interrupted run of an earlier rig2wave (idle for over a day)")
+            continue
         m = pat.match(e.name)
         if m is None or not e.is_dir() or e.is_symlink() or m.group(2) != _host() or _pid_alive(int(m.group(3))):
             continue
@@ -217,6 +279,15 @@ def remove_stale_temps(path: str | os.PathLike) -> list[Path]:
             os.replace(e, path)
             info(f"restored '{path}' from '{e}', left by an interrupted run (process {m.group(3)})")
     return removed
+
+
+def temp_dir_beside(path: str | os.PathLike) -> Path:
+    """A fresh hidden temporary folder ``.NAME.tmp.HOST.PID.*`` beside ``path`` (for writers that rename their
+    result onto ``path``), after removing those of dead processes (remove_stale_temps)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(path)
+    return Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp.{_host()}.{os.getpid()}.", dir=path.parent))
 
 
 @contextlib.contextmanager

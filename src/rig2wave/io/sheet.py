@@ -24,12 +24,12 @@ import json
 import math
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from rig2wave.errors import ConfigError
+from rig2wave.io.files import temp_dir_beside
 
 #: The sheet's own format name and version (in every JSON's ``meta``).
 SHEET_FORMAT, SHEET_FORMAT_VERSION = "rig2wave-sheet", 1
@@ -77,8 +77,7 @@ class SheetWriter:
         page width); ``tag``: the name of the frame tag (the motion's)."""
         self.path, self.fps, self.max_size, self.name, self.tag = Path(path), float(fps), int(max_size), name, tag
         self.num_frames_hint = num_frames
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.tmp.", dir=self.path.parent))
+        self._tmpdir = temp_dir_beside(self.path)  # .NAME.tmp.HOST.PID.*: removed by the next run if killed
         self._out = self._tmpdir / "sheet"
         self._out.mkdir()
         self.page: np.ndarray | None = None  # the page being filled, and its frame count

@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
 from rig2wave.errors import InputError
+from rig2wave.io.files import temp_dir_beside
 from rig2wave.io.png import PngPool, as_rgb
 
 
@@ -122,8 +122,7 @@ class VideoWriter:
             raise InputError(f"video '{self.path}': unknown format {suffix!r}; use .mp4, .gif or a folder name")
         if not fps > 0:
             raise InputError(f"video '{self.path}': fps must be positive, got {fps}")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.tmp.", dir=self.path.parent))
+        tmpdir = temp_dir_beside(self.path)  # .NAME.tmp.HOST.PID.*: removed by the next run if this one is killed
         self._tmpdir = tmpdir
         self._tmp = tmpdir / f"video{suffix}"
         self._sink = FORMATS[suffix](self._tmp, fps)

@@ -25,17 +25,13 @@ FACE_POINTS = frozenset(LANDMARK_JOINTS - {"head_top"})
 BVH_SCALE = 100.0
 
 
-def check_export_path(path: str | Path, protect=()) -> Path:
-    """Refuse an export path that exists (no command replaces a file it did not write: remove it or
-    choose another name) or whose folder is missing; returns it as a Path."""
-    p = Path(path)
-    if p.is_dir():
-        raise InputError(f"--export-bvh '{p}' is a folder; give a file name such as motion.bvh")
-    if p.exists():
-        what = "one of the inputs" if any(q is not None and Path(q).exists() and p.resolve() == Path(q).resolve()
-                                          for q in protect) else "an existing file"
-        raise InputError(f"--export-bvh '{p}' is {what}; rig2wave does not replace it: choose a new file name "
-                         f"(or remove the old file first)")
+def check_export_path(path: str | Path, protect=(), overwrite: bool = False) -> Path:
+    """Refuse an export path that is a folder, one of the inputs, an existing file unless ``overwrite``
+    (the one rule of single-file outputs, rig2wave.io.files.check_out_file), or whose folder is missing;
+    returns it as a Path."""
+    from rig2wave.io.files import check_out_file
+
+    p = check_out_file(path, [q for q in protect if q is not None], overwrite=overwrite, what="--export-bvh")
     if not p.parent.exists():
         raise InputError(f"--export-bvh '{p}': folder '{p.parent}' does not exist; create it or choose another")
     return p
