@@ -44,6 +44,8 @@ BUFFERS = ("color", "alpha", "depth", "normal", "part", "face_id", "attr", "line
 _LINE_OF_CODE = np.where(np.arange(256) > 0, (np.arange(256, dtype=np.float32) - 1.0) * np.float32(1.0 / 254.0),
                          np.float32(0.0)).astype(np.float32)
 
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
 #: Buffers drawn only when asked for (``edges``: after ``set_edges``).
 EXTRA_BUFFERS = ("edges",)
 
@@ -189,7 +191,9 @@ void main() {
 _EDGE_VERT = """
 #version 330
 void main() {  // one triangle covering the viewport
-    gl_Position = vec4(gl_VertexID == 1 ? 3.0 : -1.0, gl_VertexID == 2 ? 3.0 : -1.0, 0.0, 1.0);
+    // at the far plane: with the depth test GREATER against the first pass's depth buffer, only the
+    // character's pixels run the fragment shader (the background's side of the silhouette is dilated on the CPU)
+    gl_Position = vec4(gl_VertexID == 1 ? 3.0 : -1.0, gl_VertexID == 2 ? 3.0 : -1.0, 1.0, 1.0);
 }
 """
 
@@ -311,7 +315,7 @@ class Rasterizer:
                       for n in (1, 2, 3)}
         self._clear_face = ctx.framebuffer(color_attachments=[self._targets[2]])  # face id -1 on the background
         self._edge_target = ctx.texture(size, 1, dtype="u1")  # written (and read) inside the character's box only
-        self._edge_fbo = ctx.framebuffer(color_attachments=[self._edge_target])
+        self._edge_fbo = ctx.framebuffer(color_attachments=[self._edge_target], depth_attachment=self._depth)
         self._clear_geom = ctx.framebuffer(color_attachments=[self._targets[1]])  # for the edge pass: 0 = background
         self._edge_prog = None
         self._edge_params: dict | None = None
@@ -617,16 +621,26 @@ class Rasterizer:
         prog["u_size"].value = (W, H)
         prog["u_geom"].value = 3
         self._targets[1].use(3)
-        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
+        ctx.disable(ctx.CULL_FACE)
+        ctx.enable(ctx.DEPTH_TEST)
         self._edge_fbo.use()
+        self._edge_fbo.depth_mask = False
+        ctx.depth_func = ">"
         ctx.viewport = (0, 0, W, H)
         ctx.scissor = (x0, H - y1, x1 - x0, y1 - y0)
         try:
             self._edge_vao.render(self._triangles, vertices=3)
         finally:
             ctx.scissor = None
+            ctx.depth_func = "<"
         raw = self._edge_fbo.read(viewport=(x0, H - y1, x1 - x0, y1 - y0), components=1, dtype="u1")
-        out[y0:y1, x0:x1] = np.frombuffer(raw, np.uint8).reshape(y1 - y0, x1 - x0)[::-1]
+        m = fg[y0:y1, x0:x1]
+        e = np.where(m, np.frombuffer(raw, np.uint8).reshape(y1 - y0, x1 - x0)[::-1], np.uint8(0))  # stale off m
+        if self._edge_params["u_kinds"] & 8:  # the background pixels with a character 4-neighbour
+            sil_out = cv2.dilate(m.view(np.uint8), _CROSS) > 0
+            sil_out &= ~m
+            e[sil_out] = EDGE_SIL_OUT
+        out[y0:y1, x0:x1] = e
         return out
 
     def release(self) -> None:
