@@ -177,7 +177,9 @@ def test_sdi_pieces_hang_from_trunk_anchors():
 
 def test_character_stops_hair_lags_then_settles(ch):
     fps = 30.0
-    skinned, r = run(ch, "stop", 4.0, fps)
+    drag = DynamicsConfig().params("hair").drag  # 1/s, the soft preset's
+    settle_s = 2 * np.log(20) / drag  # the envelope exp(-drag t / 2) reaches 5 %
+    skinned, r = run(ch, "stop", 0.6 + 1.5 * settle_s + 0.5, fps)
     from rig2wave.dynamics.simulate import build_rig
 
     rig = build_rig(ch, DynamicsConfig())
@@ -189,6 +191,6 @@ def test_character_stops_hair_lags_then_settles(ch):
     peak = int(np.argmax(after))
     assert peak > 0 and after[peak] > 0.01  # the hair tips keep going after the body stopped
     band = 0.05 * after[peak]
-    # drag 3/s (soft hair): envelope exp(-1.5 t) reaches 5 % in 2 s = 60 frames; allow 1.3x
+    # the swing decays like its envelope: within 5 % after settle_s (allow 1.3x)
     quiet = np.nonzero(np.convolve(after > band, np.ones(10), "valid") == 0)[0]
-    assert len(quiet) and quiet[0] <= peak + 1.3 * 60, (peak, quiet[:1])
+    assert len(quiet) and quiet[0] <= peak + 1.3 * settle_s * fps, (peak, quiet[:1])

@@ -106,3 +106,98 @@ def test_large_steps_and_teleports_stay_finite():
         assert np.isfinite(X).all()
         seg = np.linalg.norm(np.diff(X, axis=1), axis=-1)
         assert np.all(np.abs(seg / L - 1) <= 0.1 + 1e-9)
+
+
+def strand_after_stop(prm, L=0.4, D=5, fps=120.0, dt=1 / 120, speed=1.0, t_stop=0.5, seconds=4.0):
+    """A hanging strand of D segments (total length L) with the resolved region parameters ``prm``
+    (springs from simulate.spring_constants, shape held); its root moves at ``speed`` m/s along +x and
+    stops at ``t_stop``. Returns the times (n,) s and the x deviation (n, D) of particles 1..D from
+    their rigid positions (metres), one sample per step."""
+    from rig2wave.dynamics.simulate import spring_constants
+
+    g = np.asarray(prm.gravity, float)
+    rest = np.zeros((1, D + 1, 3))
+    rest[0, :, 1] = 1.0 - np.linspace(0.0, L, D + 1)
+    reach = np.linalg.norm(rest[:, 1:] - rest[:, :1], axis=-1)
+    p = ChainParams(spring_constants(reach, prm.stiffness, prm.taper), g[None], (-g if prm.hold_shape else 0 * g)[None],
+                    np.array([prm.drag]), np.full((1, D), L / D), np.zeros((1, 0)))
+    X = rest.copy()
+    Xp = X.copy()
+    t, dev = [], []
+    for n in range(1, int(seconds / dt) + 1):
+        xhat = rest + np.array([speed * min(n * dt, t_stop), 0.0, 0.0])
+        X, Xp = step(X, Xp, xhat, np.eye(3)[None], None, None, p, dt, 15.0), X
+        t.append(n * dt)
+        dev.append(X[0, 1:, 0] - xhat[0, 1:, 0])
+    return np.array(t), np.array(dev)
+
+
+def test_soft_hair_strand_follows_through_overshoots_and_settles():
+    """The soft hair preset: after the head stops, the strand keeps swinging forward, its tip later than its
+    first joint (the motion runs down the strand), swings back past its rest position (damping below
+    critical), and settles."""
+    from rig2wave.dynamics.config import DynamicsConfig
+
+    prm = DynamicsConfig().params("hair")
+    t, dev = strand_after_stop(prm)
+    after = t > 0.5
+    ta, da = t[after], dev[after]
+    peak = np.argmax(da, axis=0)  # forward swing of each particle after the stop (dev > 0: ahead)
+    assert da[peak[-1], -1] > 0.02  # the tip swings 2 cm+ past the stopped head
+    assert ta[peak[-1]] > ta[peak[0]]  # follow-through: the tip peaks after the first joint
+    assert ta[peak[-1]] - 0.5 > 0.1  # and a visible time after the stop
+    back = da[peak[-1]:, -1].min()
+    assert back < -0.1 * da[peak[-1], -1]  # overshoot: it swings back beyond the rest position
+    assert np.abs(da[ta > ta[-1] - 0.5, -1]).max() < 0.05 * da[peak[-1], -1]  # settled by the end
+
+
+def test_taper_softens_the_tip_and_raises_its_lag():
+    """A strand whose restoring acceleration falls towards the tip (taper < 1) lags more at the tip than a
+    uniform one of the same root stiffness, and its held rest shape is unchanged (hold_shape)."""
+    from rig2wave.dynamics.config import ResolvedParams
+    from rig2wave.dynamics.simulate import spring_constants
+
+    K = spring_constants(np.array([[0.1, 0.2, 0.4]]), 12.0, 0.5)
+    np.testing.assert_allclose(K, [[12.0 * 0.875 / 0.1, 12.0 * 0.75 / 0.2, 12.0 * 0.5 / 0.4]])
+    lag = {}
+    for taper in (1.0, 0.5):
+        prm = ResolvedParams(12.0, 3.0, (0.0, -9.81, 0.0), 0.015, True, taper)
+        t, dev = strand_after_stop(prm, seconds=2.0)
+        after = t > 0.5
+        lag[taper] = t[after][np.argmax(dev[after, -1])] - 0.5
+        _, still = strand_after_stop(prm, speed=0.0, seconds=0.5)
+        assert np.abs(still).max() < 1e-12  # held still, the drawn shape is the equilibrium
+    assert lag[0.5] > lag[1.0] + 0.02, lag
+
+
+def test_strand_pushed_towards_its_root_bends_whole_instead_of_folding():
+    """A held-shape strand whose root accelerates downwards at 2 g (the head landing a jump pushes the hair
+    towards it: the shape-holding springs carry no tension) folds into a zigzag when free; with the hair
+    kind's bend_min and reach_min it keeps every other joint and every joint's root distance."""
+    from rig2wave.dynamics.config import BEND_MIN, REACH_MIN
+
+    g = np.array([0.0, -9.81, 0.0])
+    D, L = 5, 0.08
+    rest = np.zeros((1, D + 1, 3))
+    rest[0, :, 1] = -np.arange(D + 1) * L
+    rest[0, :, 0] = 0.002 * np.arange(D + 1) ** 2  # a slight curve, so the compression buckles it
+    reach = np.linalg.norm(rest[:, 1:] - rest[:, :1], axis=-1)
+    skip = np.linalg.norm(rest[:, 2:] - rest[:, :-2], axis=-1)
+    out = {}
+    for name, bend, tether in (("free", np.zeros((0, 0)), np.zeros((0, 0))),
+                               ("hair", BEND_MIN["hair"] * skip, REACH_MIN["hair"] * reach)):
+        p = ChainParams(np.full((1, D), 12.0) / reach, g[None], -g[None], np.array([2.0]), np.full((1, D), L),
+                        np.zeros((1, 0)), bend_min=bend, reach_min=tether)
+        X = rest.copy()
+        Xp = X.copy()
+        dt = 1 / 120
+        worst_reach, worst_skip = np.inf, np.inf
+        for n in range(1, 60):
+            y = -0.5 * 19.62 * (n * dt) ** 2
+            xhat = rest + np.array([0.0, y, 0.0])
+            X, Xp = step(X, Xp, xhat, np.eye(3)[None], None, None, p, dt, 15.0), X
+            worst_reach = min(worst_reach, (np.linalg.norm(X[:, 1:] - X[:, :1], axis=-1) / reach).min())
+            worst_skip = min(worst_skip, (np.linalg.norm(X[:, 2:] - X[:, :-2], axis=-1) / skip).min())
+        out[name] = (worst_reach, worst_skip)
+    assert out["free"][0] < 0.6 and out["free"][1] < 0.6, out  # free: the strand crumples
+    assert out["hair"][0] >= REACH_MIN["hair"] - 0.02 and out["hair"][1] >= BEND_MIN["hair"] - 0.02, out

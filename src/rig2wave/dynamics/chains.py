@@ -99,10 +99,12 @@ def region_chains(region: Region, vertices: np.ndarray, anchor_pos: np.ndarray, 
 
 
 def build_chains(regions: list[Region], vertices: np.ndarray, rest_joints: np.ndarray,
-                 chains_per_kind: dict[str, int], segments: int, spacing: float = 0.0) -> Chains:
+                 chains_per_kind: dict[str, int], segments: int, spacing: float | dict[str, float] = 0.0) -> Chains:
+    """Chains of every region; ``spacing``: metres of arc per chain, one value or one per region kind."""
     rest, anchor, reg = [], [], []
     for i, r in enumerate(regions):
-        c = region_chains(r, vertices, rest_joints[r.anchor], chains_per_kind[r.kind], segments, spacing=spacing)
+        sp = spacing[r.kind] if isinstance(spacing, dict) else spacing
+        c = region_chains(r, vertices, rest_joints[r.anchor], chains_per_kind[r.kind], segments, spacing=sp)
         rest.append(c)
         anchor += [r.anchor] * len(c)
         reg += [i] * len(c)

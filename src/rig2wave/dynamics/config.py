@@ -26,7 +26,15 @@ MODES = ("auto", "on", "off")
 
 #: Lateral links between neighbouring chains per region kind: the allowed [min, max] ratio of a link's
 #: length to its rest length (cloth folds but hardly stretches; a hair sheet may part more).
-LINK_RANGE = {"hair": (0.3, 1.5), "skirt": (0.5, 1.15)}
+LINK_RANGE = {"hair": (0.5, 1.1), "skirt": (0.5, 1.15)}
+#: Least distance between every other joint of a chain per region kind, as a fraction of its rest value
+#: (0: free). A hair strand bends (0.85: up to 63 degrees per joint from straight) but does not fold
+#: into a zigzag when the head's downward acceleration compresses it (its shape-holding springs carry
+#: no tension): the zigzag is what made strands look torn, with sawtooth outlines.
+BEND_MIN = {"hair": 0.85, "skirt": 0.0}
+#: Least distance of every chain joint from its root per region kind, as a fraction of its rest value
+#: (0: free): a strand pushed towards its root swings away as a whole instead of crumpling.
+REACH_MIN = {"hair": 0.8, "skirt": 0.0}
 #: The links' spring constant times the squared time step (dimensionless; stable below 0.5).
 LINK_STIFFNESS = 0.1
 REGION_SOURCES = ("auto", "sdi", "suggested")
@@ -38,7 +46,9 @@ class RegionParams:
 
     stiffness: m/s^2 (restoring acceleration towards the rest direction); drag: 1/s;
     gravity: (3,) m/s^2 world vector; radius: hit radius of the chain joints in metres;
-    hold_shape: gravity is cancelled in the rest pose, so the drawn shape is the equilibrium.
+    hold_shape: gravity is cancelled in the rest pose, so the drawn shape is the equilibrium;
+    taper: the restoring acceleration at the chain's tip over the one at its root (1 = uniform;
+    below 1 the strand is softer towards the tip, so the tip lags its root and follows through).
     """
 
     stiffness: float | None = None
@@ -46,6 +56,7 @@ class RegionParams:
     gravity: tuple[float, float, float] | None = None
     radius: float | None = None
     hold_shape: bool | None = None
+    taper: float | None = None
 
     def validate(self, where: str = "dynamics.region") -> None:
         if self.stiffness is not None:
@@ -54,6 +65,8 @@ class RegionParams:
             check_range(where, "drag", self.drag, 0.0, 1e3)
         if self.radius is not None:
             check_range(where, "radius", self.radius, 0.0, 0.5)
+        if self.taper is not None:
+            check_range(where, "taper", self.taper, 0.05, 1.0)
         if self.gravity is not None and len(self.gravity) != 3:
             raise ConfigError(f"{where}.gravity must be 3 numbers (m/s^2), got {self.gravity!r}")
 
@@ -65,12 +78,13 @@ class ResolvedParams:
     gravity: tuple[float, float, float]
     radius: float
     hold_shape: bool
+    taper: float = 1.0
 
 
 _G = (0.0, -9.81, 0.0)
 #: Presets per region kind ("hair" chains hang from the head, "skirt" chains from the hips).
 PRESETS: dict[str, dict[str, ResolvedParams]] = {
-    "soft": {"hair": ResolvedParams(12.0, 3.0, _G, 0.015, True),
+    "soft": {"hair": ResolvedParams(12.0, 2.0, _G, 0.015, True, 0.8),
              "skirt": ResolvedParams(18.0, 4.0, _G, 0.02, True)},
     "bouncy": {"hair": ResolvedParams(20.0, 1.2, _G, 0.015, True),
                "skirt": ResolvedParams(25.0, 1.8, _G, 0.02, True)},
@@ -93,7 +107,8 @@ class DynamicsConfig:
     fade_m: width (metres, along the mesh) over which a region fades into the rigid parts.
     max_speed: clamp of the tail speed relative to the world (m/s), for violent root motion.
     collide: collide chains and region vertices with the body capsules.
-    spacing_m: metres of arc per chain (a narrow region gets fewer chains; 0: always the chain count).
+    spacing_m / spacing_hair_m: metres of arc per skirt chain / per hair strand (a narrow region gets fewer
+    chains, a pigtail one strand; 0: always the chain count).
     links: tie neighbouring chains of a region (LINK_RANGE), so a sheet stays connected.
     smooth_binding: mesh-smoothing iterations of the vertex-to-chain weights (0: nearest segments only).
     cloth_smooth_m: radius (metres) over which a cloth region's displacement and its collision push-out are
@@ -114,6 +129,7 @@ class DynamicsConfig:
     max_speed: float = 15.0
     collide: bool = True
     spacing_m: float = 0.04
+    spacing_hair_m: float = 0.08
     links: bool = True
     smooth_binding: int = 4
     cloth_smooth_m: float = 0.05
@@ -134,6 +150,7 @@ class DynamicsConfig:
         check_range("dynamics", "fade_m", self.fade_m, 0.0, 1.0)
         check_range("dynamics", "max_speed", self.max_speed, 0.1, 1e3)
         check_range("dynamics", "spacing_m", self.spacing_m, 0.0, 1.0)
+        check_range("dynamics", "spacing_hair_m", self.spacing_hair_m, 0.0, 1.0)
         check_range("dynamics", "smooth_binding", self.smooth_binding, 0, 64)
         check_range("dynamics", "cloth_smooth_m", self.cloth_smooth_m, 0.0, 0.5)
         self.hair.validate("dynamics.hair")

@@ -20,7 +20,7 @@ from rig2wave.domain import Character, skinning_transforms
 from rig2wave.dynamics.chains import (Binding, Chains, bind_vertices, build_chains, lateral_links,
                                       point_segment_distance, smooth_binding)
 from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out_frames
-from rig2wave.dynamics.config import LINK_RANGE, LINK_STIFFNESS, DynamicsConfig
+from rig2wave.dynamics.config import BEND_MIN, LINK_RANGE, REACH_MIN, LINK_STIFFNESS, DynamicsConfig
 from rig2wave.dynamics.regions import Region, find_regions
 from rig2wave.dynamics.springbone import ChainParams, relax, step
 from rig2wave.errors import ConfigError, InputError
@@ -178,11 +178,22 @@ def _rest_radius(points: np.ndarray, A: np.ndarray, B: np.ndarray, body: np.ndar
     return np.where(floor > 0, np.maximum(floor, np.minimum(body[None], d)), 0.0)
 
 
+def spring_constants(reach: np.ndarray, stiffness: float, taper: float = 1.0) -> np.ndarray:
+    """(c, D) spring constants K_j (1/s^2) of chain particles at rest distances ``reach`` (c, D) metres from
+    their root: K_j = s(u_j) / R_j with the restoring acceleration s(u) = stiffness (1 - (1 - taper) u)
+    falling linearly from ``stiffness`` (m/s^2) at the root to taper x stiffness at the tip (u_j = R_j / max_j R_j),
+    so a rigidly deflected strand is pulled back less towards its tip (springbone.py)."""
+    R = np.maximum(reach, 1e-3)
+    u = R / R.max(axis=1, keepdims=True)
+    return stiffness * (1.0 - (1.0 - taper) * u) / R
+
+
 def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
     mesh, sk = character.mesh, character.skeleton
     regions, notes = find_regions(character, cfg.regions, cfg.fade_m)
     chains = build_chains(regions, mesh.vertices, sk.rest_positions,
-                          {"hair": cfg.chains_hair, "skirt": cfg.chains_skirt}, cfg.segments, cfg.spacing_m)
+                          {"hair": cfg.chains_hair, "skirt": cfg.chains_skirt}, cfg.segments,
+                          {"hair": cfg.spacing_hair_m, "skirt": cfg.spacing_m})
     binding = bind_vertices(regions, chains, mesh.vertices)
     binding = smooth_binding(binding, mesh.faces, chains.num_chains * cfg.segments, cfg.smooth_binding)
     capsules = body_capsules(character)
@@ -203,7 +214,7 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
             continue
         prm = cfg.params(r.kind)
         g = np.array(prm.gravity)
-        K[ci] = prm.stiffness / np.maximum(reach[ci], 1e-3)
+        K[ci] = spring_constants(reach[ci], prm.stiffness, prm.taper)
         grav[ci], drag[ci] = g, prm.drag
         hold[ci] = -g if prm.hold_shape else 0.0
         bi = binding.region == i
@@ -220,8 +231,11 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
     links, link_rest = lateral_links(chains) if cfg.links else (np.zeros((0, 2), np.int64), np.zeros((0, D)))
     kinds = [regions[int(chains.region[a])].kind for a in links[:, 0]]
     link_range = np.array([LINK_RANGE[k] for k in kinds], np.float64).reshape(-1, 2)
+    skip = np.linalg.norm(chains.rest[:, 2:] - chains.rest[:, :-2], axis=-1)  # (C, D-1) joints k-1 .. k+1
+    bend_frac = np.array([BEND_MIN[regions[int(i)].kind] for i in chains.region], np.float64).reshape(-1, 1)
+    reach_frac = np.array([REACH_MIN[regions[int(i)].kind] for i in chains.region], np.float64).reshape(-1, 1)
     params = ChainParams(K, grav, hold, drag, chains.lengths, collide, links, link_rest, link_range,
-                         LINK_STIFFNESS / cfg.time_step ** 2)
+                         LINK_STIFFNESS / cfg.time_step ** 2, bend_frac * skip, reach_frac * reach)
     sheet = _sheet(regions, binding, mesh.vertices.astype(np.float64), mesh.faces, mesh.part, cfg.cloth_smooth_m)
     return Rig(regions, notes, chains, binding, capsules, params, vertex_radius, point_radius, sheet)
 

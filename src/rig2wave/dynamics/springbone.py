@@ -15,7 +15,8 @@ is the rest equilibrium exactly.  One internal step of length dt, all chains at 
                                                                    relative speed clamped)
     y     = x_n + v + dt^2 (K (x^ - x_n) + g - R_anchor g_hold)
     y_0   = root(t + dt)
-    project the segment lengths (two-way Gauss-Seidel, root mass infinite, 4 sweeps), then push
+    project the segment lengths (two-way Gauss-Seidel, root mass infinite, 4 sweeps; with bend_min also
+    every other joint's least distance, so a strand under compression bends instead of folding), then push
     the particles out of the body capsules (strain clamped to 10 %, which only acts on teleports).
     The external acceleration includes the lateral links between neighbouring chains: stiff one-sided
     springs that hold their joints' distance within [min, max] x its rest value, so a sheet may
@@ -39,7 +40,10 @@ class ChainParams:
     hit radius (0 disables a capsule for a chain); links: (P, 2) chain pairs tied
     laterally, link_rest: (P, D) rest distances of their joints 1..D (m), link_range: (P, 2) the
     allowed [min, max] ratio to the rest distance; link_k: 1/s^2, the acceleration per metre a link
-    outside its range pulls its two joints back with."""
+    outside its range pulls its two joints back with; bend_min: (C, D-1) least distance (m) between
+    joints k-1 and k+1 (0: free), so that a strand bends but does not fold into a zigzag (empty: none);
+    reach_min: (C, D) least distance (m) of joints 1..D from the root (0: free), so that a strand pushed
+    towards its root (the head accelerating downwards) swings away instead of crumpling (empty: none)."""
 
     K: np.ndarray
     gravity: np.ndarray
@@ -51,6 +55,8 @@ class ChainParams:
     link_rest: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     link_range: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     link_k: float = 0.0
+    bend_min: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    reach_min: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 def _norm(v: np.ndarray) -> np.ndarray:
@@ -98,6 +104,12 @@ def constrain(Y: np.ndarray, p: ChainParams, cap_a: np.ndarray | None, cap_b: np
     C, D = p.length.shape
     L = p.length.T[:, :, None]  # (D, C, 1)
     Z = Y.transpose(1, 0, 2).copy()  # (D+1, C, 3): each joint's row contiguous (same arithmetic as on Y)
+    bend = p.bend_min.size > 0 and bool(np.any(p.bend_min > 0))
+    tether = p.reach_min.size > 0 and bool(np.any(p.reach_min > 0))
+    if bend:
+        B = p.bend_min.T[:, :, None]  # (D-1, C, 1)
+    if tether:
+        T = p.reach_min.T[:, :, None]  # (D, C, 1)
     for _ in range(iterations):
         for k in range(D):
             d = Z[k + 1] - Z[k]
@@ -107,6 +119,18 @@ def constrain(Y: np.ndarray, p: ChainParams, cap_a: np.ndarray | None, cap_b: np
             else:
                 corr *= 0.5
                 Z[k] += corr
+                Z[k + 1] -= corr
+        if tether:  # joints no nearer the root than reach_min (long-range attachments): no crumpling
+            d = Z[1:] - Z[:1]
+            Z[1:] -= np.minimum(1.0 - T / np.maximum(_norm(d), 1e-12), 0.0) * d
+        for k in range(1, D if bend else 0):  # joints k-1 and k+1 no nearer than bend_min: no kink
+            d = Z[k + 1] - Z[k - 1]
+            corr = np.minimum(1.0 - B[k - 1] / np.maximum(_norm(d), 1e-12), 0.0) * d
+            if k == 1:
+                Z[2] -= corr
+            else:
+                corr *= 0.5
+                Z[k - 1] += corr
                 Z[k + 1] -= corr
     if cap_a is not None and len(cap_a):
         rad = np.concatenate([p.collide_radius] * D)  # particle (k, c) -> its chain's radii
