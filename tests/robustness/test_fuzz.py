@@ -275,7 +275,8 @@ def test_fuzz_manifest_and_merge(lines, dataset_json, shard, clip):
 
 # ------------------------------------------------------------------------------------------ CLI options
 opt_values = st.one_of(st.sampled_from(["0", "-1", "1e308", "nan", "inf", "-inf", "", ",", "x", "0x0", "64x64",
-                                        "99999x1", "16x16", "1/0", "0/1", "2/1", "cuda", "cuda:99", "cpu"]),
+                                        "99999x1", "16x16", "1/0", "0/1", "2/1", "cuda", "cuda:99", "cpu", "mps",
+                                        "cuda:300", "cuda:x", "4096x4096"]),
                        st.text(max_size=6), st.integers(-10**6, 10**6).map(str), st.floats().map(str))
 ANIMATE_OPTS = ["--size", "--fps", "--start", "--end", "--skinning", "--format", "--projection", "--orbit",
                 "--dynamics", "--dynamics-preset", "--up-axis", "--unit", "--heading", "--pose-channel-order", "--seed"]

@@ -131,3 +131,35 @@ def test_dataset_merge_corrupt_shard_report(tmp_path, capsys):
     (d / "dataset.json").write_bytes(b"\xff")
     assert main(["dataset", "merge", str(d)]) == 2
     assert "not a dataset folder" in _error(capsys)
+
+
+def test_disk_full_in_build_and_copy_error_in_animate_are_one_line(tmp_path, capsys, monkeypatch, drawing):
+    """issue 9 tracebacks: 'disk full (shutil.Error in animate, OSError 28 in build: atomicity held but the
+    message must be one line)'."""
+    import rig2wave.build as build_mod
+
+    char = tmp_path / "char"
+    (tmp_path / "fast.yaml").write_text("reconstruct: {grid_resolution: 48}\n")  # a coarse, quick build
+    args = ["build", str(drawing["drawing"]), "--joints", str(drawing["joints"]), "--build-config",
+            str(tmp_path / "fast.yaml"), "--out", str(char), "--quiet"]
+    assert main(args) == 0
+    before = {p: p.read_bytes() for p in sorted(char.rglob("*")) if p.is_file()}
+
+    def full(path, *a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    with monkeypatch.context() as m:
+        m.setattr(build_mod, "write_image", full)
+        assert main(args) == 2
+    err = _error(capsys)
+    assert "No space left on device" in err and "free some disk space" in err and "earlier ones are intact" in err
+    assert {p: p.read_bytes() for p in sorted(char.rglob("*")) if p.is_file()} == before  # the earlier build
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["char", "fast.yaml"]  # no temporary folder left
+
+    def recursive(src, dst, *a, **k):
+        raise shutil.Error([(str(src) + "/a" * 5000, str(dst) + "/b" * 5000, "[Errno 28] No space left on device")])
+
+    monkeypatch.setattr(shutil, "copytree", recursive)
+    assert main(["animate", str(char), *ANIM, "--out", str(tmp_path / "anim")]) == 2
+    assert len(_error(capsys)) < 700
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["char", "fast.yaml"]

@@ -280,3 +280,18 @@ def test_export_bvh_replaces_an_existing_file_only_with_overwrite(tmp_path):
     assert bvh.read_text() == "my own motion" and not (tmp_path / "a").exists()
     animate(c, rest_motion(c.skeleton, 2, fps=8.0), AnimateConfig(**cfg, overwrite=True), tmp_path / "a")
     assert bvh.read_text().startswith("HIERARCHY")
+
+
+def test_edit_refuses_a_folder_of_user_files_and_its_inputs(tmp_path, capsys):
+    anim = tmp_path / "anim"
+    (anim / "character").mkdir(parents=True)
+    (anim / "run.json").write_text(json.dumps(dict(RUN, config={})))
+    edited = anim / "edited.png"
+    edited.write_text("the user's repainted drawing")
+    mine = _user_folder(tmp_path / "mine")
+    before = _tree(tmp_path)
+    assert main(["edit", str(anim), "--drawing", str(edited), "--out", str(mine), "--quiet"]) == 2
+    assert "did not write" in _error(capsys)
+    assert main(["edit", str(anim), "--drawing", str(edited), "--out", str(anim), "--quiet"]) == 2
+    assert "holds the input" in _error(capsys)
+    assert _tree(tmp_path) == before

@@ -254,8 +254,9 @@ def _old_temp_is_ours(e: Path) -> bool:
 def remove_stale_temps(path: str | os.PathLike) -> list[Path]:
     """Remove the hidden ``.NAME.tmp.HOST.PID.*`` folders beside ``path`` that atomic_dir runs of dead
     processes (``kill -9``, power loss) on this host left, and old-named ``.NAME.tmp.XXXXXXXX`` ones of
-    earlier versions when provably ours (_old_temp_is_ours); returns them. Nothing else is touched. A dead run's ``.NAME.old.*``
-    folder (the previous output, moved aside during the swap) is moved back when ``path`` is missing."""
+    earlier versions when provably ours (_old_temp_is_ours); returns them. Nothing else is touched.
+    A dead run's ``.NAME.old.*`` folder (the previous output, moved aside during the swap) is moved back
+    when ``path`` is missing."""
     path = Path(path)
     if os.name != "posix" or not path.parent.is_dir():
         return []

@@ -202,7 +202,8 @@ def frames_wanted(cfg: MotionConfig, path: str | Path, cut: tuple[int, int | Non
                              f"(output frames), e.g. --start 0 --end {cfg.max_frames}")
         if cfg.end is None:
             return None if last is None else first + clip
-        return first + min(clip, int(math.ceil((end - 1) * src_fps / fps)) + 2)  # the last output frame interpolates two
+        # the last output frame interpolates two source frames
+        return first + min(clip, int(math.ceil((end - 1) * src_fps / fps)) + 2)
 
     return wanted
 
