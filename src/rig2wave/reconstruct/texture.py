@@ -365,33 +365,43 @@ def hidden_surface_textures(image_nc: np.ndarray, mask: np.ndarray, hair_front: 
     Here every hidden texel takes the colours of its own part: ``group`` (V,) labels the body's
     vertices (e.g. :func:`limb_groups`, the limbs they move with); the front-facing (n_z >= 0)
     vertices, splatted at their rest pixels, label the front texture (:func:`splat_labels`), the
-    others the back; then the hair's pixels (front: S_front^hair; back: S_front^hair and S_back^hair)
-    are inpainted per label from the visible body (:func:`inpaint_by_label`; sources eroded 1 px).
-    Front: :func:`front_texture`; back: :func:`plain_back` (no face, no arms across the torso), but the
-    back of the head (:func:`back_of_head`, the scalp, which moves with the head) keeps the hair
-    colour of :func:`back_texture`. Elsewhere both equal the character's own textures.
+    others the back. Front: :func:`front_texture` with S_front^hair inpainted per label from the visible
+    body (:func:`inpaint_by_label`; sources eroded by the line width). Back: :func:`plain_back` of that completed
+    front (no face, no arms across the torso; clothes continue round the body), with the back of the
+    head (:func:`back_of_head`, the scalp, which moves with the head) in the hair colour of
+    :func:`back_texture`, and the pixels under the hair (S_front^hair, S_back^hair) whose back part
+    differs from the front's inpainted per back label. Elsewhere both equal the character's own
+    textures.
     vertices / normals: (V, 3) rest, metres, of the body layer only."""
     if hair_front is None or not np.asarray(hair_front).any():
         return None
     from rig2wave.reconstruct.hlm import back_hair_mask
 
     mask, hair = np.asarray(mask, bool), np.asarray(hair_front, bool)
-    front = front_texture(image_nc, mask, hair, line_width_px, image)
+    drawn = front_texture(image_nc, mask, hair, line_width_px, image)
     hair_back = back_hair_mask(hair)
     scalp = back_of_head(mask.shape, joints2d, hair, mask)
-    back = plain_back(front, mask, joints2d)
-    back[scalp] = back_texture(front, mask, hair, hair_back, joints2d, line_width_px)[scalp]
+    # sources skip the outline band along the hair (lines the contour removal left)
+    erode = disk(max(1.0, float(line_width_px)))
     px = framing.to_pixels(np.asarray(vertices))
     facing = np.asarray(normals)[:, 2] >= 0
-    out = []
-    for tex, sel, covered, keep in ((front, facing, hair, np.zeros_like(mask)),
-                                    (back, ~facing, hair | hair_back | scalp, scalp)):
-        hidden = covered & mask & ~keep
-        labels = splat_labels(mask.shape, px[sel], np.asarray(group)[sel]) if sel.any() else None
-        if labels is not None:
-            source = cv2.erode((mask & ~covered).astype(np.uint8), disk(1)) > 0
-            tex = inpaint_by_label(tex, labels, hidden, source)
-        out.append(pad_texture(tex, mask, pad_px))
+    group = np.asarray(group)
+    labels = [splat_labels(mask.shape, px[sel], group[sel]) if sel.any() else None for sel in (facing, ~facing)]
+    front = drawn
+    if labels[0] is not None:
+        source = cv2.erode((mask & ~hair).astype(np.uint8), erode) > 0
+        front = inpaint_by_label(drawn, labels[0], hair & mask, source)
+    # the back repeats the completed front of the same part (clothes continue round the body) ...
+    back = plain_back(front, mask, joints2d)
+    back[scalp] = back_texture(drawn, mask, hair, hair_back, joints2d, line_width_px)[scalp]
+    if labels[1] is not None:
+        # ... and where another part lies behind, that part's own colours
+        other = (hair | hair_back) & mask & ~scalp
+        if labels[0] is not None:
+            other &= labels[1] != labels[0]
+        source = cv2.erode((mask & ~other & ~scalp).astype(np.uint8), erode) > 0
+        back = inpaint_by_label(back, labels[1], other, source)
+    out = [pad_texture(front, mask, pad_px), pad_texture(back, mask, pad_px)]
     return out[0], out[1]
 
 
