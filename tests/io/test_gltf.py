@@ -243,3 +243,29 @@ def test_drawn_lines_in_the_texture_and_an_inverted_hull_outline(tmp_path):
     ibv = gl["bufferViews"][ia["bufferView"]]
     idx = np.frombuffer(blob, np.uint32, ia["count"], ibv.get("byteOffset", 0)).reshape(-1, 3)
     assert np.array_equal(idx, ch.mesh.faces[:, ::-1])  # reversed winding: only the rim survives culling
+
+
+def test_body_layer_textures_are_a_second_atlas_row(tmp_path):
+    import dataclasses
+
+    import synth
+    from gltf_checks import glb_problems
+
+    from rig2wave.io.gltf import _uv, split_by_side, texture_atlas
+
+    ch = synth.character()
+    H, W = ch.texture_front.shape[:2]
+    plain = texture_atlas(ch)
+    assert plain.shape[:2] == (H, 2 * W)  # no body textures: the atlas as before
+    body = dataclasses.replace(ch, texture_body_front=255 - ch.texture_front, texture_body_back=255 - ch.texture_back)
+    atlas = texture_atlas(body)
+    assert atlas.shape[:2] == (2 * H, 2 * W) and np.array_equal(atlas[:H], plain)
+    assert np.array_equal(atlas[H:, :W], body.texture_body_front) and np.array_equal(atlas[H:, W:], body.texture_body_back)
+    orig, side, _ = split_by_side(body)
+    part = np.zeros(len(orig), np.uint8)
+    part[::2] = 1
+    v = _uv(body, body.mesh.vertices[orig], side, part)[:, 1]
+    v0 = _uv(ch, ch.mesh.vertices[orig], side, part)[:, 1]
+    np.testing.assert_allclose(v[part == 1], v0[part == 1] * 0.5, atol=1e-6)          # other layers: top row
+    np.testing.assert_allclose(v[part == 0], (v0[part == 0] + 1.0) * 0.5, atol=1e-6)  # the body: its own row
+    assert glb_problems(export_glb(body, tmp_path / "b.glb")) == []

@@ -11,7 +11,9 @@ The file holds one skinned, textured mesh and the joint nodes of the skeleton:
 * the texture is an atlas [texture_front | texture_back] (H, 2W). Each face samples the front half
   when it faces the camera in the rest pose (its vertices' normals have n_z >= 0; the face normal
   decides mixed faces), else the back half, at framing.to_pixels(p) (the back image is indexed
-  with the same (x, y), not mirrored).
+  with the same (x, y), not mirrored). A character with body-layer textures (texture_body_front /
+  _back: the surfaces hidden under the hair completed) gets a (2H, 2W) atlas with those as a second
+  row, sampled by the body layer (mesh.part 0), as the renderer does.
 * **vertex split, in the file only**: a vertex used by both front- and back-facing faces gets one
   copy per side, so that each copy has a single UV. The in-memory mesh stays welded. The extra
   attributes ``_ORIG_INDEX`` (welded vertex index), ``_PART`` (mesh.part) and ``_SDI_WEIGHT`` (all
@@ -47,13 +49,21 @@ _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 def texture_atlas(character: Character, lines: bool = False) -> np.ndarray:
     """(H, 2W, 3) uint8: [texture_front | texture_back]; with ``lines`` the front half is the drawing with
     its drawn lines (drawing.image, same framing) instead of the contour-free texture."""
-    front = character.texture_front
+    front, body = character.texture_front, character.texture_body_front
     d = character.drawing
     if lines and d is not None and d.image.shape[:2] == front.shape[:2]:
         img = d.image[..., :3]
         # the drawing outside its mask is paper: keep the completed texture there
-        front = np.where(np.asarray(d.mask, bool)[..., None], img, front)
-    return np.concatenate([front, character.texture_back], axis=1)
+        drawn = np.asarray(d.mask, bool)
+        front = np.where(drawn[..., None], img, front)
+        if body is not None:  # the body's lines where it is seen, not the hair's over it
+            if d.hair_front is not None:
+                drawn = drawn & ~np.asarray(d.hair_front, bool)
+            body = np.where(drawn[..., None], img, body)
+    atlas = np.concatenate([front, character.texture_back], axis=1)
+    if body is None or character.texture_body_back is None:
+        return atlas
+    return np.concatenate([atlas, np.concatenate([body, character.texture_body_back], axis=1)], axis=0)
 
 
 def outline_hull(character: Character, normals: np.ndarray, width_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -79,11 +89,13 @@ def split_by_side(character: Character, normals: np.ndarray | None = None):
     return uniq // 2, (uniq % 2).astype(np.int8), inv.reshape(-1, 3)
 
 
-def _uv(character: Character, p: np.ndarray, side: np.ndarray) -> np.ndarray:
+def _uv(character: Character, p: np.ndarray, side: np.ndarray, part: np.ndarray) -> np.ndarray:
     H, W = character.texture_front.shape[:2]
     px = character.framing.to_pixels(p).astype(np.float64)
     u = ((px[:, 0] + 0.5) / W + side) * 0.5
     v = (px[:, 1] + 0.5) / H
+    if character.texture_body_front is not None and character.texture_body_back is not None:
+        v = (v + (np.asarray(part) == 0)) * 0.5  # the body layer samples the second row
     return np.stack([u, v], axis=1).astype(np.float32)
 
 
@@ -222,7 +234,7 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
     attrs = g.Attributes(
         POSITION=blob.accessor(pos, _FLOAT, "VEC3", _ARRAY_BUFFER, minmax=True),
         NORMAL=blob.accessor(normals[orig], _FLOAT, "VEC3", _ARRAY_BUFFER),
-        TEXCOORD_0=blob.accessor(_uv(character, pos, side), _FLOAT, "VEC2", _ARRAY_BUFFER),
+        TEXCOORD_0=blob.accessor(_uv(character, pos, side, mesh.part[orig]), _FLOAT, "VEC2", _ARRAY_BUFFER),
         JOINTS_0=blob.accessor(skin_j[orig], jt, "VEC4", _ARRAY_BUFFER),
         WEIGHTS_0=blob.accessor(skin_w[orig], _FLOAT, "VEC4", _ARRAY_BUFFER),
     )
