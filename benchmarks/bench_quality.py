@@ -10,9 +10,10 @@ with dynamics, and reports (figures from rig2wave.evaluation.quality):
   white                   worst fraction of untextured white pixels inside the character over the
                           rendered frames, minus the drawing's own white fraction
   hair_body               worst fraction of the body layer's rendered pixels (part 0, texture colour
-                          before lines) that are hair-coloured (nearer the hair's colour than the skin's)
-                          over the rendered frames, minus that fraction at the front rest view: hidden
-                          surfaces (arms under hair) carrying another part's colour
+                          before lines, outside the head, whose back is hair by design) that are
+                          hair-coloured (nearer the hair's colour than the skin's) over the rendered
+                          frames, minus that fraction at the front rest view: hidden surfaces (arms
+                          under hair) carrying another part's colour
   frag                    line fragments of the rest render / of the drawing
   ssim                    rest-pose SSIM against the drawing
   hair_amp, hair_lag      hair secondary motion (p95 px at the render size, lag s) in jumping jacks
@@ -140,9 +141,12 @@ def leg_capsules(ch, world):
     return rest, frames, np.array(radii)
 
 
-def head_region(ch, cam: Camera, frame: int, alpha: np.ndarray) -> np.ndarray:
-    """The head ellipse (head .. head_top, width 0.8 x its height) projected into a view, inside alpha."""
-    (p0, p1), _ = cam.project(np.stack([joint(ch, "head"), joint(ch, "head_top")]), frame)
+def head_region(ch, cam: Camera, frame: int, alpha: np.ndarray, world=None) -> np.ndarray:
+    """The head ellipse (head .. head_top, width 0.8 x its height) projected into a view, inside alpha;
+    world: (J, 4, 4) the frame's joint transforms (None: the rest pose)."""
+    ends = np.stack([joint(ch, "head"), joint(ch, "head_top")]) if world is None else \
+        world[[ch.skeleton.names.index("head"), ch.skeleton.names.index("head_top")], :3, 3]
+    (p0, p1), _ = cam.project(ends, frame)
     b = 0.5 * float(np.linalg.norm(p1 - p0))
     return Q.ellipse_mask(alpha.shape, 0.5 * (p0 + p1), (0.8 * b, b)) & alpha
 
@@ -156,9 +160,10 @@ def render_views(raster, ch, verts, cam, frames, style):
     return out
 
 
-def hair_on_body(b: dict, hair_rgb, others) -> float:
-    """Fraction of the body layer's pixels (part 0, eroded 1 px) whose texture colour is hair's."""
-    body = cv2.erode((b["part"] == 0).astype(np.uint8), np.ones((3, 3))) > 0
+def hair_on_body(b: dict, hair_rgb, others, head: np.ndarray) -> float:
+    """Fraction of the body layer's pixels (part 0, eroded 1 px) outside the head region ``head`` (the
+    scalp is hair-coloured by design, HLM) whose texture colour is hair's."""
+    body = (cv2.erode((b["part"] == 0).astype(np.uint8), np.ones((3, 3))) > 0) & ~head
     return Q.colour_coverage(b["color"], body, hair_rgb, others)
 
 
@@ -192,7 +197,8 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
         raster.set_character(ch)
         views = render_views(raster, ch, rest, cam, [0, 1, 2], style)
         others = [skin_rgb] if skin_rgb is not None and np.isfinite(skin_rgb).all() else []
-        hair_body = [] if hair_rgb is None else [hair_on_body(views[0][2], hair_rgb, others)]
+        hair_body = [] if hair_rgb is None else [
+            hair_on_body(views[0][2], hair_rgb, others, head_region(ch, cam, 0, views[0][1]))]
         for (img, alpha, _), t in zip(views, ("front", "side 90", "back 180")):
             tiles.append(label(img, t))
             whites.append(Q.near_white_fraction(img, cv2.erode(alpha.astype(np.uint8), np.ones((3, 3))) > 0))
@@ -232,7 +238,7 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
             worst = (-1.0, None)  # the frame whose body shows the most hair colour is a hard frame too
             for f, (img, alpha, b) in zip(check, render_views(raster, ch, dyn, mcam, check, style)):
                 if hair_rgb is not None:
-                    hair_body.append(hair_on_body(b, hair_rgb, others))
+                    hair_body.append(hair_on_body(b, hair_rgb, others, head_region(ch, mcam, f, alpha, world[f])))
                     if f not in hard and hair_body[-1] > worst[0]:
                         worst = (hair_body[-1], label(img, f"{mname} f{f} hair_body"))
                 whites.append(Q.near_white_fraction(img, cv2.erode(alpha.astype(np.uint8), np.ones((3, 3))) > 0))
