@@ -75,6 +75,7 @@ def test_example_builds_and_reloads_exactly(example_build):
                  (ch.mesh.part, back.mesh.part), (ch.skin_joints, back.skin_joints),
                  (ch.skin_weights, back.skin_weights), (ch.texture_front, back.texture_front),
                  (ch.texture_back, back.texture_back), (ch.sdi_weight, back.sdi_weight),
+                 (ch.texture_body_front, back.texture_body_front), (ch.texture_body_back, back.texture_body_back),
                  (ch.skeleton.rest_positions, back.skeleton.rest_positions),
                  (ch.drawing.image, back.drawing.image), (ch.drawing.mask, back.drawing.mask),
                  (ch.drawing.image_nc, back.drawing.image_nc), (ch.drawing.hair_front, back.drawing.hair_front),
@@ -292,6 +293,16 @@ def test_load_character_errors(example_build, tmp_path):
     (old / "character.json").write_text(json.dumps(meta))
     with pytest.raises(InputError, match="format_version"):
         load_character(old)
+    half = tmp_path / "half"  # one body-layer texture without the other, or of another size: damaged
+    shutil.copytree(out, half)
+    with np.load(half / "character.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    assert "texture_body_front" in arrays
+    for change in ({"texture_body_back": None}, {"texture_body_back": arrays["texture_body_back"][1:]}):
+        a = {k: v for k, v in {**arrays, **change}.items() if v is not None}
+        np.savez(half / "character.npz", **a)
+        with pytest.raises(InputError, match="inconsistent"):
+            load_character(half)
 
 
 def test_build_config_from_args_for_other_commands(tmp_path):
