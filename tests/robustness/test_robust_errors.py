@@ -163,3 +163,12 @@ def test_disk_full_in_build_and_copy_error_in_animate_are_one_line(tmp_path, cap
     assert main(["animate", str(char), *ANIM, "--out", str(tmp_path / "anim")]) == 2
     assert len(_error(capsys)) < 700
     assert sorted(p.name for p in tmp_path.iterdir()) == ["char", "fast.yaml"]
+
+
+@pytest.mark.parametrize("option", ["--config", "--build-config"])
+def test_non_utf8_config_files_are_one_line_through_the_cli(tmp_path, capsys, drawing, option):
+    bad = tmp_path / "bad.yaml"
+    bad.write_bytes(b"size: \xff\xfe 64x64\n")
+    assert main(["animate", str(drawing["drawing"]), *ANIM, option, str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "not UTF-8 text (byte 0xff at offset 6)" in _error(capsys)
+    assert not (tmp_path / "o").exists()
