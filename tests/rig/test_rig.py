@@ -190,6 +190,15 @@ def test_preview_views_and_skeleton_overlay():
     iou = (fg[0] & mirrored).sum() / (fg[0] | mirrored).sum()
     assert iou > 0.95 and fg[1].sum() < 0.6 * fg[0].sum()  # the side view is narrower
     assert (np.abs(front.astype(int) - BONE_COLOUR).sum(axis=2) < 30).sum() > 50  # bones drawn
+    # the body layer shows its own textures when the character has them
+    import dataclasses
+
+    green = np.zeros_like(ch.texture_front)
+    green[..., 1] = 200
+    own = render_preview(dataclasses.replace(ch, texture_body_front=green, texture_body_back=green), size=160)
+    changed = (own != img).any(axis=2)
+    g = own[changed].astype(int)
+    assert changed.sum() > 0.5 * sum(f.sum() for f in fg) and (g[:, 1] > g[:, 0] + 40).mean() > 0.9
 
 
 def test_arms_barely_drag_the_waist(mesh, rig):

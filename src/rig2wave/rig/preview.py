@@ -61,6 +61,10 @@ def render_view(character: Character, view: str, size: int, scale: float, centre
         px = character.framing.to_pixels(p)
         col = np.where((nn[:, 2] >= 0)[:, None], _sample(character.texture_front, px),
                        _sample(character.texture_back, px))
+        if character.texture_body_front is not None and character.texture_body_back is not None:
+            body = (mesh.part[tri[:, 2]] == 0)[:, None]  # the body layer's own textures, as the renderer
+            col = np.where(body, np.where((nn[:, 2] >= 0)[:, None], _sample(character.texture_body_front, px),
+                                          _sample(character.texture_body_back, px)), col)
         shade = 0.55 + 0.45 * np.abs(nn @ dz)
         img.reshape(-1, 3)[pix[sel]] = col * shade[:, None]
     img = img.astype(np.uint8)
