@@ -5,13 +5,20 @@
    inside the SDI mask: mean / p95 in px, plus simulate() seconds and leakage outside the regions.
 2. Cost: ``animate`` of a 200-frame clip at 512x512 (all outputs) with dynamics auto vs off:
    simulate()'s share of the animate wall time and the extra wall time (target: under 20 %).
+3. ``--fixed`` (issue 12): the CPU seconds (user + sys, median of ``--repeat``) of each piece of animate's
+   dynamics path on char1 of ../shared (its skirt: 12 chains, 3,233 driven vertices) and bench_animate's
+   779-frame clip: retargeting, the rig, the chains (pre-roll + 3,281 steps), one pass of the driven
+   vertices' displacements (what the renderer reads) and the camera's clip points, next to the figures
+   measured before issue 12's fixed-cost work (FIXED_BEFORE).
 
     python benchmarks/bench_dynamics.py [--motions walk,wave] [--frames 200] [--size 512x512]
+    python benchmarks/bench_dynamics.py --fixed [--shared ../shared] [--repeat 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -83,6 +90,59 @@ def cost(character, motion_name, frames, size):
           "(off also skins on the GPU)")
 
 
+#: --fixed before issue 12's fixed-cost work (this script on commit 1083e78): CPU-s, median of 3, load average 13.5,
+#: 2 cores, 2026-12-17 (the displacements were then computed twice per animate: once more for run.json's figure)
+FIXED_BEFORE = {"motion": 0.10, "rig": 0.07, "chains": 3.01, "displacements": 5.62, "clip_points": 0.90}
+
+
+def fixed_cost(shared: Path, repeat: int) -> dict:
+    """CPU-s of the dynamics path's pieces for char1 + the 779-frame clip (module doc, item 3)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from bench_animate import write_clip
+    from timing import measure
+
+    from rig2wave.animate import AnimateConfig, clip_points, load_motion
+    from rig2wave.build import build
+    from rig2wave.domain import forward_kinematics, skinning_transforms
+    from rig2wave.dynamics.simulate import Offsets, build_rig, simulate_streamed
+    from rig2wave.render.camera import extreme_points
+    from rig2wave.render.skinning import SKINNING
+
+    c = shared / "data" / "animated_drawings" / "examples" / "characters" / "char1"
+    if not c.is_dir():
+        raise SystemExit(f"bench: {c} not found; give --shared (the folder holding data/animated_drawings)")
+    ch = build(c / "texture.png", mask=c / "mask.png", joints=c / "char_cfg.yaml")
+    cfg = AnimateConfig(size="500x500")
+    with tempfile.TemporaryDirectory() as tmp:
+        clip = write_clip(shared / "data" / "animated_drawings" / "examples" / "bvh" / "fair1" / "dab.bvh",
+                          Path(tmp) / "clip779.bvh")
+        got = {"motion": measure(lambda: load_motion(str(clip), ch, cfg), repeat)}
+    m = got["motion"].result
+    world = forward_kinematics(ch.skeleton, m)
+    S = skinning_transforms(ch.skeleton, world)
+
+    def skin(idx, w):
+        return SKINNING[cfg.skinning](ch.mesh.vertices[idx], ch.skin_joints[idx], ch.skin_weights[idx],
+                                      skinning_transforms(ch.skeleton, w))
+
+    got["rig"] = measure(lambda: build_rig(ch, cfg.dynamics), repeat)
+    rig = got["rig"].result
+    got["chains"] = measure(lambda: simulate_streamed(ch, world, m.fps, cfg.dynamics, skin, rig=rig), repeat)
+    res = got["chains"].result
+    got["displacements"] = measure(lambda: sum(float(np.abs(d).sum()) for _, d in Offsets(res).chunks()), repeat)
+    got["clip_points"] = measure(lambda: extreme_points(lambda sl: clip_points(ch, S[sl], cfg), len(S)), repeat)
+    print(f"dynamics path, char1 + {m.num_frames} frames ({rig.chains.num_chains} chains, {len(res.vertex)} driven "
+          f"vertices), CPU-s median of {repeat} (before issue 12's fixed-cost work -> now), load average "
+          f"{os.getloadavg()[0]:.1f}:")
+    for k, v in got.items():
+        print(f"  {k:14s} {FIXED_BEFORE[k]:6.2f} -> {v.cpu:6.2f}")
+    print(f"  {'total':14s} {sum(FIXED_BEFORE.values()):6.2f} -> {sum(v.cpu for v in got.values()):6.2f}  "
+          f"(the displacements were computed twice before: add {FIXED_BEFORE['displacements']:.2f} to 'before')")
+    return {k: v.cpu for k, v in got.items()}
+
+
 def main() -> None:
     from rig2wave import runtime
     from rig2wave.motion import list_motions
@@ -94,8 +154,14 @@ def main() -> None:
     ap.add_argument("--cost-motion", default=None,
                     help="motion of the cost run (default: ../shared fair1/dab.bvh, 339 frames, else 'dance')")
     ap.add_argument("--skip-table", action="store_true", help="only the cost run")
+    ap.add_argument("--fixed", action="store_true", help="only the fixed cost of the dynamics path (issue 12)")
+    ap.add_argument("--shared", default=str(REPO.parent / "shared"))
+    ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     runtime.QUIET = True
+    if args.fixed:
+        fixed_cost(Path(args.shared), args.repeat)
+        return
     size = tuple(int(s) for s in args.size.split("x"))
     t0 = time.perf_counter()
     ch = example_character()
