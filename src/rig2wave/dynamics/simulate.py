@@ -72,30 +72,58 @@ class Sheet:
     def limit(self, y: np.ndarray, stretch: float, iterations: int, relax: float = 1.0) -> np.ndarray:
         """Strain limiting (Provot 1995): y (F, m, 3) with every sheet edge longer than ``stretch`` x its
         rest length pulled back, both ends halfway, Jacobi-averaged over a vertex's violated edges,
-        ``iterations`` times, each step scaled by ``relax`` (over-relaxation). -> (F, m, 3)."""
-        import scipy.sparse as sp
+        ``iterations`` times, each step scaled by ``relax`` (over-relaxation). -> (F, m, 3).
 
+        Sparse in the violations: each iteration works on the violated (edge, frame) pairs only and
+        re-measures only the edges touching a moved vertex, summing a vertex's pulls in edge order as the
+        dense incidence product would, so the result is that of the dense iteration, bit for bit."""
         if len(self.edges) == 0:
             return y
         a, b = self.edges[:, 0], self.edges[:, 1]
         F, m, _ = y.shape
         E = len(a)
-        # incidence (m, E): +1 at b, -1 at a, so inc @ k moves both ends of each edge together
-        inc = sp.csr_matrix((np.concatenate([np.ones(E), -np.ones(E)]), (np.concatenate([b, a]), np.tile(np.arange(E), 2))),
-                            shape=(m, E))
-        ends = abs(inc)
-        Y = np.ascontiguousarray(y.transpose(1, 0, 2)).reshape(m, F * 3)
-        cap = stretch * self.rest[:, None]
+        cap = stretch * self.rest  # (E,)
+        ends = np.concatenate([a, b])
+        by_vertex = np.argsort(ends, kind="stable") % E  # incident edges of vertex v: by_vertex[first[v]:first[v + 1]]
+        first = np.searchsorted(np.sort(ends), np.arange(m + 1))
+        Y = y.transpose(1, 0, 2).copy()  # (m, F, 3)
+        v = Y[a] - Y[b]
+        L = np.sqrt(np.add.reduce(v * v, -1)).ravel()  # (E F,) np.linalg.norm; pair (e, f) at e F + f
+        over = L > np.repeat(cap, F)
+        Yf = Y.reshape(m * F, 3)  # (vertex, frame) at vertex F + frame
         for _ in range(iterations):
-            v = (Y[a] - Y[b]).reshape(E, F, 3)
-            L = np.linalg.norm(v, axis=-1)  # (E, F)
-            over = L > cap
-            if not over.any():
+            p = np.flatnonzero(over)
+            if len(p) == 0:
                 break
-            k = np.where(over, 0.5 * (L - cap) / np.maximum(L, 1e-12), 0.0)[..., None] * v
-            cnt = ends @ over.astype(np.float64)  # (m, F) violated edges per vertex
-            Y += ((inc @ k.reshape(E, F * 3)).reshape(m, F, 3) * (relax / np.maximum(cnt, 1.0))[..., None]).reshape(m, F * 3)
-        return Y.reshape(m, F, 3).transpose(1, 0, 2)
+            e, f = p // F, p % F
+            Lp = L[p]
+            k = (0.5 * (Lp - cap[e]) / np.maximum(Lp, 1e-12))[:, None] * (Yf[a[e] * F + f] - Yf[b[e] * F + f])
+            # +k at b, -k at a, summed per (vertex, frame) from 0 in edge order; divided by the count
+            key = np.concatenate([b[e], a[e]]) * F + np.concatenate([f, f])
+            order = np.lexsort((np.concatenate([e, e]), key))
+            key = key[order]
+            pulls = np.concatenate([k, -k])[order]
+            new = np.concatenate([[True], key[1:] != key[:-1]])  # key is sorted: groups are runs
+            starts = np.flatnonzero(new)
+            moved, group = key[starts], np.cumsum(new) - 1
+            cnt = np.diff(np.append(starts, len(key)))
+            rank = np.arange(len(key)) - starts[group]
+            pull = np.zeros((len(moved), 3))
+            for r in range(int(cnt.max())):  # the r-th pull of every group: sequential sums, as add.at
+                at = rank == r
+                pull[group[at]] += pulls[at]
+            Yf[moved] += pull * (relax / np.maximum(cnt.astype(np.float64), 1.0))[:, None]
+            # the edges touching a moved vertex: new lengths
+            mv, mf = moved // F, moved % F
+            deg = first[mv + 1] - first[mv]
+            pos = np.repeat(first[mv] - np.cumsum(deg) + deg, deg) + np.arange(int(deg.sum()))
+            pk = np.sort(by_vertex[pos] * F + np.repeat(mf, deg))
+            pk = pk[np.concatenate([[True], pk[1:] != pk[:-1]])]
+            pe, pf = pk // F, pk % F
+            w = Yf[a[pe] * F + pf] - Yf[b[pe] * F + pf]
+            L[pk] = np.sqrt(np.add.reduce(w * w, -1))
+            over[pk] = L[pk] > cap[pe]
+        return Y.transpose(1, 0, 2)
 
     def smooth(self, d: np.ndarray, iterations: int = 1) -> np.ndarray:
         """d (F, m, 3) -> (F, m, 3): the field averaged over the sheet ``iterations`` times."""
