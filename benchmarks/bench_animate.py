@@ -10,6 +10,7 @@ and its children, ffmpeg included: wall time is noisy on the shared machine) and
 
 * equivalent: the AnimatedDrawings-equivalent job, the drawing-style frames (drawn lines on), dynamics
   auto, one mp4, 500x500, no guidance, no GLB. Goal <= 20 CPU-s.
+* nodynamics: the equivalent job with ``--dynamics off`` (what the frames, lines and encoding cost alone).
 * default: the full default ``animate`` (guidance, png + mp4 + gif, GLB, lines, dynamics auto), 500x500.
   Goal <= 70 CPU-s.
 * scaling: the equivalent job on the first 195 frames at 500x500 and 1024x1024; per-frame cost = the CPU
@@ -20,7 +21,7 @@ Per stage (the CLI's own Timings: drawing ... weights = the build, motion, skinn
 character, render = rasterize + lines + encoding, glb) the wall and CPU seconds are printed.
 The AnimatedDrawings figures are those measured side by side on this machine kind in issue 12.
 
-    python benchmarks/bench_animate.py [--shared ../shared] [--jobs equivalent,default,scaling]
+    python benchmarks/bench_animate.py [--shared ../shared] [--jobs equivalent,nodynamics,default,scaling]
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ AD_REFERENCE = {"wall_s": 116.9, "cpu_s": 204.0, "frames_per_s": 6.7, "fixed_cpu
                 "scaling_1024_over_500": 1.39}
 CLIP_FRAMES = 779
 SHORT_FRAMES = 195
-GOALS = {"equivalent": 20.0, "default": 70.0}
+GOALS = {"equivalent": 20.0, "nodynamics": 20.0, "default": 70.0}
 PER_FRAME_STAGES = ("motion", "skinning", "render")
 
 
@@ -122,7 +123,7 @@ def per_frame_cpu(res: dict, frames: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--shared", default=str(REPO.parent / "shared"))
-    ap.add_argument("--jobs", default="equivalent,default,scaling")
+    ap.add_argument("--jobs", default="equivalent,nodynamics,default,scaling")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     a = ap.parse_args()
     ex = Path(a.shared) / "data" / "animated_drawings" / "examples"
@@ -154,9 +155,10 @@ def main() -> None:
             figures[name] = res
             return res
 
-        for name in ("equivalent", "default"):
+        extra = {"equivalent": equiv, "nodynamics": equiv + ["--dynamics", "off"], "default": []}
+        for name in ("equivalent", "nodynamics", "default"):
             if name in jobs:
-                res = job(name, ["--size", "500x500"] + (equiv if name == "equivalent" else []), CLIP_FRAMES)
+                res = job(name, ["--size", "500x500"] + extra[name], CLIP_FRAMES)
                 print(f"[{name} 500x500, {CLIP_FRAMES} frames] {res['cpu_s']:.1f} CPU-s whole process "
                       f"(goal <= {GOALS[name]:.0f}; AnimatedDrawings {ref['cpu_s']:.0f}: "
                       f"{ref['cpu_s'] / res['cpu_s']:.1f}x less), {res['wall_s']:.1f} s wall "
@@ -177,6 +179,7 @@ def main() -> None:
                 long = per_frame_cpu(figures["equivalent"], CLIP_FRAMES)
                 print(f"  per-frame cost {SHORT_FRAMES} vs {CLIP_FRAMES} frames at 500x500: {1000 * pf['500x500']:.1f} "
                       f"vs {1000 * long:.1f} CPU-ms ({pf['500x500'] / long:.2f}x; flat = 1)")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
     if a.json:
         Path(a.json).write_text(json.dumps(figures, indent=1))
 
