@@ -145,23 +145,26 @@ def local_trs(parents: np.ndarray, world: np.ndarray) -> tuple[np.ndarray, np.nd
     return t, _continuous(q).astype(np.float32)
 
 
-def spring_trs(springs: SpringBoneData, world: np.ndarray, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
-    """Local translations (F, B, 3) and quaternions (F, B, 4) float32 of the spring bones, in frame chunks
-    (no (F, J + B, 4, 4) array), given the skeleton's world transforms (F, J, 4, 4)."""
+def trs_chunks(parents: np.ndarray, world: np.ndarray, springs: SpringBoneData | None = None, chunk: int = 256):
+    """Local translations (f, J + B, 3) and quaternions xyzw (f, J + B, 4) float32 of the skeleton (and the
+    spring bones) in frame chunks: yields (slice, t, q); quaternions sign-continuous across chunks, so the
+    concatenated chunks equal :func:`local_trs` of the whole clip (no (F, J + B, ...) array is held)."""
     F, J = world.shape[:2]
-    B = len(springs.names)
-    t = np.empty((F, B, 3), np.float32)
-    q = np.empty((F, B, 4), np.float32)
-    prev = None
+    prev_skel = prev_spring = None
     for f0 in range(0, F, chunk):
         sl = slice(f0, min(F, f0 + chunk))
-        G = springs.world(sl)
-        both = np.concatenate([np.asarray(world[sl], np.float64), G], axis=1)
-        tc, qc = _local_chunk(np.asarray(springs.parent), G, both)
-        q[sl] = _continuous(qc, prev)
-        t[sl] = tc
-        prev = q[sl][-1].astype(np.float64)
-    return t, q
+        W = np.asarray(world[sl], np.float64)
+        t, q = _local_chunk(parents, W)
+        q = _continuous(q, prev_skel)
+        prev_skel = q[-1].copy()
+        q = q.astype(np.float32)
+        if springs is not None:
+            G = springs.world(sl)
+            ts, qs = _local_chunk(np.asarray(springs.parent), G, np.concatenate([W, G], axis=1))
+            qs = _continuous(qs, prev_spring).astype(np.float32)
+            prev_spring = qs[-1].astype(np.float64)
+            t, q = np.concatenate([t, ts], axis=1), np.concatenate([q, qs], axis=1)
+        yield sl, t, q
 
 
 class _Blob:
@@ -293,29 +296,56 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
     gl.scenes = [g.Scene(name="character", nodes=roots + [J])]
     gl.scene = 0
 
+    anim = None
     if world_transforms is not None:
-        t, q = local_trs(skel.parents, world_transforms)
-        if springs is not None:
-            ts, qs = spring_trs(springs, world_transforms)
-            t, q = np.concatenate([t, ts], axis=1), np.concatenate([q, qs], axis=1)
-        times = (np.arange(len(t)) / float(fps)).astype(np.float32)
+        F = len(world_transforms)
+        times = (np.arange(F) / float(fps)).astype(np.float32)
         tin = blob.accessor(times, _FLOAT, "SCALAR", minmax=True)
-        samplers, channels = [], []
+        # the keyframes are not assembled in memory: their buffer views are laid out here (joint j:
+        # translations then rotations, F x 12 and F x 16 bytes) and filled chunk by chunk in the file
+        start = blob.data.tell() + (-blob.data.tell()) % 4
+        offset, samplers, channels, views = start, [], [], []
         for j in range(J + B):
-            for prop, arr, atype in (("translation", t[:, j], "VEC3"), ("rotation", q[:, j], "VEC4")):
-                samplers.append(g.AnimationSampler(input=tin, output=blob.accessor(arr, _FLOAT, atype),
-                                                   interpolation="LINEAR"))
+            for prop, atype, size in (("translation", "VEC3", 12), ("rotation", "VEC4", 16)):
+                gl.bufferViews.append(g.BufferView(buffer=0, byteOffset=offset, byteLength=F * size))
+                gl.accessors.append(g.Accessor(bufferView=len(gl.bufferViews) - 1, componentType=_FLOAT, count=F,
+                                               type=atype))
+                samplers.append(g.AnimationSampler(input=tin, output=len(gl.accessors) - 1, interpolation="LINEAR"))
                 channels.append(g.AnimationChannel(sampler=len(samplers) - 1,
                                                    target=g.AnimationChannelTarget(node=node_of(j), path=prop)))
+                views.append(offset)
+                offset += F * size
         gl.animations = [g.Animation(name="motion", samplers=samplers, channels=channels)]
-
-    data = blob.data.getvalue()
-    data += b"\0" * ((-len(data)) % 4)
-    gl.buffers = [g.Buffer(byteLength=len(data))]
-    gl.set_binary_blob(data)
-    with atomic_path(path) as tmp:
-        gl.save_binary(str(tmp))
+        anim = (start, offset, np.asarray(views, np.int64).reshape(J + B, 2))
+    head = blob.data.getvalue()
+    total = len(head) + (-len(head)) % 4 if anim is None else anim[1]
+    gl.buffers = [g.Buffer(byteLength=total)]
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        fh.write(_glb_header(gl, total))
+        bin0 = fh.tell()
+        fh.write(head + b"\0" * ((anim[0] if anim else total) - len(head)))
+        if anim is not None:
+            views = anim[2]
+            for sl, t, q in trs_chunks(skel.parents, world_transforms, springs):
+                for j in range(J + B):
+                    fh.seek(bin0 + int(views[j, 0]) + sl.start * 12)
+                    fh.write(np.ascontiguousarray(t[:, j]).tobytes())
+                    fh.seek(bin0 + int(views[j, 1]) + sl.start * 16)
+                    fh.write(np.ascontiguousarray(q[:, j]).tobytes())
+            fh.seek(bin0 + total)
     return Path(path)
+
+
+def _glb_header(gl, bin_length: int) -> bytes:
+    """The GLB header, the JSON chunk (pygltflib's compact JSON, space-padded to 4 bytes) and the BIN chunk
+    header for a binary chunk of ``bin_length`` bytes (a multiple of 4) that follows: the layout
+    ``GLTF2.save_binary`` writes, without holding the binary chunk in memory."""
+    import struct
+
+    js = gl.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+    js += b" " * (-(12 + len(js)) % 4)
+    return (b"glTF" + struct.pack("<II", 2, 12 + 8 + len(js) + 8 + bin_length) + struct.pack("<I", len(js)) + b"JSON"
+            + js + struct.pack("<I", bin_length) + b"BIN\0")
 
 
 @dataclass
