@@ -237,6 +237,34 @@ class _StreamedMotion:
                 "vertices": self.inside_all, "leak_max_m": self.leak}
 
 
+class CpuVertices:
+    """The CPU fallback's deformed vertices, (V, 3) float32 metres per frame (``verts[f]``), skinned and
+    displaced ``chunk`` frames at a time (no (F, V, 3) array): plain skinning by ``S`` (F, J, 4, 4) plus the
+    dynamics' displacements ``offsets`` (F, n, 3) of vertices ``moved`` (n,)."""
+
+    def __init__(self, character: Character, S: np.ndarray, skinning: str, moved: np.ndarray, offsets,
+                 chunk: int = 64) -> None:
+        self.character, self.S, self.skinning, self.chunk = character, S, skinning, int(chunk)
+        self.moved, self.offsets = moved, offsets
+        self._start, self._data = -1, None
+
+    def __len__(self) -> int:
+        return len(self.S)
+
+    def __getitem__(self, f: int) -> np.ndarray:
+        start = int(f) - int(f) % self.chunk
+        if start != self._start:
+            c = self.character
+            sl = slice(start, min(len(self), start + self.chunk))
+            v = SKINNING[self.skinning](c.mesh.vertices, c.skin_joints, c.skin_weights, self.S[sl])
+            v = np.array(v, np.float32)
+            if len(self.moved):
+                for i in range(sl.start, sl.stop):
+                    v[i - start, self.moved] += self.offsets[i]
+            self._start, self._data = start, v
+        return self._data[int(f) - start]
+
+
 def _skin_and_simulate(character: Character, motion: Motion, cfg: AnimateConfig, report: dict | None,
                        keep: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """world (F, J, 4, 4), plain-skinned vertices (F, V, 3) and, with dynamics, the simulated ones (else None)."""
@@ -419,9 +447,11 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
             world, moved, offsets = dynamics_offsets(character, m, cfg, dyn_report, kept)
             S = skinning_transforms(character.skeleton, world)
             verts = None
-        else:
-            world, verts = deform(character, m, cfg, dyn_report, kept)
+        else:  # CPU skinning, frame chunks (no (F, V, 3) array)
+            world, moved, offsets = dynamics_offsets(character, m, cfg, dyn_report, kept)
             S = skinning_transforms(character.skeleton, world)
+            verts = CpuVertices(character, S, cfg.skinning, moved, offsets)
+            offsets = None
         # the camera is fitted on the plain-skinned clip either way, so runs with and without dynamics frame
         # the character identically (pixel-comparable); frame chunks, no (F, n, 3) array
         pts = extreme_points(lambda sl: clip_points(character, S[sl], cfg), F)

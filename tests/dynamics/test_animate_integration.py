@@ -113,3 +113,34 @@ def test_motion_figure_gathered_while_rendering_equals_the_figure_at_once():
     for k in ("mean_m", "p95_m", "max_m", "leak_max_m"):
         assert abs(fig[k] - report["secondary_motion_m"][k]) < 1e-6, k
     assert fig["mean_m"] > 0.002 and fig["vertices"] == report["secondary_motion_m"]["vertices"]
+
+
+def test_cpu_fallback_streams_frame_chunks_and_computes_each_displacement_once(tmp_path, monkeypatch):
+    """The CPU skinning fallback (skeletons beyond the GPU path's joint limit) reads frame chunks, not an
+    (F, V, 3) array, and equals deform's vertices; through animate() each displacement chunk is computed once
+    and the secondary-motion figure is the GPU path's."""
+    import rig2wave.animate as A
+    from rig2wave.dynamics.simulate import StreamedDynamics
+
+    ch = synth.character()
+    m = synth.motion(ch.skeleton, "sway", 0.4, 30)
+    _, verts = deform(ch, m, small_cfg("auto"))
+    world, idx, off = A.dynamics_offsets(ch, m, small_cfg("auto"))
+    cpu = A.CpuVertices(ch, skinning_transforms(ch.skeleton, world), "lbs", idx, off, chunk=8)
+    for f in range(len(m.rotations)):
+        np.testing.assert_allclose(cpu[f], verts[f], atol=1e-6)
+
+    m = synth.motion(ch.skeleton, "sway", 2.2, 30)  # 67 frames: two 64-frame chunks
+    calls = []
+    real = StreamedDynamics.displacement
+    monkeypatch.setattr(StreamedDynamics, "displacement", lambda self, sl: calls.append(sl.start) or real(self, sl))
+    figures = {}
+    for gpu in (True, False):
+        monkeypatch.setattr(A, "gpu_skinning", lambda c, cfg, gpu=gpu: gpu)
+        calls.clear()
+        cfg = small_cfg("auto")
+        cfg.size, cfg.style.enabled = "32x32", False
+        out = animate(ch, m, cfg, tmp_path / f"gpu{gpu}")
+        assert sorted(calls) == [0, 64], calls  # once per 64-frame chunk
+        figures[gpu] = json.loads((out / "run.json").read_text())["dynamics"]["secondary_motion_m"]
+    assert figures[True] == figures[False] and figures[True]["mean_m"] > 0
