@@ -70,7 +70,8 @@ def extreme_points(points, num_frames: int, chunk: int = 64) -> np.ndarray:
     for sl in chunks:
         p = np.asarray(points(sl)).reshape(-1, 3)
         o = p - center.astype(p.dtype)
-        far += [p[np.einsum("ij,ij->i", o, o).argmax()], p[(o[:, 0] ** 2 + o[:, 2] ** 2).argmax()]]
+        # copies: a row p[i] is a view that would keep the whole chunk alive (F / chunk of them)
+        far += [p[np.einsum("ij,ij->i", o, o).argmax()].copy(), p[(o[:, 0] ** 2 + o[:, 2] ** 2).argmax()].copy()]
     return np.concatenate([ext, np.stack(far)])
 
 
