@@ -9,8 +9,15 @@ the frames themselves do not matter. With the displacement streamed in frame chu
     python benchmarks/bench_memory.py [--frames 300,3000,10000] [--size 64x64] [--no-glb]
 
 Prints one row per F: peak RSS (MiB), CPU seconds (user + sys) of the child.
-Measured (2-core dev machine, shared): 398 / 540 / 1009 MiB at 300 / 3,000 / 10,000 frames; --no-glb 359 / 399
-at 300 / 3,000; before streaming 589 / 4418 at 300 / 3,000.
+Measured (2-core dev machine, shared), peak RSS at 300 / 3,000 / 10,000 frames:
+
+* now: 397 / 447 / 558 MiB. What still grows is O(F x joints), about 16 KB a frame: the simulated and rigid
+  chain joints (F, C, D+1, 3) float64 x 2 (C = 38 chains on the example: 104 MB at 10,000 frames), the world
+  and skinning transforms (F, J, 4, 4) and the motion; no (F, V, ...) array is held any more.
+* before issue 14's last steps: 398 / 540 / 1009 MiB: the animated GLB's keyframes assembled in memory
+  (~570 joints: (F, J + B, 7) float32 several times over; now streamed into the file: 398 / 439 / 713), and
+  rig2wave.render.camera.extreme_points keeping a view of every 64-frame chunk of clip points (now copies).
+* before streaming the displacement: 589 / 4418 MiB at 300 / 3,000 (~14 GB at 10,000).
 """
 
 from __future__ import annotations
