@@ -249,7 +249,10 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
         pts = np.concatenate([mesh.vertices[binding.vertex[bi]], chains.rest[ci, 1:].reshape(-1, 3)])
         rad = fit_radii(capsules, rest_joints, pts, margin=prm.radius) if cfg.collide else np.zeros_like(capsules.radius)
         vertex_radius[i] = rad
-        point_radius[bi] = _rest_radius(mesh.vertices[binding.vertex[bi]], A0, B0, capsules.radius, rad)
+        # cloth keeps its rest distance from every limb, even one its region's fit had to disable for
+        # the chains (a vertex at the leg's junction): floor > 0 keeps the capsule
+        floor = np.where(capsules.radius > 0, np.maximum(rad, 1e-9), 0.0) if r.kind == "skirt" else rad
+        point_radius[bi] = _rest_radius(mesh.vertices[binding.vertex[bi]], A0, B0, capsules.radius, floor)
         # chain particles keep the region's radii: per-particle rest radii made the chains 3x more
         # sensitive to the frame rate (the body is interpolated between frames inside the steps)
         collide[ci] = np.where(rad > 0, rad + prm.radius, 0.0)[None]
@@ -406,7 +409,7 @@ def drive_region(rig: Rig, x: np.ndarray, joints: np.ndarray, kin: np.ndarray, j
 #: rounds of (push out, spread the correction over the sheet) before the final per-vertex push-out
 SHEET_PUSH_ROUNDS = 6
 #: strain limit of the cloth's edges (x rest length) and the iterations spent on it
-SHEET_STRETCH, SHEET_LIMIT_ITERATIONS, SHEET_RELAX = 1.5, 40, 1.8
+SHEET_STRETCH, SHEET_LIMIT_ITERATIONS, SHEET_RELAX = 1.4, 80, 1.8
 
 
 def _push_sheet(y: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray, sheet: Sheet,

@@ -61,7 +61,7 @@ def clamped_stiffness(vertices: np.ndarray, faces: np.ndarray) -> tuple[sp.csr_m
 
 def cloth_weights(vertices: np.ndarray, faces: np.ndarray, cloth: np.ndarray, W: np.ndarray,
                   target: np.ndarray, falloff: float, shrink: float = 0.03,
-                  border: np.ndarray | None = None) -> np.ndarray:
+                  border: np.ndarray | None = None, keep: int = 4) -> np.ndarray:
     """The (cloth weights) field: vertices (V, 3) metres, faces (T, 3), cloth (V,) bool (the sheet U),
     W (V, B) dense skinning weights (rows sum to 1), target (V, B) the trunk target P (rows sum to 1),
     falloff metres; border (V, B): the values the sheet joins at its rigid neighbours (default W; the
@@ -87,7 +87,10 @@ def cloth_weights(vertices: np.ndarray, faces: np.ndarray, cloth: np.ndarray, W:
     lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
     WU = np.clip(lu.solve(rhs), 0.0, None)
     WU /= np.maximum(WU.sum(axis=1, keepdims=True), 1e-12)
-    WU = np.maximum(WU - shrink, 0.0)
+    cut = np.full(len(U), float(shrink))
+    if WU.shape[1] > keep:
+        cut = np.maximum(cut, -np.partition(-WU, keep, axis=1)[:, keep])
+    WU = np.maximum(WU - cut[:, None], 0.0)
     out[U] = WU / np.maximum(WU.sum(axis=1, keepdims=True), 1e-12)
     return out
 

@@ -213,11 +213,12 @@ def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None =
         Wc[np.nonzero(empty)[0], fallback[empty]] = 1.0
         W[vids] = Wc
     if cfg.cloth_falloff > 0:
-        W = _cloth(mesh, skeleton, W, skin_j, cloth, cfg.cloth_falloff)
+        W = _cloth(mesh, skeleton, W, skin_j, cloth, cfg.cloth_falloff, cfg.max_influences)
     return _top_k(W, skin_j, cfg)
 
 
-def _cloth(mesh: Mesh, skeleton: Skeleton, W: np.ndarray, skin_j: np.ndarray, cloth, falloff: float) -> np.ndarray:
+def _cloth(mesh: Mesh, skeleton: Skeleton, W: np.ndarray, skin_j: np.ndarray, cloth, falloff: float,
+           keep: int) -> np.ndarray:
     """W (V, B) with the cloth sheet's rows replaced by the (cloth weights) field of ``rig.cloth``."""
     from rig2wave.rig.cloth import cloth_sheet, cloth_weights, skirt_mask, trunk_target
 
@@ -231,7 +232,7 @@ def _cloth(mesh: Mesh, skeleton: Skeleton, W: np.ndarray, skin_j: np.ndarray, cl
         return W
     return cloth_weights(mesh.vertices.astype(np.float64), mesh.faces, sheet, W,
                          trunk_target(W, skin_j, skeleton), falloff,
-                         border=trunk_target(W, skin_j, skeleton, keep_legs=True))
+                         border=trunk_target(W, skin_j, skeleton, keep_legs=True), keep=keep)
 
 
 def _nearest_visible(p, lf, d_seg, t_seg, a, b, cols, cfg):
