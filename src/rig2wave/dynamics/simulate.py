@@ -100,7 +100,7 @@ class Sheet:
             k = (0.5 * (Lp - cap[e]) / np.maximum(Lp, 1e-12))[:, None] * (Yf[a[e] * F + f] - Yf[b[e] * F + f])
             # +k at b, -k at a, summed per (vertex, frame) from 0 in edge order; divided by the count
             key = np.concatenate([b[e], a[e]]) * F + np.concatenate([f, f])
-            order = np.lexsort((np.concatenate([e, e]), key))
+            order = np.argsort(key * E + np.concatenate([e, e]))  # by (vertex, frame), then edge
             key = key[order]
             pulls = np.concatenate([k, -k])[order]
             new = np.concatenate([[True], key[1:] != key[:-1]])  # key is sorted: groups are runs
