@@ -93,6 +93,9 @@ def cost(character, motion_name, frames, size):
 #: --fixed before issue 12's fixed-cost work (this script on commit 1083e78): CPU-s, median of 3, load average 13.5,
 #: 2 cores, 2026-12-17 (the displacements were then computed twice per animate: once more for run.json's figure)
 FIXED_BEFORE = {"motion": 0.10, "rig": 0.07, "chains": 3.01, "displacements": 5.62, "clip_points": 0.90}
+#: one displacement pass once the cloth sheet (smoothing, sheet push-out, strain limit; b9a3cd1) came in, before
+#: Sheet.limit went sparse: CPU-s, load average ~12, OPENBLAS_NUM_THREADS=1
+CLOTH_SHEET_DISPLACEMENTS_BEFORE = 33.8
 
 
 def fixed_cost(shared: Path, repeat: int) -> dict:
@@ -140,6 +143,9 @@ def fixed_cost(shared: Path, repeat: int) -> dict:
         print(f"  {k:14s} {FIXED_BEFORE[k]:6.2f} -> {v.cpu:6.2f}")
     print(f"  {'total':14s} {sum(FIXED_BEFORE.values()):6.2f} -> {sum(v.cpu for v in got.values()):6.2f}  "
           f"(the displacements were computed twice before: add {FIXED_BEFORE['displacements']:.2f} to 'before')")
+    if res.rig is not None and res.rig.__dict__.get("sheet") is not None:
+        print(f"  with the cloth sheet, one displacement pass was {CLOTH_SHEET_DISPLACEMENTS_BEFORE:.1f} CPU-s before "
+              f"Sheet.limit went sparse")
     return {k: v.cpu for k, v in got.items()}
 
 
