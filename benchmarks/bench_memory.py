@@ -11,7 +11,8 @@ the frames themselves do not matter. With the displacement streamed in frame chu
 Prints one row per F: peak RSS (MiB), CPU seconds (user + sys) of the child.
 Measured (2-core dev machine, shared), peak RSS at 300 / 3,000 / 10,000 frames:
 
-* now: 397 / 447 / 558 MiB. What still grows is O(F x joints), about 16 KB a frame: the simulated and rigid
+* now (main at ba30880, with the cloth sheet of issue 11): 369 MiB at 300 and 472 at 10,000 frames; at the
+  GLB-streaming commit 397 / 447 / 558 MiB at 300 / 3,000 / 10,000. What still grows is O(F x joints), about 16 KB a frame: the simulated and rigid
   chain joints (F, C, D+1, 3) float64 x 2 (C = 38 chains on the example: 104 MB at 10,000 frames), the world
   and skinning transforms (F, J, 4, 4) and the motion; no (F, V, ...) array is held any more.
 * before issue 14's last steps: 398 / 540 / 1009 MiB: the animated GLB's keyframes assembled in memory
