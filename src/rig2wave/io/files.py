@@ -291,6 +291,34 @@ def temp_dir_beside(path: str | os.PathLike) -> Path:
     return Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp.{_host()}.{os.getpid()}.", dir=path.parent))
 
 
+def commit_beside(staged: Path, path: Path, tmpdir: Path) -> None:
+    """Rename ``staged`` onto ``path``; an existing ``path`` folder is first moved into ``tmpdir`` (the
+    writer's temp folder from temp_dir_beside, removed afterwards), since a rename cannot replace a folder."""
+    if path.is_dir():
+        os.replace(path, tmpdir / "old")
+    os.replace(staged, path)
+
+
+class StagedWriter:
+    """Context-manager protocol of the writers that stage their result beside its path and rename it there:
+    ``close()`` (commit) when the block succeeds, ``abort()`` (drop the staged files) when it raises."""
+
+    def close(self):
+        raise NotImplementedError
+
+    def abort(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
 @contextlib.contextmanager
 def atomic_dir(path: str | os.PathLike, protect: Iterable[str | os.PathLike] = (),
                sealed: Iterable[str | os.PathLike] = ()) -> Iterator[Path]:

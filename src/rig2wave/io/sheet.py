@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from rig2wave.errors import ConfigError
-from rig2wave.io.files import temp_dir_beside
+from rig2wave.io.files import StagedWriter, commit_beside, temp_dir_beside
 
 #: The sheet's own format name and version (in every JSON's ``meta``).
 SHEET_FORMAT, SHEET_FORMAT_VERSION = "rig2wave-sheet", 1
@@ -68,7 +68,7 @@ def sheet_layout(n: int, w: int, h: int, max_size: int) -> tuple[int, int, int]:
     return max_cols, max_rows, pages
 
 
-class SheetWriter:
+class SheetWriter(StagedWriter):
     """Stream (H, W, 3|4) uint8 frames into the sprite-sheet folder ``path`` (module docstring)."""
 
     def __init__(self, path: str | os.PathLike, fps: float, max_size: int = 4096, num_frames: int | None = None,
@@ -159,9 +159,7 @@ class SheetWriter:
                         "sheet_format": SHEET_FORMAT, "sheet_format_version": SHEET_FORMAT_VERSION}
                 text = json.dumps({"frames": t["frames"], "meta": meta}, indent=1)
                 (self._out / f"{names[k]}.json").write_text(text + "\n")
-            if self.path.is_dir():
-                os.replace(self.path, self._tmpdir / "old")
-            os.replace(self._out, self.path)
+            commit_beside(self._out, self.path, self._tmpdir)
         finally:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
         return self.path
@@ -169,12 +167,3 @@ class SheetWriter:
     def abort(self) -> None:
         self.page = None
         shutil.rmtree(self._tmpdir, ignore_errors=True)
-
-    def __enter__(self) -> "SheetWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()

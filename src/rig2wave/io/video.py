@@ -24,7 +24,7 @@ from typing import Iterable
 import numpy as np
 
 from rig2wave.errors import InputError
-from rig2wave.io.files import temp_dir_beside
+from rig2wave.io.files import StagedWriter, commit_beside, temp_dir_beside
 from rig2wave.io.png import PngPool, as_rgb
 
 
@@ -112,7 +112,7 @@ class _PngFolder:
 FORMATS = {".mp4": _Mp4, ".gif": _Gif, "": _PngFolder}
 
 
-class VideoWriter:
+class VideoWriter(StagedWriter):
     """Stream (H, W, 3|4) uint8 frames into ``path`` (.mp4, .gif or a folder), atomically."""
 
     def __init__(self, path: str | os.PathLike, fps: float) -> None:
@@ -139,10 +139,7 @@ class VideoWriter:
             if self.num_frames == 0:
                 raise InputError(f"video '{self.path}': no frames to write")
             self._sink.finish()
-            if self.path.is_dir():
-                old = self._tmpdir / "old"
-                os.replace(self.path, old)
-            os.replace(self._tmp, self.path)
+            commit_beside(self._tmp, self.path, self._tmpdir)
         finally:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
         return self.path
@@ -152,15 +149,6 @@ class VideoWriter:
             self._sink.abort()
         finally:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
-
-    def __enter__(self) -> "VideoWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
 
 
 def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float) -> Path:
