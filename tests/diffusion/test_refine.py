@@ -27,16 +27,22 @@ def frames(out):
     return [read_image(p) for p in sorted((out / "frames").glob("*.png"))]
 
 
+def seeded_runs(argv, tmp_path):
+    """Run ``argv`` into tmp_path/a and /b with --seed 5 and into /c with --seed 6: a and b must be the same
+    frames, c different ones. -> a's frames."""
+    for name, seed in (("a", "5"), ("b", "5"), ("c", "6")):
+        assert main(argv + ["--seed", seed, "--out", str(tmp_path / name)]) == 0
+    a, b, c = (frames(tmp_path / n) for n in "abc")
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c))
+    return a
+
+
 def test_refine_cli_end_to_end_deterministic(tmp_path, tiny_weights):
     anim = write_guidance(tmp_path / "anim", num_frames=6)
     argv = ["refine", str(anim), "--weights", str(tiny_weights), "--context", "4", "--overlap", "2", *ARGS]
-    assert main(argv + ["--seed", "5", "--out", str(tmp_path / "a")]) == 0
-    assert main(argv + ["--seed", "5", "--out", str(tmp_path / "b")]) == 0
-    assert main(argv + ["--seed", "6", "--out", str(tmp_path / "c")]) == 0
-    a, b, c = (frames(tmp_path / n) for n in "abc")
+    a = seeded_runs(argv, tmp_path)
     assert len(a) == 6 and a[0].shape == (64, 64, 3)
-    assert all(np.array_equal(x, y) for x, y in zip(a, b))
-    assert not all(np.array_equal(x, y) for x, y in zip(a, c))
     assert len(list((tmp_path / "a" / "inpainted").glob("*.png"))) == 6
     rec = json.loads((tmp_path / "a" / "run.json").read_text())
     assert rec["command"] == "refine" and rec["variant"] == "bld_rs_rd"
@@ -119,13 +125,8 @@ def test_refine_released_preset_end_to_end_deterministic(tmp_path, tiny_weights)
 
     anim = write_guidance(tmp_path / "anim", num_frames=20, size=(48, 48), fps=16.0)
     argv = ["refine", str(anim), "--weights", str(tiny_weights), "--preset", "released", "--max-frames", "8", *FAST]
-    assert main(argv + ["--seed", "5", "--out", str(tmp_path / "a")]) == 0
-    assert main(argv + ["--seed", "5", "--out", str(tmp_path / "b")]) == 0
-    assert main(argv + ["--seed", "6", "--out", str(tmp_path / "c")]) == 0
-    a, b, c = (frames(tmp_path / n) for n in "abc")
+    a = seeded_runs(argv, tmp_path)
     assert len(a) == 8 and a[0].shape == (512, 512, 3)
-    assert all(np.array_equal(x, y) for x, y in zip(a, b))
-    assert not all(np.array_equal(x, y) for x, y in zip(a, c))
     rec = json.loads((tmp_path / "a" / "run.json").read_text())
     assert rec["guidance_frames"] == list(range(0, 15, 2)) and rec["fps"] == 8.0
     assert [w["frames"] for w in rec["windows"]] == [[0, 8]]  # one pass

@@ -112,3 +112,12 @@ def make_character(h: float = 0.02) -> Character:
     front = np.stack([xx % 256, yy % 256, np.full_like(xx, 200)], -1).astype(np.uint8)
     back = front[..., ::-1].copy()
     return Character(mesh, skel, sj, sw, front, back, FRAMING, sdi_weight=np.zeros(mesh.num_vertices, np.float32))
+
+
+def lbs(vertices, sj, sw, S):
+    """Slow reference LBS (4 influences): x' = sum_k w_k (S_jk x); vertices (V, 3), S (J, 4, 4) -> (V, 3) float64."""
+    xh = np.concatenate([vertices, np.ones((len(vertices), 1))], 1).astype(np.float64)
+    out = np.zeros((len(vertices), 3))
+    for k in range(4):
+        out += sw[:, k, None] * np.einsum("vab,vb->va", S[sj[:, k]].astype(np.float64), xh)[:, :3]
+    return out

@@ -39,14 +39,6 @@ def legs_apart(skel, degrees=35.0):
     return skinning_transforms(skel, world)[0]
 
 
-def lbs(vertices, sj, sw, S):
-    xh = np.concatenate([vertices, np.ones((len(vertices), 1))], 1).astype(np.float64)
-    out = np.zeros((len(vertices), 3))
-    for k in range(4):
-        out += sw[:, k, None] * np.einsum("vab,vb->va", S[sj[:, k]].astype(np.float64), xh)[:, :3]
-    return out
-
-
 def test_cloth_weights_partition_of_unity_bounds_and_influences(skirt):
     mesh, skel, sdi, _, (sj, sw) = skirt
     assert sj.shape == sw.shape == (mesh.num_vertices, 4)
@@ -89,8 +81,8 @@ def test_skirt_does_not_tear_between_the_legs_when_they_part(skirt):
     S = legs_apart(skel)
     side = (cloth_sheet(mesh.vertices, mesh.part, sdi, skel) & (mesh.vertices[:, 1] > 0.6)).astype(np.float32)
     rest = mesh.vertices.astype(np.float64)
-    s_plain = edge_stretch(rest, lbs(rest, *plain, S)[None], mesh.faces, side)
-    s_cloth = edge_stretch(rest, lbs(rest, *cloth, S)[None], mesh.faces, side)
+    s_plain = edge_stretch(rest, dbl.lbs(rest, *plain, S)[None], mesh.faces, side)
+    s_cloth = edge_stretch(rest, dbl.lbs(rest, *cloth, S)[None], mesh.faces, side)
     assert s_plain > 5.0  # measured 17.4
     assert s_cloth < 1.5  # measured 1.15
 

@@ -20,15 +20,6 @@ def rig(mesh):
     return skel, sj, sw
 
 
-def lbs(vertices, sj, sw, S):
-    """Slow reference LBS: x' = sum_k w_k (S_jk x)."""
-    xh = np.concatenate([vertices, np.ones((len(vertices), 1))], 1).astype(np.float64)
-    out = np.zeros((len(vertices), 3))
-    for k in range(4):
-        out += sw[:, k, None] * np.einsum("vab,vb->va", S[sj[:, k]].astype(np.float64), xh)[:, :3]
-    return out
-
-
 # ---------------------------------------------------------------- geometry kernels
 
 def test_triangle_coverage_exact_on_one_triangle():
@@ -136,7 +127,7 @@ def test_right_arm_bone_moves_no_left_arm_vertex(mesh, rig):
         R[0, skel.index(n)] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
     motion = Motion(R, skel.rest_positions[None, 0], 30.0)
     S = skinning_transforms(skel, forward_kinematics(skel, motion))[0]
-    moved = np.linalg.norm(lbs(mesh.vertices, sj, sw, S) - mesh.vertices, axis=1)
+    moved = np.linalg.norm(dbl.lbs(mesh.vertices, sj, sw, S) - mesh.vertices, axis=1)
     x = mesh.vertices[:, 0]
     left_arm = (x > dbl.JOINTS3D["left_arm"][0]) & (mesh.part == 0)
     right_arm = x < dbl.JOINTS3D["right_forearm"][0]
@@ -154,7 +145,7 @@ def test_rest_pose_reproduces_mesh_exactly(mesh, rig):
     S = skinning_transforms(skel, forward_kinematics(skel, Motion(
         np.broadcast_to(np.eye(3, dtype=np.float32), (1, skel.num_joints, 3, 3)),
         skel.rest_positions[None, 0], 30.0)))[0]
-    assert np.abs(lbs(mesh.vertices, sj, sw, S) - mesh.vertices).max() < 1e-6
+    assert np.abs(dbl.lbs(mesh.vertices, sj, sw, S) - mesh.vertices).max() < 1e-6
 
 
 def test_near_bone_vertices_are_rigid(mesh, rig):
