@@ -438,20 +438,15 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
     dyn_report: dict = {"mode": cfg.dynamics.mode}
     kept: dict = {}
     with timings("skinning"):
-        offsets = None
-        if gpu_skinning(character, cfg) and cfg.dynamics.mode == "off":
-            world = forward_kinematics(character.skeleton, m)
-            S = skinning_transforms(character.skeleton, world)
-            verts = None
-        elif gpu_skinning(character, cfg):
+        gpu = gpu_skinning(character, cfg)
+        if gpu and cfg.dynamics.mode == "off":
+            world, moved, offsets = forward_kinematics(character.skeleton, m), None, None
+        else:
             world, moved, offsets = dynamics_offsets(character, m, cfg, dyn_report, kept)
-            S = skinning_transforms(character.skeleton, world)
-            verts = None
-        else:  # CPU skinning, frame chunks (no (F, V, 3) array)
-            world, moved, offsets = dynamics_offsets(character, m, cfg, dyn_report, kept)
-            S = skinning_transforms(character.skeleton, world)
-            verts = CpuVertices(character, S, cfg.skinning, moved, offsets)
-            offsets = None
+        S = skinning_transforms(character.skeleton, world)
+        verts = None
+        if not gpu:  # CPU skinning in frame chunks (no (F, V, 3) array); the displacements go into verts
+            verts, offsets = CpuVertices(character, S, cfg.skinning, moved, offsets), None
         # the camera is fitted on the plain-skinned clip either way, so runs with and without dynamics frame
         # the character identically (pixel-comparable); frame chunks, no (F, n, 3) array
         pts = extreme_points(lambda sl: clip_points(character, S[sl], cfg), F)
