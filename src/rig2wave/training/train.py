@@ -473,6 +473,8 @@ def fit(cfg: TrainConfig, resume: bool = True) -> dict[str, Any]:
     if threads is not None:
         torch.set_num_threads(threads)
     check_out_dir(cfg.out, [cfg.dataset, cfg.weights], markers=TRAIN_MARKERS)  # a run is resumed; others refused
+    if dist.world > 1:  # every rank judges the folder as it was before any rank wrote into it (probes included)
+        torch.distributed.barrier()
     out = check_writable_dir(cfg.out)
     timings = Timings()
     train_set = ClipDataset(cfg.dataset, "train", cfg.data, verify=cfg.verify, cache_mb=cfg.cache_mb)
