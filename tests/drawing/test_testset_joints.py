@@ -23,13 +23,12 @@ def test_raised_arms_keep_the_head_chain_in_the_head(name):
     assert pck(pred, truth, h) >= 0.9
 
 
-@pytest.mark.parametrize("name", ["bun_trousers_hidden", "long_cape_hidden", "long_dress_hidden",
-                                  "pigtails_dress_crossed", "short_cape_crossed"])
+@pytest.mark.parametrize("name", ["bun_trousers_hidden", "long_cape_hidden", "long_dress_hidden"])
 @pytest.mark.parametrize("seed", [0, 1])
-def test_hidden_and_crossed_arms_fall_back_to_hanging_arms_with_a_warning(name, seed, capsys):
-    """Arms the silhouette does not show (under the hair or a cloak, merged with the torso, crossed over
-    it) are placed hanging at the sides, with one warning line, instead of on the hair, the head or the
-    cloak's corners (PCK 0.40-0.76 and one refusal before)."""
+def test_hidden_arms_fall_back_to_hanging_arms_with_a_warning(name, seed, capsys):
+    """Arms the silhouette does not show (under the hair or a cloak, merged with the torso) are placed
+    hanging at the sides, with one warning line, instead of on the hair, the head or the cloak's corners
+    (PCK 0.40-0.76 and one refusal before)."""
     d = draw(SPEC[name], seed=seed)
     truth = ad_to_canonical({k: np.asarray(v, np.float64) for k, v in d.joints.items()}, d.mask)
     hair = d.hair_front if d.hair_front.any() else None
@@ -42,3 +41,42 @@ def test_hidden_and_crossed_arms_fall_back_to_hanging_arms_with_a_warning(name, 
             assert np.linalg.norm(pred[k] - truth[k]) < 0.1 * h, k
     err = capsys.readouterr().err
     assert err.count("warning: automatic joints found no") == 1 and "--joints" in err
+
+
+def _mirrored(d):
+    """The drawing flipped left-right, its joints' sides swapped (the character's right stays its right)."""
+    W = d.mask.shape[1]
+    swap = {"right": "left", "left": "right"}
+    J = {}
+    for k, v in d.joints.items():
+        side = k.split("_")[0]
+        J[swap[side] + k[len(side):] if side in swap else k] = (W - 1 - v[0], v[1])
+    return d.image[:, ::-1].copy(), d.mask[:, ::-1].copy(), d.hair_front[:, ::-1].copy(), J
+
+
+@pytest.mark.parametrize("name", ["pigtails_dress_crossed", "short_cape_crossed"])
+@pytest.mark.parametrize("seed,mirror", [(0, False), (1, False), (2, True)])
+def test_crossed_forearms_are_found_on_the_chest(name, seed, mirror, capsys):
+    """Forearms crossed over the chest (merged with the torso's silhouette) are found by their skin colour:
+    elbows and hands within 0.1 x height (PCK 0.88 with the hands at the hips before), one info line, no
+    fallback warning."""
+    d = draw(SPEC[name], seed=seed)
+    image, mask, hair, joints = _mirrored(d) if mirror else (d.image, d.mask, d.hair_front, d.joints)
+    truth = ad_to_canonical({k: np.asarray(v, np.float64) for k, v in joints.items()}, mask)
+    pred = auto_joints(mask, image, hair if hair.any() else None)
+    rows = np.nonzero(mask.any(axis=1))[0]
+    h = float(rows.max() - rows.min() + 1)
+    for side in ("right", "left"):
+        for k in (f"{side}_arm", f"{side}_forearm", f"{side}_hand"):
+            assert np.linalg.norm(pred[k] - truth[k]) < 0.1 * h, k
+    assert pred["right_hand"][0] > pred["left_hand"][0]  # crossed: the right hand on the image's right
+    assert pck(pred, truth, h) >= 0.95
+    err = capsys.readouterr().err
+    assert "crossed over the chest" in err and "found no" not in err
+
+
+def test_without_the_image_crossed_arms_still_hang():
+    """The skin cue needs the drawing: from the silhouette alone crossed arms hang at the sides."""
+    d = draw(SPEC["short_cape_crossed"], seed=0)
+    pred = auto_joints(d.mask)
+    assert pred["right_hand"][0] < pred["left_hand"][0]

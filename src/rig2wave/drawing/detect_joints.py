@@ -31,6 +31,20 @@ HEAD_FORK_REACH = 2.0
 #: The root lies at most this fraction of the neck-to-feet drop below the neck (hips are about half-way;
 #: binding only where a long dress or cloak hides the crotch).
 ROOT_MAX_DROP = 0.62
+#: Arms drawn over the body (crossed over the chest): a pixel is skin when its colour lies within this
+#: RGB distance (0..255) of the face's median colour; the skin pieces between the shoulders' row and the
+#: root, closed over outlines by SKIN_CLOSE_PX (working pixels), that reach both sides of the spine by at
+#: least CROSS_REACH of the torso's half-width are a pair of crossed forearms.
+SKIN_TOL = 40.0
+SKIN_CLOSE_PX = 2
+CROSS_REACH = 0.5
+#: Crossed forearms: each hand lies on the far side of the spine, this fraction of the way from the
+#: spine to the other arm's elbow (a hand rests on the opposite forearm, short of the opposite elbow).
+CROSS_HAND = 0.5
+#: With crossed forearms the shoulders come from the fallback (on the shoulder line, not at the arm's
+#: widening): the chest (AD torso) lies this fraction of the shoulder-to-root drop below them. (Not used for
+#: hidden arms: under long hair the fallback shoulders can sit too low already.)
+CHEST_DROP = 0.28
 
 
 def auto_joints(mask: np.ndarray, image: np.ndarray | None = None,
@@ -48,7 +62,7 @@ def auto_joints(mask: np.ndarray, image: np.ndarray | None = None,
         b = largest_component(mask & ~hair)
         if b.sum() > 0.5 * mask.sum():
             body = b
-    ad = auto_ad_joints(body)
+    ad = auto_ad_joints(body, image)
     return ad_to_canonical(ad, mask, hair, image)
 
 
@@ -95,7 +109,7 @@ def _arclen(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
 
 
-def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
+def auto_ad_joints(mask: np.ndarray, image: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The 16 AD joints of a frontal A/T-pose silhouette (H, W) bool, as pixel (x, y) float64.
 
     On the skeleton graph of the silhouette (scaled to AUTO_HEIGHT_PX): feet are the lowest skeleton
@@ -106,6 +120,10 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
     beyond SHOULDER_WIDENING x the arm's radius; elbows halve the arm paths, knees sit halfway down from
     hip to foot; hands and feet are the widest points of their last 15%; the chest (AD torso) is on the
     spine path at the shoulders' height and the AD neck halfway from it to the head end.
+
+    Arms the silhouette does not show hang at the sides (:func:`_hanging_arms`), unless ``image``
+    ((H, W, 3) uint8, the drawing) shows them crossed over the chest (:func:`_crossed_forearms`: a piece of
+    the face's skin colour reaching across the spine), which places the elbows and hands on it.
     """
     from scipy.sparse.csgraph import dijkstra
 
@@ -120,6 +138,10 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
     small = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
     small = cv2.GaussianBlur(small, (0, 0), 1.5) > 0.5
     fx, fy = size[0] / crop.shape[1], size[1] / crop.shape[0]
+    rgb = None
+    if image is not None and np.shape(image)[:2] == mask.shape:
+        rgb = cv2.resize(np.pad(np.asarray(image)[y0:y1, x0:x1, :3], ((pad, pad), (pad, pad), (0, 0)), mode="edge"),
+                         size, interpolation=cv2.INTER_AREA).astype(np.float32)
 
     def to_image(p):  # small (x, y) -> image (x, y)
         return np.array([p[0] / fx - pad + x0, p[1] / fy - pad + y0], np.float64)
@@ -233,22 +255,35 @@ def auto_ad_joints(mask: np.ndarray) -> dict[str, np.ndarray]:
             to_image(shoulder), to_image(pts[k_el]), to_image(hand))
         shoulder_y.append(shoulder[1])
     missing = [side for side, end in (("right", RH), ("left", LH)) if end < 0]
+    chest_y = None
     if missing:
         hung = _hanging_arms(small, XY[head_path], neck, root, missing)
+        crossed = None
+        if rgb is not None and len(missing) == 2:
+            crossed = _crossed_forearms(small, rgb, XY[k_head], float(r[k_head]), XY[head_path], hung, root)
         for side, (shoulder, elbow, hand) in hung.items():
+            if crossed is not None:
+                elbow, hand = crossed[side]
             ad[f"{side}_shoulder"], ad[f"{side}_elbow"], ad[f"{side}_hand"] = (
                 to_image(shoulder), to_image(elbow), to_image(hand))
             shoulder_y.append(shoulder[1])
-        info(f"warning: automatic joints found no {' and no '.join(missing)} arm (hidden under hair or "
-             "clothes, or crossed over the body); placed hanging at the side. Give --joints char_cfg.yaml "
-             "to place the arms yourself")
+        if crossed is not None:  # both shoulders on the shoulder line: the chest lies below it
+            y_s = float(np.mean(shoulder_y))
+            chest_y = y_s + CHEST_DROP * max(float(root[1]) - y_s, 1.0)
+        if crossed is not None:
+            info("automatic joints: both arms are crossed over the chest (found by the skin colour); their "
+                 "elbows and hands are placed there. Give --joints char_cfg.yaml to place the arms yourself")
+        else:
+            info(f"warning: automatic joints found no {' and no '.join(missing)} arm (hidden under hair or "
+                 "clothes, or crossed over the body); placed hanging at the side. Give --joints char_cfg.yaml "
+                 "to place the arms yourself")
     # spine: root -> centre -> head end; chest at the shoulders' mean height, neck hint halfway to the head end
     spine = np.concatenate([_path(pred[0], c, crotch)[::-1], _path(pred[0], c, HT)[1:]])
     pts = XY[spine]
     s = _arclen(pts)
     above = pts[:, 1] <= root[1]
     cand = np.nonzero(above)[0] if above.any() else np.arange(len(pts))
-    k_chest = int(cand[np.argmin(np.abs(pts[cand, 1] - np.mean(shoulder_y)))])
+    k_chest = int(cand[np.argmin(np.abs(pts[cand, 1] - (np.mean(shoulder_y) if chest_y is None else chest_y)))])
     k_hint = int(np.argmin(np.abs(s - 0.5 * (s[k_chest] + s[-1]))))
     ad["torso"], ad["neck"] = to_image(pts[k_chest]), to_image(pts[k_hint])
     return {n: ad[n] for n in AD_JOINTS}
@@ -295,4 +330,57 @@ def _hanging_arms(small: np.ndarray, spine: np.ndarray, neck: np.ndarray, root: 
         elbow = np.array([shoulder[0] + sgn * HANG_OUT_ELBOW * half, y_s + HANG_ELBOW * drop_s])
         hand = np.array([shoulder[0] + sgn * HANG_OUT_HAND * half, y_s + HANG_HAND * drop_s])
         out[side] = (shoulder, elbow, hand)
+    return out
+
+
+def _crossed_forearms(small: np.ndarray, rgb: np.ndarray, head: np.ndarray, r_head: float, spine: np.ndarray,
+                      hung: dict, root: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
+    """(elbow, hand) (x, y) per side for forearms crossed over the chest, or None when the drawing shows none.
+
+    small: (h, w) bool working silhouette; rgb: (h, w, 3) float32 drawing at the same scale; head: the head's
+    widest skeleton point and r_head its inscribed radius (the face: the median colour of the silhouette's
+    pixels within 0.6 r_head); spine: (n, 2) skeleton points from the centre to the head end; hung:
+    :func:`_hanging_arms` of both sides (their shoulders give the row the arms start at). Skin is within SKIN_TOL
+    of the face colour; the largest skin piece between the shoulders' row and the root (closed by SKIN_CLOSE_PX)
+    must reach CROSS_REACH of the torso's half-width (the shoulders' distance from the spine) beyond the spine on
+    both sides, and cover at most half of that zone (a skin-coloured torso is no pair of arms); the face must lie
+    above the shoulders. Each elbow is the piece's lateral end on its own side, moved in by the piece's half-thickness
+    there; each hand lies on the far side of the spine, CROSS_HAND of the way to the other elbow, on the piece's
+    middle row of that column."""
+    h, w = small.shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    face = small & ((xx - head[0]) ** 2 + (yy - head[1]) ** 2 <= (0.6 * r_head) ** 2)
+    y_top = max(float(s[0][1]) for s in hung.values())
+    if face.sum() < 8 or head[1] + 0.5 * r_head > y_top:  # no face above the shoulders
+        return None
+    ref = np.median(rgb[face], axis=0)
+    x_spine = float(spine[np.argmin(np.abs(spine[:, 1] - y_top)), 0])
+    half = 0.5 * abs(float(hung["left"][0][0]) - float(hung["right"][0][0]))
+    zone = small & (yy >= y_top) & (yy <= float(root[1]))
+    skin = zone & (np.linalg.norm(rgb - ref, axis=-1) <= SKIN_TOL)
+    k = 2 * SKIN_CLOSE_PX + 1
+    skin = (cv2.morphologyEx(skin.astype(np.uint8), cv2.MORPH_CLOSE,
+                             cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))) > 0) & zone
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(skin.astype(np.uint8), connectivity=8)
+    if n < 2:
+        return None
+    piece = lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    ys, xs = np.nonzero(piece)
+    if len(ys) > 0.5 * zone.sum():  # a skin-coloured torso, not arms over it
+        return None
+    if xs.min() > x_spine - CROSS_REACH * half or xs.max() < x_spine + CROSS_REACH * half:
+        return None
+    dt = cv2.distanceTransform(np.pad(piece, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    r_band = max(float(np.median(dt[dt > 0])) * 2.0, 1.0)  # median of the distances ~ half the half-thickness
+    elbow = {}
+    for side, sgn in (("right", -1.0), ("left", 1.0)):  # the character's right is the image's left
+        x_end = float(xs.min() if sgn < 0 else xs.max())
+        near = np.abs(xs - (x_end - sgn * r_band)) <= 1.0
+        elbow[side] = np.array([x_end - sgn * r_band, float(ys[near].mean()) if near.any() else float(ys.mean())])
+    out = {}
+    for side, other in (("right", "left"), ("left", "right")):
+        x_hand = x_spine + CROSS_HAND * (elbow[other][0] - x_spine)
+        col = np.abs(xs - x_hand) <= 1.0
+        y_hand = float(ys[col].mean()) if col.any() else float(ys.mean())
+        out[side] = (elbow[side], np.array([x_hand, y_hand]))
     return out
