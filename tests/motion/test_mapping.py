@@ -80,14 +80,14 @@ def test_mapping_through_config_and_bvh(tmp_path):
     from rig2wave.motion.library import builtin_source
 
     s = builtin_source("bow")
-    names = [n.replace("LeftForeArm", "LfArm") for n in s.names]
+    names = [n.replace("LeftForeArm", "LBone07") for n in s.names]
     p = write_bvh(tmp_path / "b.bvh", names, s.parents, s.offsets, s.rotations, s.translations[:, 0], s.fps,
                   end_site=s.end_site)
-    with pytest.raises(InputError, match="joints found: .*LfArm"):
+    with pytest.raises(InputError, match="joints found: .*LBone07"):
         load_source(p)
-    (tmp_path / "m.yaml").write_text("left_forearm: LfArm\n")
+    (tmp_path / "m.yaml").write_text("left_forearm: LBone07\n")
     src = load_source(p, MotionConfig(mapping=str(tmp_path / "m.yaml")))
-    assert src.joint_map["left_forearm"] == "LfArm" and np.isfinite(src.rotations).all()
+    assert src.joint_map["left_forearm"] == "LBone07" and np.isfinite(src.rotations).all()
 
 
 def test_retarget_applies_the_configs_reading_settings(tmp_path):

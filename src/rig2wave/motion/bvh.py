@@ -4,7 +4,9 @@ Reading keeps the file's own axes and units (conversion to world space happens i
 ``rig2wave.motion.source``): every joint may carry any subset of the six channels in any
 order (position channels on non-root joints included); rotation channels compose in the
 listed order, ``R = R_c0 @ R_c1 @ R_c2`` (BVH's intrinsic convention), degrees. A joint's
-position channels *replace* its OFFSET for that frame. End Sites become leaf joints named
+position channels *replace* its OFFSET for that frame. Keywords and channel names are read in any
+case (``Joint``, ``End site``, ``XROTATION``: some exporters write them so); a one-frame pose file
+may give ``Frame Time: 0`` (read as 30 fps). End Sites become leaf joints named
 ``<parent>_End`` (no channels). Every malformed input raises InputError naming the file and
 line.
 """
@@ -79,6 +81,12 @@ class BvhData:
         return R, T
 
 
+#: Hierarchy keywords in any case -> the spelling the parser compares with (joint names are read from the
+#: raw line, so a joint named 'root' or 'End' keeps its name).
+_KEYWORDS = {k.upper(): k for k in ("HIERARCHY", "ROOT", "JOINT", "End", "Site", "OFFSET", "CHANNELS")}
+_CHANNELS_ANY_CASE = {c.upper(): c for c in CHANNEL_NAMES}
+
+
 class _Tokens:
     """Whitespace tokens with their 1-based line numbers."""
 
@@ -91,7 +99,7 @@ class _Tokens:
     def fill(self, upto_line: int) -> None:
         for n in range(upto_line):
             for t in self.lines[n].replace("{", " { ").replace("}", " } ").split():
-                self.toks.append((t, n + 1))
+                self.toks.append((_KEYWORDS.get(t.upper(), t), n + 1))
 
     def error(self, msg: str, line: int | None = None) -> InputError:
         if line is None:
@@ -226,6 +234,7 @@ def _parse(f, path: Path, frames_wanted) -> BvhData:
                 raise tk.error(f"joint '{name}' declares {n} channels; 0 to 6 are allowed", cline)
             for _ in range(int(n)):
                 c, cl = tk.next(f"the channels of '{name}'")
+                c = _CHANNELS_ANY_CASE.get(c.upper(), c)
                 if c not in CHANNEL_NAMES:
                     raise tk.error(f"joint '{name}' has unknown channel '{c}' (or fewer channels than "
                                    f"declared); valid channels are {', '.join(CHANNEL_NAMES)}", cl)
@@ -264,9 +273,9 @@ def _parse(f, path: Path, frames_wanted) -> BvhData:
     if len(header) < 2:
         raise InputError(f"BVH file '{path}', line {mline}: MOTION must be followed by 'Frames: N' and "
                          f"'Frame Time: T'; the file is truncated")
-    frames_line, time_line = header[0].split(), header[1].replace(":", ": ").split()
+    frames_line, time_line = header[0].replace(":", ": ").split(), header[1].replace(":", ": ").split()
     try:
-        if frames_line[0] != "Frames:":
+        if frames_line[0].lower() != "frames:":
             raise ValueError
         declared = float(frames_line[1])
         if declared != int(declared):
@@ -276,7 +285,7 @@ def _parse(f, path: Path, frames_wanted) -> BvhData:
         raise InputError(f"BVH file '{path}', line {mline + 1}: expected 'Frames: N' but found "
                          f"'{header[0].strip()}'") from None
     try:
-        if time_line[:2] != ["Frame", "Time:"]:
+        if [w.lower() for w in time_line[:2]] != ["frame", "time:"]:
             raise ValueError
         frame_time = float(time_line[2])
     except (ValueError, IndexError):
@@ -285,6 +294,8 @@ def _parse(f, path: Path, frames_wanted) -> BvhData:
     if declared <= 0:
         raise InputError(f"BVH file '{path}', line {mline + 1}: the motion has {declared} frames; "
                          f"a BVH needs at least one frame")
+    if declared == 1 and frame_time == 0.0:  # a pose: one frame, no duration
+        frame_time = 1.0 / 30.0
     if not np.isfinite(frame_time) or not 1e-3 <= frame_time <= 10.0:
         raise InputError(f"BVH file '{path}', line {mline + 2}: Frame Time {time_line[2]} s is not a valid "
                          f"frame duration (expected e.g. 0.0333333 for 30 fps)")
@@ -321,7 +332,14 @@ def _parse(f, path: Path, frames_wanted) -> BvhData:
                 try:
                     float(v)
                 except ValueError:
-                    raise InputError(f"BVH file '{path}', line {n + 1}: '{v}' is not a number") from None
+                    hint = ""
+                    try:
+                        float(v.replace(",", "."))
+                        hint = ("; the file writes decimal commas: export it with '.' as the decimal separator "
+                                "(an English locale), or replace ',' by '.'")
+                    except ValueError:
+                        pass
+                    raise InputError(f"BVH file '{path}', line {n + 1}: '{v}' is not a number{hint}") from None
         raise
     data = BvhData(names, np.array(parents, np.int32), np.array(offsets, np.float64), channels,
                    np.array(end_site, bool), frames, frame_time, str(path), {"frames_in_file": in_file})

@@ -2,7 +2,10 @@
 
 Limbs and hips/head are matched by name through a table of naming profiles (CMU as converted
 by cgspeed, the AnimatedDrawings ``cmu1``/``fair1`` files, Mixamo with ``mixamorig:`` or
-``mixamorig_`` prefixes, Rokoko, Daz/Poser); the trunk (spine, chest, neck) and head_top are
+``mixamorig_`` prefixes, Rokoko, Xsens MVN, Daz/Poser and Genesis' Bend joints, 3ds Max Biped,
+Unreal/Blender ``thigh_l``/``thigh.L`` suffixes, OptiTrack's ``LUArm``); a side token may open or close a
+name (``LeftArm``, ``lShldr``, ``upperarm_l``), and a prefix every joint shares (``Bip01 ``,
+``Character1_``, ``Skeleton_``) is ignored; the trunk (spine, chest, neck) and head_top are
 found from the hierarchy: chest is where the two arm chains and the head chain branch, spine
 and neck are the first joints on the way from hips to chest and from chest to head that are
 not at the same place as their start, head_top is the end of the head's single-child chain.
@@ -32,17 +35,20 @@ PROFILES: dict[str, dict] = {
                 "forearm": ["{S}elbow", "{S}radius"], "hand": ["{S}wrist"],
                 "up_leg": ["{S}hip", "{S}femur"], "leg": ["{S}knee", "{S}tibia"], "foot": ["{S}ankle", "{S}foot"]},
     # Mixamo, fair1, CMU (cgspeed), Rokoko, Unreal-like names.
-    "standard": {"sides": ("left", "right"), "hips": ["hips", "hip", "pelvis"], "head": ["head"],
+    # Biped (Bip01 L UpperArm / Calf), Unreal and Blender (upperarm_l, lowerarm_l, calf_l, thigh.L), OptiTrack
+    # (LUArm, LFArm): a side token before or after the part, spelled out or one letter.
+    "standard": {"sides": (("left", "l"), ("right", "r")), "hips": ["hips", "hip", "pelvis"], "head": ["head"],
                  "shoulder": ["{S}shoulder", "{S}collar", "{S}clavicle"],
-                 "arm": ["{S}arm", "{S}upperarm", "{S}uparm"],
-                 "forearm": ["{S}forearm", "{S}lowerarm"], "hand": ["{S}hand", "{S}wrist"],
+                 "arm": ["{S}arm", "{S}upperarm", "{S}uparm", "{S}uarm"],
+                 "forearm": ["{S}forearm", "{S}lowerarm", "{S}farm"], "hand": ["{S}hand", "{S}wrist"],
                  "up_leg": ["{S}upleg", "{S}thigh", "{S}upperleg"],
                  "leg": ["{S}leg", "{S}shin", "{S}lowerleg", "{S}calf", "{S}knee"],
                  "foot": ["{S}foot", "{S}ankle"]},
-    # Daz / Poser (lShldr, rThigh, ...).
+    # Daz / Poser (lShldr, rThigh, ...) and Genesis 3/8 (lShldrBend, lForearmBend, lThighBend).
     "daz": {"sides": ("l", "r"), "hips": ["hip", "hips", "pelvis"], "head": ["head"],
-            "shoulder": ["{S}collar"], "arm": ["{S}shldr", "{S}shoulder"], "forearm": ["{S}forearm"],
-            "hand": ["{S}hand"], "up_leg": ["{S}thigh"], "leg": ["{S}shin"], "foot": ["{S}foot"]},
+            "shoulder": ["{S}collar"], "arm": ["{S}shldr", "{S}shldrbend", "{S}shoulder"],
+            "forearm": ["{S}forearm", "{S}forearmbend"], "hand": ["{S}hand"], "up_leg": ["{S}thigh", "{S}thighbend"],
+            "leg": ["{S}shin"], "foot": ["{S}foot"]},
 }
 _PROFILE_NEEDS = {"cmu_asf": ("left_forearm",)}  # only chosen when its distinctive names exist
 
@@ -54,10 +60,48 @@ def normalize(name: str) -> str:
     return re.sub(r"[^0-9a-z]", "", n.lower())
 
 
-def _by_name(names: list[str], profile: dict) -> dict[str, str]:
+def shared_prefix(names: list[str], share: float = 0.6) -> str:
+    """The prefix most joint names (``share`` of them) start with, up to and including its first separator
+    (``Bip01 ``, ``Character1_``, ``Skeleton_``; a root named the bare prefix, Biped's ``Bip01``, counts),
+    or ''. (A majority, not all: a ``Reference`` root or unprefixed End Sites may sit beside it.)"""
+    from collections import Counter
+
+    heads = Counter()
+    for n in names:
+        k = next((i for i, ch in enumerate(n) if not ch.isalnum()), None)
+        if k is not None and 0 < k < len(n) - 1:
+            heads[n[:k + 1]] += 1
+    if not heads:
+        return ""
+    pre, count = heads.most_common(1)[0]
+    count += sum(n == pre[:-1] for n in names)
+    return pre if count >= share * len(names) else ""
+
+
+def _lookup(names: list[str]) -> dict[str, str]:
+    """normalised name -> joint name, for the names and for them without their shared prefix."""
+    pre = shared_prefix(names)
     lookup: dict[str, str] = {}
     for n in names:
+        if pre and n.startswith(pre) and n != pre:
+            lookup.setdefault(normalize(n[len(pre):]), n)
+    for n in names:
         lookup.setdefault(normalize(n), n)
+    return lookup
+
+
+def _spellings(pattern: str, tokens) -> list[str]:
+    """'{S}arm' with tokens ('left', 'l') -> ['leftarm', 'armleft', 'larm', 'arml']."""
+    out = []
+    for tok in (tokens,) if isinstance(tokens, str) else tokens:
+        out.append(pattern.format(S=tok))
+        if pattern.startswith("{S}"):
+            out.append(pattern[3:] + tok)
+    return out
+
+
+def _by_name(names: list[str], profile: dict) -> dict[str, str]:
+    lookup = _lookup(names)
     out: dict[str, str] = {}
     for key in ("hips", "head"):
         hit = next((lookup[c] for c in profile[key] if c in lookup), None)
@@ -65,7 +109,7 @@ def _by_name(names: list[str], profile: dict) -> dict[str, str]:
             out[key] = hit
     for side, tok in zip(("left", "right"), profile["sides"]):
         for part in LIMB:
-            hit = next((lookup[c.format(S=tok)] for c in profile[part] if c.format(S=tok) in lookup), None)
+            hit = next((lookup[c] for p in profile[part] for c in _spellings(p, tok) if c in lookup), None)
             if hit and hit not in out.values():
                 out[f"{side}_{part}"] = hit
     return out

@@ -107,6 +107,25 @@ def heading_rotation(P: np.ndarray, jidx: dict[str, int]) -> np.ndarray:
     return rot.axis_rotation("Y", theta)
 
 
+def rest_facing(Prest: np.ndarray, sj: dict[str, int]) -> np.ndarray:
+    """(3, 3) yaw about +Y turning an upright source rest pose Prest (J, 3) to face +Z (its right -> left
+    hips and arms onto +X); identity when the rest pose does not stand (its hips -> head is not mostly +Y)
+    or its lateral vectors are not mostly horizontal. Exporters that face -Z or +-X in the rest pose
+    (Rokoko, Truebones, Blender's -Y forward) would otherwise leave every bone's twist turned by that
+    angle: the rest alignment O_j only swings bone directions (a head facing backwards, elbows bending
+    sideways)."""
+    up = Prest[sj["head"]] - Prest[sj["hips"]]
+    if up[1] < 0.7 * np.linalg.norm(up):
+        return np.eye(3)
+    lat = np.zeros(3)
+    for l, r in (("left_up_leg", "right_up_leg"), ("left_arm", "right_arm")):
+        v = Prest[sj[l]] - Prest[sj[r]]
+        lat += v / max(np.linalg.norm(v), 1e-12)
+    if np.hypot(lat[0], lat[2]) < 0.7 * np.linalg.norm(lat):
+        return np.eye(3)
+    return heading_rotation(Prest, sj)
+
+
 def _leg_length(P: np.ndarray, j: dict[str, int]) -> float:
     legs = [np.linalg.norm(P[j[f"{s}_up_leg"]] - P[j[f"{s}_leg"]]) + np.linalg.norm(P[j[f"{s}_leg"]] - P[j[f"{s}_foot"]])
             for s in SIDES]
@@ -156,6 +175,9 @@ def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None 
 
     W, P = src.fk()
     Prest = src.rest_positions()
+    Y_rest = rest_facing(Prest, sj)
+    W = W @ Y_rest.T  # the same posed motion on a rest pose that faces +Z (left towards +X)
+    Prest = Prest @ Y_rest.T
     yaw = heading_rotation(P[0], sj) if cfg.heading == "first_frame" else np.eye(3)
     if plan == "quadruped":  # the source walks where the animal faces (+X or -X in the drawing)
         yaw = rot.axis_rotation("Y", facing * np.pi / 2) @ yaw

@@ -1,0 +1,96 @@
+"""BVH files as other exporters write them (tests/motion/bvh_exporters.py) retarget to the same motion.
+
+Mixamo, CMU (cgspeed, 120 fps), Motionbuilder, 3ds Max Biped (Z-up, inches, positions on every joint),
+Unreal and Blender names (``_l`` / ``.L``), Rokoko's ``Reference`` root, Truebones' ``root``, Xsens MVN, Daz
+Genesis (Bend/Twist joints, per-joint rotation orders), OptiTrack (mm, 6 channels everywhere), tabs/CRLF/
+scientific notation, one frame: the character's joints land where the plain walk puts them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import bvh_exporters as E
+from rig2wave.domain import forward_kinematics
+from rig2wave.errors import InputError
+from rig2wave.motion import MotionConfig, load_source, retarget
+from rig2wave.motion.bvh import parse_bvh
+from rig2wave.motion.library import reference_skeleton
+from rig2wave.motion.mapping import map_joints, shared_prefix
+from rig2wave.motion.retarget import rest_facing
+
+#: exporter -> (up axis it writes, its frame rate)
+EXPECT = {"mixamo": ("y", 30), "cmu_cgspeed": ("y", 120), "motionbuilder": ("y", 120), "max_biped": ("z", 30),
+          "unreal": ("y", 24), "blender_zup": ("z", 25), "rokoko_reference": ("y", 30), "truebones_root": ("y", 30),
+          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "text_oddities": ("y", 30),
+          "one_frame": ("y", 30)}
+
+
+@pytest.mark.parametrize("kind", E.KINDS)
+def test_exporter_file_retargets_like_the_walk_it_holds(tmp_path, kind):
+    path, orig = E.write(kind, tmp_path / f"{kind}.bvh", frames=16)
+    up, fps = EXPECT[kind]
+    src = load_source(path)
+    assert (src.meta["up_axis"], src.fps) == (up, fps)
+    assert set(orig.joint_map) <= set(src.joint_map)  # every canonical joint found by name or structure
+    sk = reference_skeleton()
+    cfg = MotionConfig(fps=fps)  # the walk resampled as the exporter sampled it
+    P = forward_kinematics(sk, retarget(src, sk, cfg))[..., :3, 3]
+    P0 = forward_kinematics(sk, retarget(orig, sk, cfg))[..., :3, 3]
+    assert P.shape == P0.shape
+    # within 1 cm everywhere (extra spine/neck joints move where the trunk bends by a few mm), face included:
+    # a rest pose facing -Z or +X (Rokoko, Truebones) turned the head backwards by 0.19 m before
+    np.testing.assert_allclose(P, P0, atol=0.01)
+
+
+def test_rest_facing_turns_a_rest_pose_that_faces_away():
+    s = E._walk(1)
+    P = s.rest_positions()
+    sj = {k: s.index(v) for k, v in s.joint_map.items()}
+    assert np.array_equal(rest_facing(P, sj), np.eye(3))  # faces +Z already: exactly nothing
+    from rig2wave.motion import rotations as rot
+
+    for deg in (90.0, 180.0, -90.0):
+        Y = rot.axis_rotation("Y", np.radians(deg))
+        np.testing.assert_allclose(rest_facing(P @ Y.T, sj), Y.T, atol=1e-12)
+    lying = P @ rot.axis_rotation("Z", -np.pi / 2).T  # a rest pose along +X is left to the frames
+    assert np.array_equal(rest_facing(lying, sj), np.eye(3))
+
+
+def test_names_with_side_suffixes_prefixes_and_bend_joints():
+    s = E._walk(1)
+    rest = s.rest_positions()
+    for kind, hits in (("max_biped", {"left_leg": "Bip01 L Calf", "hips": "Bip01 Pelvis"}),
+                       ("unreal", {"left_forearm": "lowerarm_l", "right_up_leg": "thigh_r"}),
+                       ("blender_zup", {"left_arm": "upper_arm.L", "right_leg": "shin.R"}),
+                       ("daz", {"left_arm": "lShldrBend", "left_forearm": "lForearmBend", "left_up_leg": "lThighBend"}),
+                       ("optitrack", {"left_arm": "Skeleton_LUArm", "right_forearm": "Skeleton_RFArm"})):
+        b, _ = E.build(kind, frames=1)
+        m, _ = map_joints(b.names, b.parents, b.rest_positions())
+        assert {k: m[k] for k in hits} == hits, kind
+    assert shared_prefix(["Bip01", "Bip01 Pelvis", "Bip01 L Thigh"]) == "Bip01 "
+    assert shared_prefix(["Character1_Hips", "Character1_LeftLeg"]) == "Character1_"
+    assert shared_prefix(["Hips", "Head", "LeftArm"]) == ""
+    assert shared_prefix(["Left_Arm", "Left_Leg", "Right_Arm", "Right_Leg", "Hips"]) == ""  # no majority
+    assert rest.shape[0] == len(s.names)
+
+
+def test_keywords_in_any_case_and_a_pose_file(tmp_path):
+    path, _ = E.write("one_frame", tmp_path / "a.bvh", frames=1)
+    text = path.read_text()
+    odd = (text.replace("JOINT", "Joint").replace("End Site", "End site").replace("Xrotation", "XROTATION")
+           .replace("Frames: 1", "Frames:1").replace("Frame Time: 0.033333", "Frame Time: 0"))
+    (tmp_path / "b.bvh").write_text(odd)
+    a, b = parse_bvh(path), parse_bvh(tmp_path / "b.bvh")
+    assert a.names == b.names and np.array_equal(a.frames, b.frames) and b.fps == pytest.approx(30.0)
+    assert a.channels == b.channels
+
+
+def test_decimal_commas_are_named_with_the_fix(tmp_path):
+    path, _ = E.write("one_frame", tmp_path / "a.bvh", frames=1)
+    head, body = path.read_text().rsplit("Frame Time: 0.033333\n", 1)
+    (tmp_path / "c.bvh").write_text(head + "Frame Time: 0.033333\n" + body.replace(".", ","))
+    with pytest.raises(InputError, match=r"c\.bvh', line \d+: '[-0-9,]+' is not a number; the file writes decimal "
+                                         r"commas: export it with '\.' as the decimal separator"):
+        parse_bvh(tmp_path / "c.bvh")
