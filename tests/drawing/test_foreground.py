@@ -74,3 +74,36 @@ def test_check_mask_errors():
     with pytest.raises(InputError, match=r"m\.png' is 80x100 pixels but the drawing.* is 90x100"):
         check_mask(m, (100, 90), "mask", "m.png")
     assert check_mask(m, (100, 80), "mask", "m.png") is m
+
+
+def _testset_drawing(name: str) -> tuple[np.ndarray, np.ndarray]:
+    from rig2wave.assets.testset import SPECS, draw
+
+    d = draw(next(s for s in SPECS if s.name == name), seed=0)
+    return d.image, d.mask
+
+
+def test_small_drawing_keeps_the_gaps_between_its_limbs():
+    """The closing and growing radii shrink with a drawing under 384 px: at 128 px a 3-px closing filled
+    the gaps between the arms and the body and the 2-px growth made the character 33 % too fat."""
+    import cv2
+
+    img, truth = _testset_drawing("long_dress")
+    small = cv2.resize(img, (128, 128), interpolation=cv2.INTER_AREA)
+    small_truth = cv2.resize(truth.astype(np.uint8), (128, 128), interpolation=cv2.INTER_AREA) > 0
+    fg = segment_paper(small)
+    assert iou(fg, small_truth) >= 0.93  # 0.754 with the 512-px radii
+    assert np.array_equal(segment_paper(img), segment_paper(img, fringe_px=0))  # hard edges: no halo to drop
+
+
+def test_jpeg_halo_around_the_strokes_is_background():
+    import cv2
+
+    img, truth = _testset_drawing("short_trousers")
+    noisy = np.clip(img + np.random.default_rng(0).normal(0, 6, img.shape), 0, 255).astype(np.uint8)
+    ok, buf = cv2.imencode(".jpg", noisy, [cv2.IMWRITE_JPEG_QUALITY, 55])
+    jpeg = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    fg, kept = segment_paper(jpeg), segment_paper(jpeg, fringe_px=0)
+    assert not (truth & ~fg).any()  # nothing of the character is lost
+    extra, extra_kept = ((fg & ~truth).sum() / truth.sum()), ((kept & ~truth).sum() / truth.sum())
+    assert extra <= 0.19 and extra_kept >= 0.27  # 0.186 and 0.286 of the character's area outside it

@@ -9,8 +9,12 @@ Segmentation of a drawing photographed or scanned on paper (uneven, non-white ba
 3. Flood fill from the image border through non-ink pixels: whatever the fill reaches is paper.
    Regions enclosed by strokes (a line drawing's body) become foreground, while gaps between an arm
    and the torso that open to the border stay background (no convex or morphological hull).
-4. Keep the largest component and grow it by ``grow_px`` to include the soft outer edge of the strokes
+4. A halo of faint ink around the strong strokes (JPEG ringing, chroma bleeding) is dropped where it is
+   a thin band more than SOFT_EDGE_PX beyond them (see :func:`segment_paper`).
+5. Keep the largest component and grow it by ``grow_px`` to include the soft outer edge of the strokes
    (as AnimatedDrawings' annotation masks do).
+
+The closing and growing radii are meant for a drawing of 384 px or more and shrink with smaller ones (:func:`scaled_px`).
 """
 
 from __future__ import annotations
@@ -79,28 +83,69 @@ def _background_fit(rgb: np.ndarray, iters: int = 4, step: int = 4) -> tuple[np.
     return coef, sigma
 
 
-def segment_paper(rgb: np.ndarray, k_sigma: float = 4.0, min_contrast: float = 12.0,
-                  close_px: int = 3, grow_px: int = 2) -> np.ndarray:
-    """Foreground of a drawing on paper: (H, W, 3) uint8 -> (H, W) bool (see the module doc)."""
-    coef, sigma = _background_fit(rgb)
-    H, W = rgb.shape[:2]
-    thr2 = np.float32(max(k_sigma * sigma, min_contrast)) ** 2
-    ink = np.empty((H, W), np.uint8)
-    rows = max(1, (1 << 22) // max(W, 1))  # ~4 M pixels per chunk: memory bounded at any image size
-    for r0 in range(0, H, rows):
-        r1 = min(H, r0 + rows)
-        d = rgb[r0:r1].astype(np.float32) - _ramp_rows(coef, H, W, r0, r1)
-        ink[r0:r1] = np.einsum("ijc,ijc->ij", d, d) > thr2
+def _enclosed(ink: np.ndarray, close_px: int) -> np.ndarray:
+    """(H, W) bool: the ink (uint8 0/1) closed by ``close_px`` and everything the paper around it cannot
+    reach (flood fill from the border through non-ink)."""
     if close_px > 0:
         ink = cv2.morphologyEx(ink, cv2.MORPH_CLOSE, _disk(close_px))
     # flood fill from the border through paper: pad with a paper ring so the border is one region
     paper = np.pad(ink == 0, 1, constant_values=True).astype(np.uint8)
     _, lab = cv2.connectedComponents(paper, connectivity=4)
-    fg = lab[1:-1, 1:-1] != lab[0, 0]
+    return lab[1:-1, 1:-1] != lab[0, 0]
+
+
+def segment_paper(rgb: np.ndarray, k_sigma: float = 4.0, min_contrast: float = 12.0,
+                  close_px: int = 3, grow_px: int = 2, fringe_px: int = 3) -> np.ndarray:
+    """Foreground of a drawing on paper: (H, W, 3) uint8 -> (H, W) bool (see the module doc).
+
+    Faint ink outside the strong strokes (JPEG ringing and chroma bleeding, a few px around every line) is
+    kept only where it is thicker than ``2 fringe_px + 1``: the foreground of the faint threshold minus that
+    of the strong one (half the drawing's 90th-percentile contrast) is opened by a disk of ``fringe_px``.
+    A drawing with hard edges has no such band and is segmented exactly as with the faint threshold alone;
+    ``fringe_px`` 0 keeps every band."""
+    coef, sigma = _background_fit(rgb)
+    H, W = rgb.shape[:2]
+    close_px, grow_px = scaled_px(close_px, H, W, 1), scaled_px(grow_px, H, W, 0)
+    fringe_px = scaled_px(fringe_px, H, W, 1)
+    thr = float(max(k_sigma * sigma, min_contrast))
+    dist = np.empty((H, W), np.uint8)  # colour distance to the paper, clipped to 255
+    rows = max(1, (1 << 22) // max(W, 1))  # ~4 M pixels per chunk: memory bounded at any image size
+    for r0 in range(0, H, rows):
+        r1 = min(H, r0 + rows)
+        d = rgb[r0:r1].astype(np.float32) - _ramp_rows(coef, H, W, r0, r1)
+        dist[r0:r1] = np.minimum(np.sqrt(np.einsum("ijc,ijc->ij", d, d)), 255.0)
+    ink = dist > thr
+    fg = _enclosed(ink.astype(np.uint8), close_px)
+    if ink.any():
+        strong = max(thr, 0.5 * float(np.percentile(dist[ink], 90)))
+        if strong > thr:
+            core = _enclosed((dist > strong).astype(np.uint8), close_px)
+            fringe = (fg & ~core).astype(np.uint8)
+            if fringe.any():  # the strokes' own soft edge (SOFT_EDGE_PX) stays, wider thin bands go
+                near = cv2.dilate(core.astype(np.uint8), _disk(SOFT_EDGE_PX)).astype(bool)
+                fg = core | (fg & near) | cv2.morphologyEx(fringe, cv2.MORPH_OPEN, _disk(fringe_px)).astype(bool)
     fg = largest_component(fg)
     if grow_px > 0 and fg.any():
         fg = cv2.dilate(fg.astype(np.uint8), _disk(grow_px)).astype(bool)
     return fg
+
+
+#: Drawing size (longest side, px) the pixel parameters of the segmentation are meant for; smaller drawings
+#: scale them down (a 3-px closing merges a 128-px drawing's arm with its body).
+REFERENCE_SIDE_PX = 384
+
+
+#: Faint ink this close (px) to the strong strokes is their own soft edge (pencil, antialiasing) and stays;
+#: beyond it, thin bands of faint ink are a halo (JPEG ringing, chroma bleeding), see segment_paper.
+SOFT_EDGE_PX = 1
+
+
+def scaled_px(px: int, H: int, W: int, least: int) -> int:
+    """A pixel radius meant for a REFERENCE_SIDE_PX drawing, for an (H, W) one: scaled down (never up) with
+    its longest side, at least ``least`` when ``px`` > 0 (0 stays 0)."""
+    if px <= 0:
+        return 0
+    return max(least, int(px * min(1.0, max(H, W) / REFERENCE_SIDE_PX)))
 
 
 def _disk(r: int) -> np.ndarray:

@@ -44,6 +44,7 @@ class DrawingConfig:
     seg_min_contrast: float = 12.0
     seg_close_px: int = 3
     seg_grow_px: int = 2
+    seg_fringe_px: int = 3  # faint bands thinner than 2x this beside the strokes are a JPEG halo (0: kept)
     # contour lines (contours.detect_contours / remove_contours)
     line_max_width_px: int | None = None  # None: estimated from the drawing
     line_min_darkness: float = 40.0
@@ -60,6 +61,7 @@ class DrawingConfig:
         check_range(w, "seg_min_contrast", self.seg_min_contrast, 1.0, 255.0)
         check_range(w, "seg_close_px", self.seg_close_px, 0, 50)
         check_range(w, "seg_grow_px", self.seg_grow_px, 0, 50)
+        check_range(w, "seg_fringe_px", self.seg_fringe_px, 0, 50)
         if self.line_max_width_px is not None:
             check_range(w, "line_max_width_px", self.line_max_width_px, 1, 64)
         check_range(w, "line_min_darkness", self.line_min_darkness, 1.0, 255.0)
@@ -109,7 +111,8 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
             mask = check_mask(alpha > 127, shape, f"alpha channel of drawing '{cfg.image}'", None)
             source = "alpha"
         else:
-            mask = segment_paper(rgb, cfg.seg_k_sigma, cfg.seg_min_contrast, cfg.seg_close_px, cfg.seg_grow_px)
+            mask = segment_paper(rgb, cfg.seg_k_sigma, cfg.seg_min_contrast, cfg.seg_close_px, cfg.seg_grow_px,
+                                 cfg.seg_fringe_px)
             try:
                 check_mask(mask, shape, f"automatic foreground of drawing '{cfg.image}'", None)
             except InputError as exc:
