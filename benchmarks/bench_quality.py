@@ -17,6 +17,9 @@ with dynamics, and reports (figures from rig2wave.evaluation.quality):
   frag                    line fragments of the rest render / of the drawing
   ssim                    rest-pose SSIM against the drawing
   hair_amp, hair_lag      hair secondary motion (p95 px at the render size, lag s) in jumping jacks
+  tip_lag, swing_lag      per hair strand, the sub-frame delay (s) of the simulated tip behind its rigid
+                          tip (quality.strand_lag; weighted median over strands) from the image-plane
+                          velocity / from its sideways component alone, in jumping jacks
   cloth_amp, cloth_lag    the same for cloth (dynamic vertices of the body layer)
   stretch                 largest cloth edge length / rest length over both clips
   pen_mm                  deepest leg-through-cloth penetration (leg capsules) over both clips (mm)
@@ -59,7 +62,7 @@ from rig2wave.style.stylize import STYLE_BUFFERS, StyleConfig, stylize
 REPO = Path(__file__).resolve().parents[1]
 AD = REPO.parent / "shared" / "data" / "animated_drawings" / "examples"
 COLUMNS = ("hair_back", "hair_front", "torso", "head", "arm", "shin", "white", "hair_body", "frag", "ssim",
-           "hair_amp", "hair_lag", "cloth_amp", "cloth_lag", "stretch", "pen_mm")
+           "hair_amp", "hair_lag", "tip_lag", "swing_lag", "cloth_amp", "cloth_lag", "stretch", "pen_mm")
 
 
 def cases(data: Path, seed: int, only: list[str] | None):
@@ -167,6 +170,16 @@ def hair_on_body(b: dict, hair_rgb, others, head: np.ndarray) -> float:
     return Q.colour_coverage(b["color"], body, hair_rgb, others)
 
 
+def hair_tips(res):
+    """(simulated, rigid) tips (F, C, 3) of the hair chains of a DynamicsResult, None without any."""
+    if res.rig is None:
+        return None
+    hair = np.array([res.rig.regions[int(r)].kind == "hair" for r in res.rig.chains.region], bool)
+    if not hair.any():
+        return None
+    return res.joints[:, hair, -1], res.kin_joints[:, hair, -1]
+
+
 def label(img, text):
     img = img.copy()
     cv2.putText(img, text, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (200, 0, 0), 1, cv2.LINE_AA)
@@ -224,6 +237,10 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
                 for key, w in (("hair", hair_w), ("cloth", cloth_w)):
                     al = Q.amplitude_lag(dyn, kin, w, m.fps, px_per_m)
                     row[f"{key}_amp"], row[f"{key}_lag"] = al["amplitude_px"], al["lag_s"]
+                tips = hair_tips(res)
+                if tips is not None:
+                    row["tip_lag"] = Q.strand_lag(*tips, m.fps)["lag_s"]
+                    row["swing_lag"] = Q.strand_lag(*tips, m.fps, axes=(0,))["lag_s"]
             if (cloth_w >= 0.5).any():
                 stretch = max(stretch, Q.edge_stretch(rest, dyn, ch.mesh.faces, cloth_w))
                 c = cloth_w >= 0.5

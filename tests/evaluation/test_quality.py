@@ -68,3 +68,29 @@ def test_amplitude_lag_of_a_delayed_copy():
     assert np.isclose(out["lag_s"], 3 / fps) and out["amplitude_px"] > 1.0
     rigid = Q.amplitude_lag(kin, kin, np.ones(2), fps, px_per_m=10.0)
     assert rigid["lag_s"] == 0.0 and rigid["amplitude_px"] == 0.0
+
+
+def test_strand_lag_finds_a_sub_frame_delay_per_strand():
+    fps = 30.0
+    t = np.arange(90) / fps
+    kin = np.zeros((90, 3, 3))
+    kin[:, :, 0] = np.sin(2 * np.pi * 1.2 * t)[:, None]
+    kin[:, :, 1] = 0.5 * np.cos(2 * np.pi * 1.2 * t)[:, None]
+    dyn = kin.copy()
+    late = 0.1  # s: 3 frames; strand 1 half a frame more, strand 2 still (no weight)
+    dyn[:, 0, 0] = np.sin(2 * np.pi * 1.2 * (t - late))
+    dyn[:, 0, 1] = 0.5 * np.cos(2 * np.pi * 1.2 * (t - late))
+    dyn[:, 1, 0] = np.sin(2 * np.pi * 1.2 * (t - late - 0.5 / fps))
+    dyn[:, 1, 1] = 0.5 * np.cos(2 * np.pi * 1.2 * (t - late - 0.5 / fps))
+    kin[:, 2] = dyn[:, 2] = 0.0
+    out = Q.strand_lag(dyn, kin, fps)
+    assert abs(out["per_strand_s"][0] - late) < 0.1 / fps
+    assert abs(out["per_strand_s"][1] - late - 0.5 / fps) < 0.1 / fps  # sub-frame
+    assert late - 0.01 < out["lag_s"] < late + 0.5 / fps + 0.01 and out["corr"] > 0.99
+    assert Q.strand_lag(kin, kin, fps)["lag_s"] == 0.0  # rigid: no lag
+    # only the sideways swing trails: the full velocity sees less delay than its x component alone
+    kin[:, :, 1] *= 4.0  # a bounce larger than the swing, in phase
+    mixed = kin.copy()
+    mixed[:, :2, 0] = dyn[:, :2, 0]
+    assert Q.strand_lag(mixed, kin, fps, axes=(0,))["lag_s"] > Q.strand_lag(mixed, kin, fps)["lag_s"] + 0.02
+    assert Q.strand_lag(np.zeros((90, 2, 3)), np.zeros((90, 2, 3)), fps)["lag_s"] == 0.0

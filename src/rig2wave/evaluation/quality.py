@@ -13,7 +13,8 @@ them on their own clips:
 * :func:`line_fragments` -- connected pieces of line-coloured pixels (sawtooth / shredded lines);
 * :func:`near_white_fraction` -- untextured (white) pixels inside the character;
 * :func:`amplitude_lag` -- secondary-motion amplitude (px) and lag (s) of a region against its
-  plain-skinned motion.
+  plain-skinned motion;
+* :func:`strand_lag` -- per strand, the sub-frame delay of its simulated tip behind its rigid tip.
 """
 
 from __future__ import annotations
@@ -218,4 +219,58 @@ def amplitude_lag(dynamic: np.ndarray, kinematic: np.ndarray, weight: np.ndarray
             best, best_k = c, k
     out["lag_s"] = best_k / float(fps)
     out["corr"] = float(best)
+    return out
+
+
+def _peak_delay(a: np.ndarray, b: np.ndarray, K: int) -> tuple[float, float]:
+    """The delay k (frames, -K <= k <= K, refined to a sub-frame value by a parabola through the normalised
+    cross-correlation at k - 1, k, k + 1) maximising the correlation of a(t + k) with b(t); a, b: (T, n).
+    Returns (delay, correlation at the integer peak); (0, 0) when either is still."""
+    T = len(a)
+    c = np.zeros(2 * K + 1)
+    for i, k in enumerate(range(-K, K + 1)):
+        x, y = (a[k:], b[:T - k]) if k >= 0 else (a[:T + k], b[-k:])
+        den = float(np.linalg.norm(x) * np.linalg.norm(y))
+        c[i] = float((x * y).sum()) / den if den > 1e-12 else 0.0
+    if not c.any():
+        return 0.0, 0.0
+    i = int(np.argmax(c))
+    frac = 0.0
+    if 0 < i < 2 * K:
+        curv = c[i - 1] - 2.0 * c[i] + c[i + 1]
+        frac = 0.5 * (c[i - 1] - c[i + 1]) / curv if curv < -1e-12 else 0.0
+    return i - K + frac, float(c[i])
+
+
+def strand_lag(dynamic_tips: np.ndarray, kinematic_tips: np.ndarray, fps: float, max_lag_s: float = 0.5,
+               axes: tuple[int, ...] = (0, 1)) -> dict:
+    """How far each strand's tip trails the motion it would have if rigid (follow-through).
+
+    dynamic_tips, kinematic_tips: (F, C, 3) metres, the simulated and the rigid (root frame carried
+    rigidly, i.e. plain skinning) tip of every strand; the front view's image plane is x, y; ``axes``: the
+    velocity components compared ((0,): the sideways swing alone, which a taut hanging strand cannot pass
+    on at once; (1,): the bounce, which it does).
+    Per strand: the delay maximising the normalised cross-correlation of the simulated tip's image-plane
+    velocity at t + k with the rigid tip's at t, |k| <= max_lag_s, to a sub-frame value (parabolic peak).
+    lag_s: the median over strands, each weighted by its rigid tip's motion (sum of squared velocities),
+    so strands that barely move do not count; per_strand_s: (C,) list; corr: the weighted mean peak
+    correlation. A rigid strand has lag 0 exactly. Zeros when no strand moves."""
+    dyn = np.asarray(dynamic_tips, np.float64)[..., list(axes)]
+    kin = np.asarray(kinematic_tips, np.float64)[..., list(axes)]
+    out = {"lag_s": 0.0, "corr": 0.0, "per_strand_s": []}
+    if dyn.ndim != 3 or dyn.shape[1] == 0 or len(dyn) < 4:
+        return out
+    vd, vk = np.diff(dyn, axis=0), np.diff(kin, axis=0)
+    K = int(max(min(max_lag_s * fps, len(vd) - 3), 1))
+    lags, corr = np.zeros(dyn.shape[1]), np.zeros(dyn.shape[1])
+    for c in range(dyn.shape[1]):
+        lags[c], corr[c] = _peak_delay(vd[:, c], vk[:, c], K)
+    w = (vk ** 2).sum(axis=(0, 2))
+    if w.sum() <= 1e-18:
+        return out
+    order = np.argsort(lags, kind="stable")
+    cw = np.cumsum(w[order])
+    med = float(lags[order][int(np.searchsorted(cw, 0.5 * cw[-1]))])
+    out.update(lag_s=med / float(fps), corr=float((w * corr).sum() / w.sum()),
+               per_strand_s=[float(v) / float(fps) for v in lags])
     return out
