@@ -22,7 +22,8 @@ with dynamics, and reports (figures from rig2wave.evaluation.quality):
                           velocity / from its sideways component alone, in jumping jacks
   cloth_amp, cloth_lag    the same for cloth (dynamic vertices of the body layer)
   stretch                 largest cloth edge length / rest length over both clips
-  pen_mm                  deepest leg-through-cloth penetration (leg capsules) over both clips (mm)
+  pen_mm                  deepest leg-through-cloth penetration over both clips (mm): the thigh and shin
+                          capsules with each bone's own body radius (dynamics.colliders.bone_capsules)
 
 and writes a contact sheet per drawing (front, side, back, and hard frames: the jumping-jacks frame
 of largest secondary motion and two frames of the turn) into OUT/sheets/, plus OUT/quality.json and
@@ -50,6 +51,7 @@ from rig2wave.build import BuildConfig, build_character
 from rig2wave.domain import forward_kinematics, skinning_transforms
 from rig2wave.drawing import DrawingConfig
 from rig2wave.dynamics import simulate_detailed
+from rig2wave.dynamics.colliders import bone_capsules
 from rig2wave.dynamics.config import DynamicsConfig
 from rig2wave.evaluation import quality as Q
 from rig2wave.motion.config import MotionConfig
@@ -126,22 +128,12 @@ def thickness(ch) -> dict[str, float]:
     return out
 
 
-LEG_BONES = [(f"{s}_{a}", f"{s}_{b}") for s in ("right", "left") for a, b in (("up_leg", "leg"), ("leg", "foot"))]
-
-
 def leg_capsules(ch, world):
-    """Leg capsules: rest (4, 2, 3), per frame (F, 4, 2, 3) and radii (4,) = half the shin's width."""
-    names = ch.skeleton.names
-    idx = np.array([[names.index(a), names.index(b)] for a, b in LEG_BONES])
-    rest = ch.skeleton.rest_positions[idx].astype(np.float64)
-    frames = world[:, :, :3, 3][:, idx]
-    v = ch.mesh.vertices[ch.mesh.part == 0]
-    radii = []
-    for s in ("right", "left"):
-        a, b = joint(ch, f"{s}_leg"), joint(ch, f"{s}_foot")
-        w, _ = Q.section_extent(v, a, b, 0.5, 0.015, 0.08)
-        radii += [0.5 * w] * 2
-    return rest, frames, np.array(radii)
+    """Leg capsules (thighs and shins, dynamics.colliders.bone_capsules: each bone's own body radius, the
+    one the cloth collides with): rest (K, 2, 3), per frame (F, K, 2, 3) and radii (K,)."""
+    caps = bone_capsules(ch)
+    rest = ch.skeleton.rest_positions[caps.joints].astype(np.float64)
+    return rest, world[:, :, :3, 3][:, caps.joints], caps.radius
 
 
 def head_region(ch, cam: Camera, frame: int, alpha: np.ndarray, world=None) -> np.ndarray:

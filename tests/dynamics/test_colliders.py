@@ -56,3 +56,17 @@ def test_push_out_frames_empty():
     p, A, B, radius = scene(4, N=3)
     assert push_out_frames(p[:, :0], A, B, radius[:0]).shape == (5, 0, 3)
     np.testing.assert_array_equal(push_out_frames(p, A[:, :0], B[:, :0], radius[:, :0]), p)
+
+
+def test_bone_capsules_are_the_body_capsules_of_the_legs_with_their_own_radii():
+    from rig2wave.dynamics.colliders import LEG_BONES, body_capsules, bone_capsules
+    from tests.dynamics.synth import character
+
+    ch = character()
+    caps, legs = body_capsules(ch), bone_capsules(ch)
+    names = ch.skeleton.names
+    got = [(names[a], names[b]) for a, b in legs.joints]
+    assert got == [bone for bone in LEG_BONES if bone in got] and len(got) >= 2
+    for (a, b), r in zip(legs.joints.tolist(), legs.radius):
+        k = caps.joints.tolist().index([a, b])
+        assert r == caps.radius[k]  # each bone its own radius, not the shin's

@@ -26,6 +26,11 @@ CAPSULE_BONES = (
 )
 
 
+#: the leg bones (thigh and shin of each side): where cloth meets the body most
+LEG_BONES = (("right_up_leg", "right_leg"), ("right_leg", "right_foot"),
+             ("left_up_leg", "left_leg"), ("left_leg", "left_foot"))
+
+
 @dataclass
 class Capsules:
     """joints: (K, 2) joint indices (a, b); radius: (K,) body radius in metres."""
@@ -65,6 +70,17 @@ def body_capsules(character: Character, percentile: float = 30.0) -> Capsules:
         joints.append((ia, ib))
         radius.append(float(np.percentile(d, percentile)))
     return Capsules(np.array(joints, np.int64).reshape(-1, 2), np.array(radius, np.float64))
+
+
+def bone_capsules(character: Character, bones=LEG_BONES) -> Capsules:
+    """The capsules of ``bones`` ((a, b) joint names) among :func:`body_capsules`, each with its own body
+    radius (a thigh's, not a shin's); bones without a capsule are left out. What the quality figures measure
+    penetration against: the body the cloth collides with."""
+    caps = body_capsules(character)
+    names = character.skeleton.names
+    want = [(names.index(a), names.index(b)) for a, b in bones if a in names and b in names]
+    keep = [k for k, (a, b) in enumerate(caps.joints.tolist()) if (a, b) in want]
+    return Capsules(caps.joints[keep], caps.radius[keep])
 
 
 def fit_radii(capsules: Capsules, rest_joint_pos: np.ndarray, points: np.ndarray, margin: float) -> np.ndarray:
