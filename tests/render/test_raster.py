@@ -94,6 +94,35 @@ def test_context_is_reused_across_frames():
     assert (a != b).any()
 
 
+def test_partial_clears_leave_no_trace_of_earlier_frames():
+    """Each draw clears only where the draws before it wrote (colour and depth: the previous draw's box; the
+    packed target: every box since the edge pass cleared it): a rasterizer that drew other frames, with other
+    buffers and another background, returns exactly what a fresh one returns, every buffer."""
+    from rig2wave.style import StyleConfig, edge_params
+
+    c = boxes_character()
+    moves = [np.zeros(3), np.array([0.6, 0.1, 0.0]), np.array([-0.5, -0.3, 0.2]), np.array([3.0, 0.0, 0.0])]
+    cam = Camera.fit(48, 40, c.mesh.vertices, np.concatenate([c.mesh.vertices + d for d in moves[:3]]))
+    every = BUFFERS + ("edges",)
+    sequence = [(0, ("color", "alpha")), (1, every), (2, ("color", "alpha", "depth")), (0, ("color", "alpha", "edges")),
+                (3, every), (1, ("color", "alpha", "line", "edges")), (2, every)]
+    backgrounds = [(255, 255, 255), (255, 255, 255), (10, 20, 30), (10, 20, 30), (255, 255, 255), (0, 0, 0), (0, 0, 0)]
+    with Rasterizer(48, 40) as used:
+        used.set_character(c)
+        used.set_edges(**edge_params(StyleConfig()))
+        got = [used.render(c.mesh.vertices + moves[k], cam, buffers=b, background=bg)
+               for (k, b), bg in zip(sequence, backgrounds)]
+    for ((k, b), bg), g in zip(zip(sequence, backgrounds), got):
+        with Rasterizer(48, 40) as fresh:
+            fresh.set_character(c)
+            fresh.set_edges(**edge_params(StyleConfig()))
+            w = fresh.render(c.mesh.vertices + moves[k], cam, buffers=b, background=bg)
+        assert set(g) == set(w)
+        for name in w:
+            np.testing.assert_array_equal(g[name], w[name], err_msg=f"pose {k}, {name}")
+    assert not got[4]["alpha"].any() and got[6]["alpha"].any()  # pose 3 leaves the image
+
+
 def test_missing_egl_is_a_clear_error(monkeypatch):
     import moderngl
 
@@ -252,3 +281,16 @@ def test_gpu_skinning_takes_up_to_eight_influences(method):
             np.testing.assert_allclose(cpu["depth"][both], gpu["depth"][both], atol=1e-4)
         with pytest.raises(ValueError, match="influences"):
             r.set_skin(np.zeros((V, MAX_INFLUENCES + 1), np.int32), np.zeros((V, MAX_INFLUENCES + 1), np.float32), J)
+
+
+def test_line_level_is_the_trilinear_mipmap_filter():
+    """line_level: the image itself when magnified (lod <= 0); a 1-pixel checkerboard is its 2x2 mean 0.5 at
+    mip level 1 and half-way between at lod 0.5 (the blend of levels 0 and 1); constants stay constant."""
+    from rig2wave.render.raster import line_level
+
+    checker = (np.indices((16, 20)).sum(0) % 2).astype(np.float32)
+    np.testing.assert_array_equal(line_level(checker, 0.0), checker)
+    np.testing.assert_array_equal(line_level(checker, -1.5), checker)
+    np.testing.assert_allclose(line_level(checker, 1.0), 0.5, atol=1e-6)
+    np.testing.assert_allclose(line_level(checker, 0.5), 0.5 * checker + 0.25, atol=1e-6)
+    np.testing.assert_allclose(line_level(np.full((9, 7), 0.3, np.float32), 2.7), 0.3, atol=1e-6)

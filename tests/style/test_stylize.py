@@ -131,3 +131,25 @@ def test_bounding_box_crop_is_exact():
     outside = np.ones((128, 160), bool)
     outside[30:94, 40:136] = False
     assert np.all(b[outside] == 255)
+
+
+def test_drop_short_keeps_exactly_the_long_8_connected_pieces():
+    """drop_short's pixel-list components are the image labelling's (cv2, 8-connectivity), on random sparse
+    and dense edge images touching every border, for several minimum lengths."""
+    import cv2
+
+    from rig2wave.style.stylize import drop_short
+
+    rng = np.random.default_rng(3)
+    for shape, density in (((37, 53), 0.05), ((40, 31), 0.2), ((64, 64), 0.45), ((1, 30), 0.5), ((30, 1), 0.5)):
+        edges = rng.random(shape) < density
+        edges[0, :3] = edges[-1, -3:] = edges[:3, -1] = True  # pieces on the borders (no wrap across rows)
+        _, label, stats, _ = cv2.connectedComponentsWithStats(edges.astype(np.uint8), connectivity=8)
+        for min_px in (2, 3, 8, 40):
+            keep = stats[:, cv2.CC_STAT_AREA] >= min_px
+            keep[0] = False
+            np.testing.assert_array_equal(drop_short(edges, min_px), keep[label], err_msg=f"{shape} {min_px}")
+    assert not drop_short(np.eye(5, dtype=bool)[::-1] & False, 8).any()
+    diagonal = np.eye(9, dtype=bool)[::-1]  # one 8-connected piece of 9 pixels (anti-diagonal)
+    np.testing.assert_array_equal(drop_short(diagonal, 9), diagonal)
+    assert not drop_short(diagonal, 10).any()

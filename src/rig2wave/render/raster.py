@@ -18,8 +18,9 @@ A draw takes the deformed vertices of one frame and returns per-pixel buffers:
   ``part`` (H, W) int16 ``mesh.part``, -1 background; ``face_id`` (H, W) int32, -1 background;
   ``attr`` (H, W) float32 a per-vertex scalar (e.g. ``character.sdi_weight``), 0 background;
   ``line`` (H, W) float32 the line texture (``set_lines``: the drawing's interior lines) sampled like
-  the front texture (mipmapped) on the front-facing rest surface, faded out towards grazing rest
-  normals (n_z 0.35 -> 0.1, where the projected drawing smears), 0 elsewhere and on the background;
+  the front texture on the front-facing rest surface (the atlas's alpha, filtered once per render scale as a
+  trilinear mipmap would sample it: :func:`line_level`), faded out towards grazing rest normals
+  (n_z 0.35 -> 0.1, where the projected drawing smears), 0 elsewhere and on the background;
   ``edges`` (H, W) uint8 bit flags of the line edges between 4-neighbours, computed by a second GL pass
   over the first one's targets (``set_edges``: the thresholds; the same rules as
   ``rig2wave.style.edge_map`` on the depth / normal / part buffers, which then need not be read back):
@@ -137,11 +138,9 @@ void main() {
 """
 
 _FRAG = """
-uniform sampler2D u_atlas;    // [front | back] over [body front | body back], (2W, 2H)
+uniform sampler2D u_atlas;    // [front | back] over [body front | body back], (2W, 2H); alpha: the line coverage
+                              // on the front halves (prefiltered to the render's scale), 0 on the back ones
 uniform vec2 u_tex_size;      // (W, H) of one texture
-#if LINE
-uniform sampler2D u_lines;    // line coverage (R), front side, (W, H)
-#endif
 in vec2 v_px;
 in float v_side;
 flat in float v_row;
@@ -163,13 +162,14 @@ uint snorm16(float x) {
 void main() {
     // clamp to the texel centres of one half (= CLAMP_TO_EDGE per texture, no bleeding across halves)
     vec2 px = clamp(v_px, vec2(0.0), u_tex_size - 1.0);
+    px += vec2(v_side >= 0.0 ? 0.0 : u_tex_size.x, v_row * u_tex_size.y);
+    vec4 texel = texture(u_atlas, (px + 0.5) / (2.0 * u_tex_size));
     float code = 1.0;
 #if LINE
-    float line = texture(u_lines, (px + 0.5) / u_tex_size).r;  // outside the branch: implicit LOD
-    code += 254.0 * line * smoothstep(0.1, 0.35, v_side);
+    // the line where the rest surface faces the camera (v_side >= 0.1: the front halves, whose alpha it is)
+    code += 254.0 * texel.a * smoothstep(0.1, 0.35, v_side);
 #endif
-    px += vec2(v_side >= 0.0 ? 0.0 : u_tex_size.x, v_row * u_tex_size.y);
-    out_color = vec4(texture(u_atlas, (px + 0.5) / (2.0 * u_tex_size)).rgb, code / 255.0);
+    out_color = vec4(texel.rgb, code / 255.0);
 #if GEOM
     vec3 n = vec3(0.0);
 #if NORMAL
@@ -319,11 +319,19 @@ class Rasterizer:
         self._clear_geom = ctx.framebuffer(color_attachments=[self._targets[1]])  # for the edge pass: 0 = background
         self._edge_prog = None
         self._edge_params: dict | None = None
+        # Where the targets may hold drawn pixels, as GL viewports (x, y, w, h), None = nowhere: each draw clears
+        # only the previous draw's box (colour + depth; the packed target: every box drawn since the edge pass
+        # last cleared it), not the whole frame; everything outside stays the cleared values.
+        self._dirty: tuple | None = (0, 0, self.width, self.height)
+        self._geom_dirty: tuple | None = (0, 0, self.width, self.height)
+        self._cleared_with = None  # the background colour of the last clear
         self._programs: dict[tuple, object] = {}
         self._vaos: dict[tuple, object] = {}
         self._buffers: list = []
         self._atlas = None
-        self._lines = None
+        self._lines = None  # (H, W) float32 line coverage of the front texture's size, None: none
+        self._atlas_rgb = None  # (2H, 2W, 3) uint8 of set_textures
+        self._atlas_lod = None  # the line filter level the atlas texture holds (None: to be uploaded)
         self._framing = None
         self.render_mesh = None  # set_character's (possibly simplified) copy of the character's mesh
         self.num_vertices = 0
@@ -412,28 +420,47 @@ class Rasterizer:
         for name, t in (("back", back), ("body front", body_front), ("body back", body_back)):
             if t.shape[:2] != front.shape[:2]:
                 raise ValueError(f"front texture {front.shape} and {name} texture {t.shape} differ in size")
-        if self._atlas is not None:
-            self._atlas.release()
-        atlas = np.ascontiguousarray(np.concatenate([np.concatenate([front[..., :3], back[..., :3]], axis=1),
-                                                     np.concatenate([body_front[..., :3], body_back[..., :3]], axis=1)],
-                                                    axis=0), np.uint8)
-        self._atlas = self.ctx.texture((atlas.shape[1], atlas.shape[0]), 3, atlas.tobytes())
-        self._atlas.filter = (self._filter, self._filter)
-        self._atlas.repeat_x = self._atlas.repeat_y = False
+        self._atlas_rgb = np.ascontiguousarray(np.concatenate(
+            [np.concatenate([front[..., :3], back[..., :3]], axis=1),
+             np.concatenate([body_front[..., :3], body_back[..., :3]], axis=1)], axis=0), np.uint8)
+        self._atlas_lod = None
         self._framing = (tuple(float(x) for x in framing.origin_px), float(framing.metres_per_px),
                          (float(front.shape[1]), float(front.shape[0])))
 
     def set_lines(self, lines: np.ndarray | None) -> None:
-        """(H, W) float coverage 0..1 in the front texture's framing and size (the ``line`` buffer),
-        or None: no lines (the buffer is 0)."""
+        """(H, W) float coverage 0..1 in the front texture's framing (resized to its size if another), or None:
+        no lines (the buffer is 0). Stored in the atlas's alpha on the front halves, filtered for the render's
+        scale at the first draw (:func:`line_level`)."""
+        self._lines = None if lines is None else np.clip(np.asarray(lines, np.float32), 0.0, 1.0)
+        self._atlas_lod = None
+
+    def _upload_atlas(self, camera: Camera) -> None:
+        """The RGBA atlas for ``camera``'s scale: colour, and on the front halves the line coverage as the GPU's
+        trilinear mipmap filter would sample it there (one bilinear fetch per fragment for both)."""
+        origin, mpp, (tw, th) = self._framing
+        texels_per_px = camera.view_height / camera.height / mpp
+        lod = max(0.0, round(float(np.log2(max(texels_per_px, 1e-6))) * 16.0) / 16.0)  # 1/16 steps: reused
+        if self._atlas is not None and self._atlas_lod == lod:
+            return
+        H, W = int(th), int(tw)
+        alpha = np.zeros(self._atlas_rgb.shape[:2], np.uint8)
         if self._lines is not None:
-            self._lines.release()
-        a = np.zeros((1, 1), np.float32) if lines is None else np.asarray(lines, np.float32)
-        tex = np.ascontiguousarray(np.rint(np.clip(a, 0.0, 1.0) * 255.0), np.uint8)
-        self._lines = self.ctx.texture((tex.shape[1], tex.shape[0]), 1, tex.tobytes())
-        self._lines.build_mipmaps()
-        self._lines.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
-        self._lines.repeat_x = self._lines.repeat_y = False
+            lines = self._lines
+            if lines.shape != (H, W):
+                lines = cv2.resize(lines, (W, H), interpolation=cv2.INTER_LINEAR)
+            a = np.rint(np.clip(line_level(lines, lod), 0.0, 1.0) * 255.0).astype(np.uint8)
+            alpha[:H, :W] = alpha[H:, :W] = a
+        rgba = np.ascontiguousarray(np.dstack([self._atlas_rgb, alpha]))
+        size = (rgba.shape[1], rgba.shape[0])
+        if self._atlas is None or self._atlas.size != size:
+            if self._atlas is not None:
+                self._atlas.release()
+            self._atlas = self.ctx.texture(size, 4, rgba.tobytes())
+            self._atlas.filter = (self._filter, self._filter)
+            self._atlas.repeat_x = self._atlas.repeat_y = False
+        else:
+            self._atlas.write(rgba.tobytes())
+        self._atlas_lod = lod
 
     def set_character(self, character, attr: np.ndarray | None = None, max_faces: int | None = None) -> None:
         """Mesh, rest normals, parts, textures of a domain.Character; attr defaults to sdi_weight;
@@ -501,7 +528,7 @@ class Rasterizer:
             raise ValueError(f"unknown buffers {sorted(unknown)}; valid: {BUFFERS + EXTRA_BUFFERS}")
         if "edges" in buffers and self._edge_params is None:
             raise RuntimeError("Rasterizer: the edges buffer needs set_edges first")
-        if self._atlas is None:
+        if self._atlas_rgb is None:
             raise RuntimeError("Rasterizer: call set_textures/set_character first")
         variant = _variant_for(buffers)
         prog, vao = self._program(mode, variant)
@@ -517,14 +544,10 @@ class Rasterizer:
         origin, mpp, tex_size = self._framing
         prog["u_origin_px"].value, prog["u_metres_per_px"].value = origin, mpp
         prog["u_tex_size"].value = tex_size
+        self._upload_atlas(camera)
         prog["u_atlas"].value = 0
         self._atlas.use(0)
         geom, _, line, face = variant
-        if line:
-            if self._lines is None:
-                self.set_lines(None)
-            prog["u_lines"].value = 1
-            self._lines.use(1)
         prog["u_view"].write(camera.view_matrix(frame).T.astype("f4").tobytes())
         prog["u_proj"].write(camera.projection_matrix().T.astype("f4").tobytes())
         ctx = self.ctx
@@ -537,15 +560,29 @@ class Rasterizer:
         else:
             ctx.disable(ctx.CULL_FACE)
         bg = [float(c) / 255.0 for c in background]
-        self._fbos[1].clear(bg[0], bg[1], bg[2], 0.0, depth=1.0)  # colour target: background, alpha 0
+        full = (0, 0, self.width, self.height)
+        dirty = self._dirty if bg == self._cleared_with else full
+        self._dirty = full  # until this draw's read-back tells where it drew
+        if dirty is not None:  # colour target: background, alpha 0; depth 1
+            self._fbos[1].clear(bg[0], bg[1], bg[2], 0.0, depth=1.0, viewport=dirty)
+        self._cleared_with = bg
         if face:
             self._clear_face.clear(-1.0)
-        if "edges" in buffers:
-            self._clear_geom.clear()
+        if "edges" in buffers and self._geom_dirty is not None:
+            self._clear_geom.clear(viewport=self._geom_dirty)
+            self._geom_dirty = None
+        geom_before = self._geom_dirty
+        if targets >= 2:
+            self._geom_dirty = full
         fbo.use()
-        ctx.viewport = (0, 0, self.width, self.height)
+        ctx.viewport = full
         vao.render(self._triangles)
-        return self._read(fbo, buffers, targets)
+        out, box = self._read(fbo, buffers, targets)
+        # the pixels this draw wrote lie in box (every drawn fragment has alpha >= 1 / 255)
+        self._dirty = None if box is None else (box[2], self.height - box[1], box[3] - box[2], box[1] - box[0])
+        if targets >= 2:
+            self._geom_dirty = _union(geom_before, self._dirty)
+        return out
 
     def _read_target(self, fbo, i: int, components: int, dtype: str, box=None) -> np.ndarray:
         """Target i as (H, W, C) rows top-down, or only the rows y0:y1, columns x0:x1 of box (y0, y1, x0, x1)."""
@@ -555,30 +592,33 @@ class Rasterizer:
         arr = np.frombuffer(raw, dtype={"f1": np.uint8, "u4": np.uint32, "f4": np.float32}[dtype])
         return arr.reshape(y1 - y0, x1 - x0, components)[::-1]
 
-    def _read(self, fbo, buffers, targets: int) -> dict[str, np.ndarray]:
-        # The packed target is not cleared: it is read only inside the character's bounding box (from the
-        # colour target's alpha) and its pixels off the character are set to the background values.
+    def _read(self, fbo, buffers, targets: int) -> tuple[dict[str, np.ndarray], tuple | None]:
+        """The buffers of a draw, and the box (y0, y1, x0, x1) of its pixels (None: it drew none)."""
+        # The packed target is read only inside the character's bounding box (from the colour target's alpha)
+        # and its pixels off the character are set to the background values.
         out: dict[str, np.ndarray] = {}
-        raw = fbo.read(viewport=(0, 0, self.width, self.height), components=4, attachment=0, dtype="f1")
-        rgba = np.frombuffer(raw, np.uint8).reshape(self.height, self.width, 4)  # rows bottom-up
+        H, W = self.height, self.width
+        raw = fbo.read(viewport=(0, 0, W, H), components=4, attachment=0, dtype="f1")
+        rgba = np.frombuffer(raw, np.uint8).reshape(H, W, 4)  # rows bottom-up
         if "color" in buffers:  # cv2: the channel drop and the row flip as two fast contiguous passes
             out["color"] = cv2.flip(cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB), 0)
-        code = rgba[::-1, :, 3]
+        code = cv2.flip(cv2.extractChannel(rgba, 3), 0)
         fg = code > 0
         if "alpha" in buffers:
             out["alpha"] = fg
-        if "line" in buffers:  # alpha = 1 + 254 * line on the character, 0 off it (a table: no temporaries)
-            out["line"] = _LINE_OF_CODE[code]
+        rows, cols = np.flatnonzero(fg.any(1)), np.flatnonzero(fg.any(0))
+        box = (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1) if len(rows) else None
+        crop = None if box is None else (slice(box[0], box[1]), slice(box[2], box[3]))
+        if "line" in buffers:  # alpha = 1 + 254 * line on the character, 0 off it (a table, inside the box)
+            out["line"] = line = np.zeros((H, W), np.float32)
+            if crop is not None:
+                line[crop] = cv2.LUT(code[crop], _LINE_OF_CODE)
         geom = [k for k in ("depth", "attr", "normal", "part") if k in buffers] if targets >= 2 else []
         if geom:
-            H, W = fg.shape
             empty = {"depth": np.full((H, W), np.inf, np.float32), "attr": np.zeros((H, W), np.float32),
                      "normal": np.zeros((H, W, 3), np.float32), "part": np.full((H, W), -1, np.int16)}
             out.update((k, empty[k]) for k in geom)
-            rows, cols = np.flatnonzero(fg.any(1)), np.flatnonzero(fg.any(0))
-            if len(rows):
-                box = (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
-                crop = (slice(box[0], box[1]), slice(box[2], box[3]))
+            if box is not None:
                 g = self._read_target(fbo, 1, 4, "u4", box)  # a view of the read-back, rows flipped, no copy
                 m = fg[crop]
                 # written in place into the background-filled buffers, only where m (no full-frame temporaries)
@@ -595,21 +635,20 @@ class Rasterizer:
                     np.subtract(s16[..., 3].view(np.uint16), np.uint16(1), out=out["part"][crop], where=m,
                                 casting="unsafe")
         if "edges" in buffers:
-            out["edges"] = self._edges(fg)
+            out["edges"] = self._edges(fg, box)
         if targets >= 3 and "face_id" in buffers:
             out["face_id"] = np.rint(self._read_target(fbo, 2, 1, "f4")[..., 0]).astype(np.int32)
-        return out
+        return out, box
 
-    def _edges(self, fg: np.ndarray) -> np.ndarray:
-        """The edge pass over the character's box grown by one pixel (the silhouette's outer side) -> (H, W)
-        uint8 EDGE_* flags, 0 elsewhere."""
+    def _edges(self, fg: np.ndarray, box: tuple | None) -> np.ndarray:
+        """The edge pass over the character's box (y0, y1, x0, x1) grown by one pixel (the silhouette's outer
+        side) -> (H, W) uint8 EDGE_* flags, 0 elsewhere."""
         H, W = fg.shape
         out = np.zeros((H, W), np.uint8)
-        rows, cols = np.flatnonzero(fg.any(1)), np.flatnonzero(fg.any(0))
-        if not len(rows):
+        if box is None:
             return out
-        y0, y1 = max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, H)
-        x0, x1 = max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, W)
+        y0, y1 = max(box[0] - 1, 0), min(box[1] + 1, H)
+        x0, x1 = max(box[2] - 1, 0), min(box[3] + 1, W)
         ctx = self.ctx
         if self._edge_prog is None:
             self._edge_prog = ctx.program(vertex_shader=_EDGE_VERT, fragment_shader=_EDGE_FRAG)
@@ -651,6 +690,36 @@ class Rasterizer:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def line_level(lines: np.ndarray, lod: float) -> np.ndarray:
+    """(H, W) float32: the coverage ``lines`` (H, W) as a GPU's trilinear mipmap filter samples it at level of
+    detail ``lod`` (log2 texels per output pixel; <= 0: magnified, the image itself), at full resolution so that
+    one bilinear fetch replaces the mipmapped one: mip levels k and k + 1 (2^k box averages, as
+    glGenerateMipmap), each resampled back to (H, W) bilinearly, blended by the fraction of ``lod``."""
+    lines = np.asarray(lines, np.float32)
+    if lod <= 0.0:
+        return lines
+    H, W = lines.shape
+    k = int(np.floor(lod))
+    t = np.float32(lod - k)
+
+    def level(i: int) -> np.ndarray:
+        if i == 0:
+            return lines
+        small = cv2.resize(lines, (max(1, W >> i), max(1, H >> i)), interpolation=cv2.INTER_AREA)
+        return cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR)
+
+    out = level(k)
+    return out if t == 0 else out * (np.float32(1.0) - t) + level(k + 1) * t
+
+
+def _union(a: tuple | None, b: tuple | None) -> tuple | None:
+    """The smallest viewport (x, y, w, h) holding both (None: empty)."""
+    if a is None or b is None:
+        return a if b is None else b
+    x0, y0 = min(a[0], b[0]), min(a[1], b[1])
+    return (x0, y0, max(a[0] + a[2], b[0] + b[2]) - x0, max(a[1] + a[3], b[1] + b[3]) - y0)
 
 
 def reference_render(vertices, faces, rest_vertices, rest_normals, part, attr, front, back,

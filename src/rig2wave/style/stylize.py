@@ -137,13 +137,37 @@ def edge_map(buffers: dict, cfg: StyleConfig) -> tuple[np.ndarray, np.ndarray, n
 
 
 def drop_short(edges: np.ndarray, min_px: int) -> np.ndarray:
-    """Edge pixels without the 8-connected pieces of fewer than ``min_px`` pixels."""
+    """Edge pixels without the 8-connected pieces of fewer than ``min_px`` pixels.
+
+    Edge pixels are sparse (a few hundred in a 500-px frame), so the pieces are found on the pixel list, not
+    the image: each pixel is linked to its right and three lower 8-neighbours (found by binary search in the
+    sorted row-major keys, row stride W + 1 so that no key wraps to the next row) and the graph's connected
+    components are the pieces; the same pieces as a labelling of the image (cv2.connectedComponents), at a
+    fraction of its cost."""
     if min_px <= 1 or not edges.any():
         return edges
-    n, label, stats, _ = cv2.connectedComponentsWithStats(edges.astype(np.uint8), connectivity=8)
-    keep = stats[:, cv2.CC_STAT_AREA] >= min_px
-    keep[0] = False
-    return keep[label]
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    W = edges.shape[1]
+    flat = np.flatnonzero(edges)  # row-major, ascending
+    n = len(flat)
+    if n < min_px:
+        return np.zeros(edges.shape, bool)
+    key = flat + flat // W  # y (W + 1) + x, ascending
+    src, dst = [], []
+    for step in (1, W, W + 1, W + 2):  # right, lower left, below, lower right
+        at = np.searchsorted(key, key + step)
+        hit = at < n
+        hit[hit] = key[at[hit]] == key[hit] + step
+        src.append(np.flatnonzero(hit))
+        dst.append(at[hit])
+    src, dst = np.concatenate(src), np.concatenate(dst)
+    _, label = connected_components(csr_matrix((np.ones(len(src), np.int8), (src, dst)), shape=(n, n)),
+                                    directed=False)
+    out = np.zeros(edges.shape, bool)
+    out.ravel()[flat[np.bincount(label)[label] >= min_px]] = True
+    return out
 
 
 #: cv2.distanceTransform's mask: the 5x5 chamfer distance (Borgefors' weights 1, 1.4, 2.1969) is within
@@ -226,7 +250,15 @@ def _draw_lines(buffers: dict, cfg: StyleConfig, line_rgb: np.ndarray, width: fl
         np.abs(inside, out=inside)
         boundary += half
         np.copyto(boundary, inside, where=fg)
-    dist = np.minimum(_distance(inner), boundary, out=boundary)
+    # the inner lines' distance only where it can draw (within w / 2 + 1 / 2 of an inner pixel): on the inner
+    # pixels' box grown by that, exactly the whole image's there (a nearest pixel's shortest chamfer path stays in
+    # their common box); beyond it the silhouette's distance gives the same clipped coverage
+    dist = boundary
+    if inner.any():
+        rows, cols = np.flatnonzero(inner.any(1)), np.flatnonzero(inner.any(0))
+        g = int(np.ceil(0.5 * width + 0.5)) + 1
+        box = (slice(max(rows[0] - g, 0), rows[-1] + g + 1), slice(max(cols[0] - g, 0), cols[-1] + g + 1))
+        np.minimum(_distance(inner[box]), dist[box], out=dist[box])
     coverage = np.subtract(np.float32(0.5 * width + 0.5), dist, out=dist)  # clip(w / 2 + 1 / 2 - dist, 0, 1)
     if drawn is not None:  # max(clip(c), clip(drawn)) = clip(max(c, drawn))
         np.maximum(coverage, drawn, out=coverage)
