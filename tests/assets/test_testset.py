@@ -41,3 +41,47 @@ def test_write_character(tmp_path):
     mask = read_mask(files["mask"])
     joints = read_char_cfg(files["joints"], mask.shape, mask)
     assert "head_top" in joints and "left_hand" in joints
+
+
+def test_extra_drawings_cover_body_plans_and_pages():
+    from rig2wave.assets.testset import EXTRA_SPECS
+
+    assert {s.name for s in EXTRA_SPECS}.isdisjoint(s.name for s in SPECS)
+    assert {s.save_as for s in EXTRA_SPECS} == {"png", "rgba", "jpeg"}
+    assert any(s.head > 1.4 for s in EXTRA_SPECS) and any(s.arm > 1.3 for s in EXTRA_SPECS)
+    assert any(s.lean_deg for s in EXTRA_SPECS) and any(s.stripes for s in EXTRA_SPECS)
+    sides = {max(s.page_w, s.page_h) for s in EXTRA_SPECS}
+    assert min(sides) <= 128 and max(sides) >= 2000 and any(s.page_w != s.page_h for s in EXTRA_SPECS)
+    for s in EXTRA_SPECS:
+        if s.page_w > 1000:
+            continue  # the same placement code as the others, 4x the pixels
+        d = draw(s, seed=0)
+        assert d.image.shape == (s.page_h, s.page_w, 3) and d.mask.shape == (s.page_h, s.page_w)
+        assert not (d.hair_front & ~d.mask).any()
+        import cv2
+
+        off = cv2.distanceTransform((~d.mask).astype(np.uint8), cv2.DIST_L2, 5)  # px to the silhouette
+        for name, (x, y) in d.joints.items():  # the joints moved with the drawing
+            xi, yi = int(np.clip(round(x), 0, s.page_w - 1)), int(np.clip(round(y), 0, s.page_h - 1))
+            assert off[yi, xi] < 12 * max(s.sx, s.sy, 1.0), (s.name, name)
+        if s.name == "touching_border":
+            assert d.mask[0].any() and d.mask[-1].any()
+
+
+@pytest.mark.parametrize("name", ["tiny_128", "transparent_rgba", "noisy_jpeg", "offcentre_wide_page"])
+def test_extra_drawing_files_prepare(tmp_path, name):
+    """Each page format reads back: JPEG and 128 px segmented, the transparent PNG through its alpha, the
+    1100x700 page with its own char_cfg size."""
+    from rig2wave.assets.testset import EXTRA_SPECS, write_character
+    from rig2wave.drawing.prepare import DrawingConfig, prepare_drawing
+
+    spec = next(s for s in EXTRA_SPECS if s.name == name)
+    files = write_character(spec, tmp_path / name, seed=0)
+    assert files["drawing"].suffix == (".jpg" if spec.save_as == "jpeg" else ".png")
+    auto = prepare_drawing(DrawingConfig(image=str(files["drawing"])))
+    truth = draw(spec, seed=0).mask
+    assert auto.meta["mask_source"] == ("alpha" if spec.save_as == "rgba" else "segmentation")
+    assert (auto.mask & truth).sum() / (auto.mask | truth).sum() >= 0.85
+    given = prepare_drawing(DrawingConfig(image=str(files["drawing"]), mask=str(files["mask"]),
+                                          joints=str(files["joints"])))
+    assert given.mask.shape == (spec.page_h, spec.page_w) and "left_hand" in given.joints2d

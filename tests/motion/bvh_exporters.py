@@ -306,6 +306,15 @@ def build(kind: str, frames: int = 40, clip: str = "walk") -> tuple[SourceMotion
                                   "ToeBase": "Skeleton_{S}Toe"}))
         return _renamed(s, names), Exporter(order="YXZ", unit_per_m=1000.0, fps=120.0, all_positions=True,
                                             frames=frames)
+    if kind == "armature_zup":  # a Z-up body below an 'Armature' root that stands it up in every frame (FBX->BVH)
+        M = UP_BASIS["z"].T  # world -> the body's own axes
+        s = _with(s, s.names, s.parents, s.offsets @ M.T, M @ s.rotations @ M.T, s.translations @ M.T, s.end_site)
+        hips = s.translations[:, 0].copy()
+        s = add_root(s, "Armature")
+        s.rotations[:, 0] = M.T  # world = M^T (body axes): the rest pose lies along the file's Z
+        s.translations[:, 0] = 0.0
+        s.translations[:, 1] = hips
+        return _renamed(s, {}), Exporter(order="XYZ", unit_per_m=100.0, frames=frames)
     if kind == "text_oddities":  # tabs, CRLF, scientific notation, trailing blanks, odd frame time
         return _renamed(s, {}), Exporter(number="{:.9e}", newline="\r\n", indent="\t", trailing=" \t",
                                          frame_time_text="3.3333333e-02", frames=frames)
@@ -315,7 +324,7 @@ def build(kind: str, frames: int = 40, clip: str = "walk") -> tuple[SourceMotion
 
 
 KINDS = ("mixamo", "cmu_cgspeed", "motionbuilder", "max_biped", "unreal", "blender_zup", "rokoko_reference",
-         "truebones_root", "xsens", "daz", "optitrack", "text_oddities", "one_frame")
+         "truebones_root", "xsens", "daz", "optitrack", "armature_zup", "text_oddities", "one_frame")
 
 
 def write(kind: str, path: Path, frames: int = 40, clip: str = "walk") -> tuple[Path, SourceMotion]:

@@ -3,7 +3,7 @@
 Mixamo, CMU (cgspeed, 120 fps), Motionbuilder, 3ds Max Biped (Z-up, inches, positions on every joint),
 Unreal and Blender names (``_l`` / ``.L``), Rokoko's ``Reference`` root, Truebones' ``root``, Xsens MVN, Daz
 Genesis (Bend/Twist joints, per-joint rotation orders), OptiTrack (mm, 6 channels everywhere), tabs/CRLF/
-scientific notation, one frame: the character's joints land where the plain walk puts them.
+scientific notation, an FBX-converted Z-up body below a turning 'Armature' root, one frame: the character's joints land where the plain walk puts them.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import bvh_exporters as E
 from rig2wave.domain import forward_kinematics
 from rig2wave.errors import InputError
 from rig2wave.motion import MotionConfig, load_source, retarget
+from rig2wave.motion import rotations as rot
 from rig2wave.motion.bvh import parse_bvh
 from rig2wave.motion.library import reference_skeleton
 from rig2wave.motion.mapping import map_joints, shared_prefix
@@ -23,7 +24,7 @@ from rig2wave.motion.retarget import rest_facing
 #: exporter -> (up axis it writes, its frame rate)
 EXPECT = {"mixamo": ("y", 30), "cmu_cgspeed": ("y", 120), "motionbuilder": ("y", 120), "max_biped": ("z", 30),
           "unreal": ("y", 24), "blender_zup": ("z", 25), "rokoko_reference": ("y", 30), "truebones_root": ("y", 30),
-          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "text_oddities": ("y", 30),
+          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "armature_zup": ("y", 30), "text_oddities": ("y", 30),
           "one_frame": ("y", 30)}
 
 
@@ -49,13 +50,15 @@ def test_rest_facing_turns_a_rest_pose_that_faces_away():
     P = s.rest_positions()
     sj = {k: s.index(v) for k, v in s.joint_map.items()}
     assert np.array_equal(rest_facing(P, sj), np.eye(3))  # faces +Z already: exactly nothing
-    from rig2wave.motion import rotations as rot
-
     for deg in (90.0, 180.0, -90.0):
         Y = rot.axis_rotation("Y", np.radians(deg))
         np.testing.assert_allclose(rest_facing(P @ Y.T, sj), Y.T, atol=1e-12)
-    lying = P @ rot.axis_rotation("Z", -np.pi / 2).T  # a rest pose along +X is left to the frames
-    assert np.array_equal(rest_facing(lying, sj), np.eye(3))
+    lat = sum((P[sj[f"left_{k}"]] - P[sj[f"right_{k}"]]) / np.linalg.norm(P[sj[f"left_{k}"]] - P[sj[f"right_{k}"]])
+              for k in ("up_leg", "arm"))
+    F = rot.frame_from_axes(P[sj["head"]] - P[sj["hips"]], lat)  # the walk's own body frame (1 deg off upright)
+    for Q in (rot.axis_rotation("Z", -np.pi / 2), rot.axis_rotation("X", np.pi / 2) @ rot.axis_rotation("Y", 1.0)):
+        lying = P @ Q.T  # a rest pose lying along +X or -Z (and turned): stood up and turned to face +Z
+        np.testing.assert_allclose(lying @ rest_facing(lying, sj).T, P @ F, atol=1e-12)
 
 
 def test_names_with_side_suffixes_prefixes_and_bend_joints():

@@ -53,6 +53,26 @@ class Spec:
     line_rgb: tuple[int, int, int] = (38, 30, 48)
     paper: bool = False
     pencil: bool = False
+    # body plan and page (EXTRA_SPECS): head radius and arm length factors, a stripe colour on the shirt,
+    # then the finished 512-px drawing placed on a page_w x page_h page: scaled by (sx, sy) about the feet,
+    # turned by lean_deg (a side-leaning pose), its feet at (at_x, at_y) x the page; saved as "png", "rgba"
+    # (transparent background) or "jpeg" (with sensor noise)
+    head: float = 1.0
+    arm: float = 1.0
+    stripes: bool = False
+    page_w: int = SIZE
+    page_h: int = SIZE
+    sx: float = 1.0
+    sy: float = 1.0
+    lean_deg: float = 0.0
+    at_x: float = 0.5
+    at_y: float = 0.9
+    save_as: str = "png"
+
+    @property
+    def placed(self) -> bool:
+        return (self.page_w, self.page_h, self.sx, self.sy, self.lean_deg, self.at_x, self.at_y) != (
+            SIZE, SIZE, 1.0, 1.0, 0.0, 0.5, 0.9)
 
     @property
     def human(self) -> bool:
@@ -82,6 +102,25 @@ SPECS: tuple[Spec, ...] = (
     Spec("pigtails_trousers_raised", "pigtails", "trousers", "both_raised", 1.5, (0, 0, 0)),
 )
 
+#: Drawings and body plans beyond the default set (``--extra``): chibi heads, long arms, very wide and short
+#: or tall and thin bodies, a side-leaning pose, a striped shirt, off-centre and border-touching placements,
+#: 128- and 2000-px pages, a transparent PNG and a noisy JPEG.
+EXTRA_SPECS: tuple[Spec, ...] = (
+    Spec("chibi_bob_dress", "bob", "dress", "apose", 3.0, (40, 30, 40), head=1.6),
+    Spec("long_arms_trousers", "short", "trousers", "apose", 2.5, (20, 20, 40), arm=1.45),
+    Spec("wide_short_skirt", "ponytail", "skirt", "raised", 3.0, (30, 30, 30), sx=1.45, sy=0.7, at_y=0.92),
+    Spec("tall_thin_trousers", "short", "trousers", "apose", 2.0, (10, 10, 10), sx=0.6, sy=1.05, at_y=0.97),
+    Spec("leaning_long_dress", "long", "dress", "apose", 3.0, (38, 30, 48), lean_deg=14.0),
+    Spec("striped_shirt_trousers", "bun", "trousers", "raised", 2.5, (30, 30, 60), stripes=True),
+    Spec("offcentre_wide_page", "short", "skirt", "apose", 3.0, (50, 20, 20), page_w=1100, page_h=700, sx=1.2,
+         sy=1.2, at_x=0.22, at_y=0.95),
+    Spec("touching_border", "bob", "trousers", "apose", 3.0, (20, 20, 20), sx=1.2, sy=1.25, at_y=1.0),
+    Spec("tiny_128", "long", "dress", "apose", 3.0, (38, 30, 48), page_w=128, page_h=128, sx=0.25, sy=0.25),
+    Spec("huge_2000", "pigtails", "skirt", "apose", 3.0, (30, 40, 90), page_w=2000, page_h=2000, sx=3.9, sy=3.9),
+    Spec("transparent_rgba", "short", "dress", "raised", 3.0, (20, 20, 20), save_as="rgba"),
+    Spec("noisy_jpeg", "bob", "skirt", "raised", 3.0, (90, 50, 30), save_as="jpeg"),
+)
+
 _HAIR_COLOURS = [(122, 72, 44), (40, 32, 30), (226, 186, 96), (176, 70, 40), (70, 50, 120), (150, 150, 160)]
 _SKIN = [(250, 214, 182), (224, 172, 130), (170, 120, 84), (255, 226, 200)]
 _CLOTH = [(214, 64, 98), (64, 120, 200), (80, 160, 90), (240, 180, 40), (150, 80, 170), (230, 110, 50),
@@ -103,12 +142,19 @@ class Drawn:
     colours: dict[str, tuple[int, int, int]]
 
 
-def _layout(rng: np.random.Generator) -> dict[str, float]:
-    """Jittered proportions (px) of a 512 px character."""
+def _layout(rng: np.random.Generator, head: float = 1.0) -> dict[str, float]:
+    """Jittered proportions (px) of a 512 px character; ``head`` scales the head (a chibi's 1.6: the body below
+    it gets shorter, the feet stay)."""
     u = lambda a, b: float(rng.uniform(a, b))
-    return {"cx": u(246, 266), "head_y": u(96, 112), "head_rx": u(48, 60), "head_ry": u(52, 62),
-            "shoulder_w": u(40, 52), "hip_w": u(24, 32), "limb_w": u(20, 28), "leg_w": u(22, 30),
-            "foot_y": u(452, 470)}
+    L = {"cx": u(246, 266), "head_y": u(96, 112), "head_rx": u(48, 60), "head_ry": u(52, 62),
+         "shoulder_w": u(40, 52), "hip_w": u(24, 32), "limb_w": u(20, 28), "leg_w": u(22, 30),
+         "foot_y": u(452, 470)}
+    if head != 1.0:
+        L["head_y"] += (head - 1.0) * L["head_ry"] * 0.8
+        L["head_rx"] *= head
+        L["head_ry"] *= head
+        L["trunk"] = 140.0 / head ** 0.5  # a chibi's shorter trunk (and legs)
+    return L
 
 
 def _joints(spec: Spec, L: dict[str, float]) -> dict[str, tuple[float, float]]:
@@ -116,7 +162,7 @@ def _joints(spec: Spec, L: dict[str, float]) -> dict[str, tuple[float, float]]:
     cx, hy = L["cx"], L["head_y"]
     chin = hy + L["head_ry"]
     sy = chin + 36
-    hip_y = sy + 140
+    hip_y = sy + L.get("trunk", 140.0)
     foot_y = L["foot_y"]
     knee_y = 0.5 * (hip_y + foot_y)
     sw, hw = L["shoulder_w"], L["hip_w"]
@@ -133,6 +179,8 @@ def _joints(spec: Spec, L: dict[str, float]) -> dict[str, tuple[float, float]]:
             e, h = (sw + 6, 62), (sw + 10, 124)
         else:
             e, h = (sw + 48, 58), (sw + 92, 112)
+        if spec.arm != 1.0:  # longer (or shorter) arms: the same directions from the shoulder
+            e, h = (sw + (e[0] - sw) * spec.arm, e[1] * spec.arm), (sw + (h[0] - sw) * spec.arm, h[1] * spec.arm)
         J[f"{side}_shoulder"] = (cx + s * sw, sy)
         J[f"{side}_elbow"] = (cx + s * e[0], sy + e[1])
         J[f"{side}_hand"] = (cx + s * h[0], sy + h[1])
@@ -275,14 +323,21 @@ def _paper(rng: np.random.Generator) -> np.ndarray:
 def draw(spec: Spec, seed: int = 0) -> Drawn:
     """Paint one character (deterministic for (spec, seed))."""
     rng = np.random.default_rng([seed, sum(map(ord, spec.name))])
-    L = _layout(rng)
+    L = _layout(rng, spec.head)
     J = _joints(spec, L)
     pick = lambda pal: tuple(int(c) for c in pal[int(rng.integers(len(pal)))])
     colours = {"hair": pick(_HAIR_COLOURS), "skin": pick(_SKIN), "cloth": pick(_CLOTH), "shoe": pick(_SHOE),
                "line": tuple(spec.line_rgb), "mouth": (196, 60, 72), "paper": (255, 255, 255)}
     colours["cloth2"] = pick([c for c in _CLOTH if c != colours["cloth"]])
     colours["cape"] = pick([c for c in _CLOTH if c not in (colours["cloth"], colours["cloth2"])])
+    if spec.stripes:
+        colours["stripe"] = pick([c for c in _CLOTH if c not in (colours["cloth"], colours["cloth2"])])
     parts = _parts(spec, L, J, rng)
+    if spec.stripes:  # horizontal stripes of another colour on the shirt, outlined like any part
+        torso = next(m for name, m, _, _ in parts if name == "torso")
+        k = next(i for i, p in enumerate(parts) if p[0] == "torso") + 1
+        band = (np.arange(SIZE)[:, None] // 14) % 2 == 1
+        parts.insert(k, ("stripes", torso & band, "stripe", "body"))
     img = np.full((SIZE, SIZE, 3), 255.0, np.float32)
     labels = np.full((SIZE, SIZE), -1, np.int16)
     line = np.zeros((SIZE, SIZE), bool)
@@ -329,33 +384,72 @@ def draw(spec: Spec, seed: int = 0) -> Drawn:
     cloth_vis = (vis_kind == "cloth") & mask
     sdi_front = (hair_front & (rows > chin)) | (cloth_vis & (rows > waist))
     sdi_back = (hair_full & (rows > chin)) | (cloth_full & (rows > waist))
-    return Drawn(image, mask, hair_front, sdi_front, sdi_back, J, colours)
+    d = Drawn(image, mask, hair_front, sdi_front, sdi_back, J, colours)
+    if spec.placed:
+        d = _place(d, spec)
+    if spec.save_as == "jpeg":  # sensor noise, then what a JPEG at quality 60 keeps of it
+        noisy = np.clip(d.image + rng.normal(0, 5, d.image.shape), 0, 255).astype(np.uint8)
+        d.image = cv2.imdecode(cv2.imencode(".jpg", noisy[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 60])[1],
+                               cv2.IMREAD_COLOR)[..., ::-1].copy()
+    return d
 
 
-def char_cfg_text(joints: dict[str, tuple[float, float]]) -> str:
+def _place(d: Drawn, spec: Spec) -> Drawn:
+    """The 512-px drawing on a page_w x page_h page: scaled by (sx, sy) and turned by lean_deg about its feet
+    (the bottom of the silhouette, below the hips), the feet moved to (at_x, at_y) x the page; the masks follow
+    (nearest pixel), the joints exactly."""
+    rows = np.nonzero(d.mask.any(axis=1))[0]
+    fx, fy = float(d.joints["root"][0]), float(rows.max())
+    a = np.radians(spec.lean_deg)
+    R = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])  # image y is down: positive leans right
+    A = R @ np.diag([spec.sx, spec.sy])
+    t = np.array([spec.at_x * spec.page_w, spec.at_y * spec.page_h - 1.0]) - A @ np.array([fx, fy])
+    M = np.hstack([A, t[:, None]])
+    size = (spec.page_w, spec.page_h)
+    shrink = min(spec.sx, spec.sy) < 1.0
+    if shrink and spec.lean_deg == 0.0:  # area averaging: what a scan or a downscaled photo holds
+        img = cv2.warpAffine(cv2.resize(d.image, None, fx=spec.sx, fy=spec.sy, interpolation=cv2.INTER_AREA),
+                             np.hstack([np.eye(2), (M[:, 2] + 0.0)[:, None]]), size, flags=cv2.INTER_LINEAR,
+                             borderValue=(255, 255, 255))
+    else:
+        img = cv2.warpAffine(d.image, M, size, flags=cv2.INTER_CUBIC if not shrink else cv2.INTER_LINEAR,
+                             borderValue=(255, 255, 255))
+    warp = lambda m: cv2.warpAffine(m.astype(np.uint8) * 255, M, size, flags=cv2.INTER_LINEAR) > 127
+    joints = {k: tuple(float(c) for c in M @ np.array([x, y, 1.0])) for k, (x, y) in d.joints.items()}
+    return Drawn(img, warp(d.mask), warp(d.hair_front), warp(d.sdi_front), warp(d.sdi_back), joints, d.colours)
+
+
+def char_cfg_text(joints: dict[str, tuple[float, float]], width: int = SIZE, height: int = SIZE) -> str:
     """AnimatedDrawings char_cfg.yaml text of the joints (AD's layout)."""
     from rig2wave.drawing.joints import AD_JOINTS
 
-    lines = [f"height: {SIZE}", "skeleton:"]
+    lines = [f"height: {height}", "skeleton:"]
     for name, parent in AD_JOINTS.items():
         x, y = joints[name]
         lines += ["- loc:", f"  - {round(x)}", f"  - {round(y)}", f"  name: {name}",
                   f"  parent: {parent or 'null'}"]
-    lines.append(f"width: {SIZE}")
+    lines.append(f"width: {width}")
     return "\n".join(lines) + "\n"
 
 
 def write_character(spec: Spec, out_dir: str | Path, seed: int = 0) -> dict[str, Path]:
     """Draw ``spec`` and write its folder (see the module docstring); returns the written paths."""
-    from rig2wave.io.files import write_image, write_text
+    from rig2wave.io.files import write_bytes, write_image, write_text
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     d = draw(spec, seed)
     u8 = lambda m: m.astype(np.uint8) * 255
-    files = {"drawing": write_image(out_dir / "drawing.png", d.image),
-             "mask": write_image(out_dir / "mask.png", u8(d.mask)),
-             "joints": write_text(out_dir / "char_cfg.yaml", char_cfg_text(d.joints))}
+    H, W = d.mask.shape
+    if spec.save_as == "jpeg":
+        drawing = write_bytes(out_dir / "drawing.jpg", cv2.imencode(".jpg", d.image[..., ::-1],
+                                                                   [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes())
+    elif spec.save_as == "rgba":  # transparent around the character (what is not the character is black)
+        drawing = write_image(out_dir / "drawing.png", np.dstack([np.where(d.mask[..., None], d.image, 0), u8(d.mask)]))
+    else:
+        drawing = write_image(out_dir / "drawing.png", d.image)
+    files = {"drawing": drawing, "mask": write_image(out_dir / "mask.png", u8(d.mask)),
+             "joints": write_text(out_dir / "char_cfg.yaml", char_cfg_text(d.joints, W, H))}
     if d.hair_front.any():
         files["hair_front"] = write_image(out_dir / "hair_front.png", u8(d.hair_front))
     if d.sdi_front.any() or d.sdi_back.any():
@@ -378,8 +472,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m rig2wave.assets.testset", description=__doc__.splitlines()[0])
     ap.add_argument("out", help="output folder (one sub-folder per character)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--extra", action="store_true", help="also the EXTRA_SPECS drawings (body plans and pages)")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
-    for name, files in write_testset(args.out, args.seed).items():
+    for name, files in write_testset(args.out, args.seed, SPECS + (EXTRA_SPECS if args.extra else ())).items():
         print(f"{name}: {', '.join(sorted(files))}")
     return 0
 

@@ -108,22 +108,27 @@ def heading_rotation(P: np.ndarray, jidx: dict[str, int]) -> np.ndarray:
 
 
 def rest_facing(Prest: np.ndarray, sj: dict[str, int]) -> np.ndarray:
-    """(3, 3) yaw about +Y turning an upright source rest pose Prest (J, 3) to face +Z (its right -> left
-    hips and arms onto +X); identity when the rest pose does not stand (its hips -> head is not mostly +Y)
-    or its lateral vectors are not mostly horizontal. Exporters that face -Z or +-X in the rest pose
-    (Rokoko, Truebones, Blender's -Y forward) would otherwise leave every bone's twist turned by that
-    angle: the rest alignment O_j only swings bone directions (a head facing backwards, elbows bending
-    sideways)."""
+    """(3, 3) rotation Q turning a source rest pose Prest (J, 3) to stand up (+Y) and face +Z (its right -> left
+    hips and arms onto +X): Prest @ Q.T is the rest pose the retargeting aligns bones with. An upright rest
+    (hips -> head mostly +Y) is only turned about +Y (exactly the identity when it already faces +Z); a rest
+    lying down (an FBX-converted 'Armature' that stands the body up in its frames) is turned by its whole
+    body frame; identity when its lateral vectors run along its up vector. Exporters that face -Z or +-X in
+    the rest pose (Rokoko, Truebones, Blender's -Y forward) or lie it down would otherwise leave bones' twist
+    turned by that angle: the rest alignment O_j only swings bone directions (a head facing backwards,
+    elbows bending sideways)."""
     up = Prest[sj["head"]] - Prest[sj["hips"]]
-    if up[1] < 0.7 * np.linalg.norm(up):
-        return np.eye(3)
     lat = np.zeros(3)
     for l, r in (("left_up_leg", "right_up_leg"), ("left_arm", "right_arm")):
         v = Prest[sj[l]] - Prest[sj[r]]
         lat += v / max(np.linalg.norm(v), 1e-12)
-    if np.hypot(lat[0], lat[2]) < 0.7 * np.linalg.norm(lat):
+    n_up, n_lat = np.linalg.norm(up), np.linalg.norm(lat)
+    if n_up < 1e-12 or n_lat < 1e-12 or abs(np.dot(up, lat)) > 0.7 * n_up * n_lat:
         return np.eye(3)
-    return heading_rotation(Prest, sj)
+    if up[1] >= 0.7 * n_up:  # standing: turn about the vertical only
+        if np.hypot(lat[0], lat[2]) < 0.7 * n_lat:
+            return np.eye(3)
+        return heading_rotation(Prest, sj)
+    return rot.frame_from_axes(up, lat).T  # F maps (lateral, up, forward) onto the body's axes
 
 
 def _leg_length(P: np.ndarray, j: dict[str, int]) -> float:
