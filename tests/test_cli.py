@@ -65,3 +65,17 @@ def test_non_finite_options_are_config_errors(tmp_path, capsys):
         assert main([*argv, "--out", str(tmp_path / "o"), "--quiet"]) == 2
         assert f"{named} is not a finite number" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_usage_errors_name_the_subcommand_once(capsys):
+    """One 'rig2wave:' prefix; an unknown option names the subcommand it was given to and its help."""
+    assert main(["build", "d.png", "--out", "X", "--no-such-option"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("rig2wave: error: build: unrecognized arguments: --no-such-option; "
+                   "see 'rig2wave build --help'")
+    assert main(["animate", "x", "--fps", "abc"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("rig2wave:") == 1 and err.startswith("rig2wave: error: animate: argument --fps")
+    assert main(["--no-such-option"]) == 2
+    assert capsys.readouterr().err.strip() == ("rig2wave: error: unrecognized arguments: --no-such-option; "
+                                               "see 'rig2wave --help'")

@@ -41,7 +41,18 @@ class _Parser(argparse.ArgumentParser):
     """argparse with its usage errors as one 'rig2wave: error:' line (exit 2) instead of usage + message."""
 
     def error(self, message: str):
-        raise UsageError(f"{self.prog}: {message}; see '{self.prog} --help'")
+        # the CLI prints 'rig2wave: error: ' before it; a subcommand's own parser names the subcommand
+        command = self.prog.partition(" ")[2]
+        raise UsageError(f"{command + ': ' if command else ''}{message}; see '{self.prog} --help'")
+
+    def parse_args(self, args=None, namespace=None):
+        ns, extra = self.parse_known_args(args, namespace)
+        if extra:  # name the subcommand whose options were given, not the top-level parser
+            command = getattr(ns, "command", None)
+            prog = f"{self.prog} {command}" if command else self.prog
+            raise UsageError(f"{command + ': ' if command else ''}unrecognized arguments: {' '.join(extra)}; "
+                             f"see '{prog} --help'")
+        return ns
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
