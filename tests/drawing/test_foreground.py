@@ -106,4 +106,24 @@ def test_jpeg_halo_around_the_strokes_is_background():
     fg, kept = segment_paper(jpeg), segment_paper(jpeg, fringe_px=0)
     assert not (truth & ~fg).any()  # nothing of the character is lost
     extra, extra_kept = ((fg & ~truth).sum() / truth.sum()), ((kept & ~truth).sum() / truth.sum())
-    assert extra <= 0.19 and extra_kept >= 0.27  # 0.186 and 0.286 of the character's area outside it
+    assert extra <= 0.13 and extra_kept >= 0.2  # 0.125 and 0.205 of the character's area outside it (0.286 before)
+
+
+def test_closing_joins_broken_strokes_but_not_two_strokes_side_by_side():
+    """The closing joins a broken outline (its interior stays foreground) but the sliver it encloses between a
+    stick arm and the head, 4 px apart, goes back to the paper (it was foreground: the arm merged with the head)."""
+    import cv2
+
+    img = np.full((400, 400, 3), 255, np.uint8)  # >= 384 px: the full 3-px closing
+    cv2.circle(img, (100, 70), 40, (0, 0, 0), 4)  # the head's outline, x <= 142 at y = 70
+    cv2.line(img, (150, 20), (150, 190), (0, 0, 0), 6)  # an arm from x = 147: 4 px beside it
+    cv2.line(img, (100, 112), (100, 190), (0, 0, 0), 6)  # the body joining them
+    cv2.line(img, (100, 190), (150, 190), (0, 0, 0), 6)
+    fg = segment_paper(img, grow_px=0)
+    assert fg[70, 100] and fg[70, 150]
+    assert not fg[70, 143:147].any()  # between the head and the arm
+    box = np.full((400, 400, 3), 255, np.uint8)
+    cv2.rectangle(box, (40, 40), (160, 160), (0, 0, 0), 3)
+    box[90:94, 38:43] = 255  # a broken stroke: a 4-px gap in the outline
+    fg = segment_paper(box, grow_px=0)
+    assert fg[100, 100] and fg[92, 40]  # the interior behind the gap, and the gap itself closed

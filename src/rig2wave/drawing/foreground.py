@@ -8,7 +8,9 @@ Segmentation of a drawing photographed or scanned on paper (uneven, non-white ba
    sigma is the robust spread of the background residuals; a small closing joins broken strokes.
 3. Flood fill from the image border through non-ink pixels: whatever the fill reaches is paper.
    Regions enclosed by strokes (a line drawing's body) become foreground, while gaps between an arm
-   and the torso that open to the border stay background (no convex or morphological hull).
+   and the torso that open to the border stay background (no convex or morphological hull). Of what only
+   the closing encloses, thin slivers (between a raised stick arm and the head) go back to the paper;
+   interiors behind a broken stroke stay.
 4. A halo of faint ink around the strong strokes (JPEG ringing, chroma bleeding) is dropped where it is
    a thin band more than SOFT_EDGE_PX beyond them (see :func:`segment_paper`).
 5. Keep the largest component and grow it by ``grow_px`` to include the soft outer edge of the strokes
@@ -83,15 +85,29 @@ def _background_fit(rgb: np.ndarray, iters: int = 4, step: int = 4) -> tuple[np.
     return coef, sigma
 
 
-def _enclosed(ink: np.ndarray, close_px: int) -> np.ndarray:
-    """(H, W) bool: the ink (uint8 0/1) closed by ``close_px`` and everything the paper around it cannot
-    reach (flood fill from the border through non-ink)."""
-    if close_px > 0:
-        ink = cv2.morphologyEx(ink, cv2.MORPH_CLOSE, _disk(close_px))
-    # flood fill from the border through paper: pad with a paper ring so the border is one region
-    paper = np.pad(ink == 0, 1, constant_values=True).astype(np.uint8)
+def _flood(ink: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the ink (uint8 0/1) and everything the paper around it cannot reach (flood fill from the
+    border through non-ink)."""
+    paper = np.pad(ink == 0, 1, constant_values=True).astype(np.uint8)  # a paper ring: the border is one region
     _, lab = cv2.connectedComponents(paper, connectivity=4)
     return lab[1:-1, 1:-1] != lab[0, 0]
+
+
+def _enclosed(ink: np.ndarray, close_px: int) -> np.ndarray:
+    """(H, W) bool: :func:`_flood` of the ink (uint8 0/1) closed by ``close_px`` (broken strokes joined), but
+    of what only the closing encloses, just the parts thicker than ``2 close_px + 3``: the interior behind a
+    broken stroke stays, a sliver between two strokes the closing bridged (a raised arm beside the head)
+    goes back to the paper."""
+    if close_px <= 0:
+        return _flood(ink)
+    open_fg = _flood(ink)
+    closed = _flood(cv2.morphologyEx(ink, cv2.MORPH_CLOSE, _disk(close_px)))
+    only = (closed & ~open_fg).astype(np.uint8)
+    if not only.any():
+        return closed
+    kept = cv2.morphologyEx(only, cv2.MORPH_OPEN, _disk(close_px + 1))
+    # with the joins of the broken strokes around a kept interior (thin, but next to it)
+    return open_fg | (only.astype(bool) & cv2.dilate(kept, _disk(close_px + 1)).astype(bool))
 
 
 def segment_paper(rgb: np.ndarray, k_sigma: float = 4.0, min_contrast: float = 12.0,
