@@ -24,6 +24,12 @@ with dynamics, and reports (figures from rig2wave.evaluation.quality):
   stretch                 largest cloth edge length / rest length over both clips
   pen_mm                  deepest leg-through-cloth penetration over both clips (mm): the thigh and shin
                           capsules with each bone's own body radius (dynamics.colliders.bone_capsules)
+  torso_stretch           largest edge length / rest length of the body layer's chest (the quadrilateral of
+                          the shoulders and hips shrunk by TORSO_SHRINK about its centre) over jumping jacks
+                          (plain skinning): arms drawn over the torso that tear it when raised show far above 1
+  arm_on_torso            at the jumping-jacks frame with the hands highest, fraction of the rendered body
+                          layer's chest pixels (texture colour) that are skin-coloured (nearer the face's colour
+                          than the torso's): arm / hand texture left on the chest; "-" when the torso is skin
 
 and writes a contact sheet per drawing (front, side, back, and hard frames: the jumping-jacks frame
 of largest secondary motion and two frames of the turn) into OUT/sheets/, plus OUT/quality.json and
@@ -64,7 +70,11 @@ from rig2wave.style.stylize import STYLE_BUFFERS, StyleConfig, stylize
 REPO = Path(__file__).resolve().parents[1]
 AD = REPO.parent / "shared" / "data" / "animated_drawings" / "examples"
 COLUMNS = ("hair_back", "hair_front", "torso", "head", "arm", "shin", "white", "hair_body", "frag", "ssim",
-           "hair_amp", "hair_lag", "tip_lag", "swing_lag", "cloth_amp", "cloth_lag", "stretch", "pen_mm")
+           "hair_amp", "hair_lag", "tip_lag", "swing_lag", "cloth_amp", "cloth_lag", "stretch", "pen_mm",
+           "torso_stretch", "arm_on_torso")
+#: The chest region of the arm figures: the shoulders-hips quadrilateral shrunk by this fraction about its centre.
+TORSO_SHRINK = 0.15
+TORSO_CORNERS = ("right_arm", "left_arm", "left_up_leg", "right_up_leg")
 
 
 def cases(data: Path, seed: int, only: list[str] | None):
@@ -144,6 +154,48 @@ def head_region(ch, cam: Camera, frame: int, alpha: np.ndarray, world=None) -> n
     (p0, p1), _ = cam.project(ends, frame)
     b = 0.5 * float(np.linalg.norm(p1 - p0))
     return Q.ellipse_mask(alpha.shape, 0.5 * (p0 + p1), (0.8 * b, b)) & alpha
+
+
+def chest_polygon(corners: np.ndarray) -> np.ndarray:
+    """(4, 2) corners of the shoulders-hips quadrilateral -> the same shrunk by TORSO_SHRINK about its mean."""
+    c = corners.mean(axis=0)
+    return c + (1.0 - TORSO_SHRINK) * (corners - c)
+
+
+def fill_polygon(shape, pts: np.ndarray) -> np.ndarray:
+    out = np.zeros(shape, np.uint8)
+    cv2.fillPoly(out, [np.round(pts).astype(np.int32)], 1)
+    return out > 0
+
+
+def arm_figures(ch, kin: np.ndarray, world: np.ndarray, raster, cam: Camera, style) -> dict:
+    """torso_stretch and arm_on_torso (see the module doc) of a character over a clip: kin (F, V, 3) plainly
+    skinned vertices, world (F, J, 4, 4) its joint transforms, cam the clip's camera."""
+    d, names = ch.drawing, ch.skeleton.names
+    corners_px = np.stack([np.asarray(d.joints2d[k], np.float64) for k in TORSO_CORNERS])
+    chest_px = fill_polygon(d.mask.shape, chest_polygon(corners_px)) & d.mask
+    px = np.round(ch.framing.to_pixels(ch.mesh.vertices)).astype(int)
+    H, W = d.mask.shape
+    inside = (px[:, 0] >= 0) & (px[:, 0] < W) & (px[:, 1] >= 0) & (px[:, 1] < H)
+    on = np.zeros(len(px), bool)
+    on[inside] = chest_px[px[inside, 1], px[inside, 0]]
+    out = {"torso_stretch": Q.edge_stretch(ch.mesh.vertices, kin, ch.mesh.faces, (on & (ch.mesh.part == 0)).astype(float))}
+    from rig2wave.reconstruct.texture import head_region as draw_head
+
+    hair = d.hair_front if d.hair_front is not None else np.zeros_like(d.mask)
+    skin = Q.median_colour(d.image_nc, draw_head(d.mask, d.joints2d) & ~hair, 2)
+    torso = Q.median_colour(d.image_nc, chest_px, 2)
+    if not (np.isfinite(skin).all() and np.isfinite(torso).all()) or np.linalg.norm(skin - torso) < 40:
+        out["arm_on_torso"] = None
+        return out
+    hands = [names.index("right_hand"), names.index("left_hand")]
+    f = int(np.argmax(world[:, hands, 1, 3].mean(axis=1)))
+    b = raster.render(kin[f], cam, f, STYLE_BUFFERS)
+    (corners, _) = cam.project(world[f, [names.index(k) for k in TORSO_CORNERS], :3, 3], f)
+    region = fill_polygon(b["alpha"].shape, chest_polygon(np.asarray(corners, np.float64)))
+    region &= cv2.erode((b["part"] == 0).astype(np.uint8), np.ones((3, 3))) > 0
+    out["arm_on_torso"] = Q.colour_coverage(b["color"], region, skin, [torso])
+    return out
 
 
 def render_views(raster, ch, verts, cam, frames, style):
@@ -226,6 +278,7 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
             hair_w = np.where(ch.mesh.part == 1, res.weight, 0.0)
             cloth_w = np.where(ch.mesh.part == 0, res.weight, 0.0)
             if mname == "jumping_jacks":
+                row.update(arm_figures(ch, kin, world, raster, mcam, style))
                 for key, w in (("hair", hair_w), ("cloth", cloth_w)):
                     al = Q.amplitude_lag(dyn, kin, w, m.fps, px_per_m)
                     row[f"{key}_amp"], row[f"{key}_lag"] = al["amplitude_px"], al["lag_s"]
@@ -278,7 +331,7 @@ def table(rows: list[dict]) -> str:
     head = "| drawing | " + " | ".join(COLUMNS) + " |"
     lines = [head, "|" + "---|" * (len(COLUMNS) + 1)]
     for r in rows:
-        lines.append(f"| {r['name']} | " + " | ".join(fmt(r.get(c), 3 if c in ("white", "hair_body") else 2) for c in COLUMNS) + " |")
+        lines.append(f"| {r['name']} | " + " | ".join(fmt(r.get(c), 3 if c in ("white", "hair_body", "arm_on_torso") else 2) for c in COLUMNS) + " |")
     return "\n".join(lines)
 
 

@@ -229,7 +229,8 @@ class Drawing:
 class Mesh:
     """A triangle mesh. vertices: (V, 3) float32 metres; faces: (F, 3) int32, counter-clockwise
     seen from outside (outward normals). ``part``: (V,) uint8 layer label per vertex
-    (0 = body, 1 = hair, see PART_NAMES); a mesh may hold several closed components."""
+    (0 = body, 1 = hair, 2 / 3 = the right / left arm drawn over the body, its own surface in front of
+    the torso, see PART_NAMES); a mesh may hold several closed components."""
 
     vertices: np.ndarray
     faces: np.ndarray
@@ -262,7 +263,9 @@ class Mesh:
         return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
 
 
-PART_NAMES = {0: "body", 1: "hair"}
+PART_NAMES = {0: "body", 1: "hair", 2: "right arm in front", 3: "left arm in front"}
+#: Mesh part of an arm drawn over the body (reconstruct.limbs), per side.
+LIMB_PARTS = {"right": 2, "left": 3}
 
 
 @dataclass

@@ -294,3 +294,21 @@ def test_line_level_is_the_trilinear_mipmap_filter():
     np.testing.assert_allclose(line_level(checker, 1.0), 0.5, atol=1e-6)
     np.testing.assert_allclose(line_level(checker, 0.5), 0.5 * checker + 0.25, atol=1e-6)
     np.testing.assert_allclose(line_level(np.full((9, 7), 0.3, np.float32), 2.7), 0.3, atol=1e-6)
+
+
+def test_the_body_layer_samples_its_own_lines():
+    """set_lines(lines, body_lines): the body layer (part 0, the body textures' half of the atlas) shows
+    body_lines, every other part lines (arms drawn over the torso keep their outlines, the torso behind has none)."""
+    c = boxes_character()
+    n = c.texture_front.shape[0]
+    cam = Camera.fit(48, 48, c.mesh.vertices)
+    with Rasterizer(48, 48) as r:
+        r.set_character(c)
+        r.set_lines(np.ones((n, n), np.float32), np.zeros((n, n), np.float32))
+        b = r.render(c.mesh.vertices, cam, buffers=("line", "part"))
+        r.set_lines(np.ones((n, n), np.float32))
+        same = r.render(c.mesh.vertices, cam, buffers=("line", "part"))
+    body, other = b["part"] == 0, b["part"] == 1
+    assert body.any() and other.any()
+    assert b["line"][body].max() == 0.0 and b["line"][other].max() > 0.9
+    assert same["line"][body].max() > 0.9  # without body lines the body layer samples the lines too

@@ -22,7 +22,7 @@ from scipy import ndimage
 
 from rig2wave.domain import CHARACTER_HEIGHT_M, Drawing, Framing, Mesh
 from rig2wave.errors import InputError
-from rig2wave.reconstruct import hlm
+from rig2wave.reconstruct import hlm, limbs
 from rig2wave.reconstruct.config import ReconstructConfig
 from rig2wave.reconstruct.fields import Grid, ball_union_half_thickness, grid_around, shape_thickness, signed_distance
 from rig2wave.reconstruct.surface import extract_surface, orient_outward
@@ -44,6 +44,8 @@ class Reconstruction:
     meta: plain-JSON figures of the run (timings in s, grid size, vertex counts, notes).
     body_mask / hair_back_mask: (H, W) bool completed S_front^body and S_back^hair used by
     Hair Layering Modeling (None without hair).
+    arm_masks: side -> (H, W) bool pixels of an arm drawn over the torso that got its own surface (mesh part
+    ``limbs.LIMB_PARTS[side]``, in front of the torso); empty when no arm lies over the body.
     """
 
     mesh: Mesh
@@ -54,6 +56,7 @@ class Reconstruction:
     meta: dict[str, Any] = field(default_factory=dict)
     body_mask: np.ndarray | None = None
     hair_back_mask: np.ndarray | None = None
+    arm_masks: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def framing_from_mask(mask: np.ndarray) -> Framing:
@@ -144,11 +147,23 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
     layers: list[tuple[int, np.ndarray, Grid]] = []
     body_mask = mask
     hair_back = None
+    arms = limbs.arms_in_front(mask, drawing.joints2d, np.asarray(drawing.image)[..., :3], hair,
+                                drawing.contour_mask, float(drawing.line_width_px))
+    off_torso = np.zeros_like(mask)
+    if arms:  # the arms' parts off the torso belong to the arms' own surfaces, not to the body
+        torso = limbs.torso_quad(mask, drawing.joints2d)
+        for arm in arms.values():
+            off_torso |= arm & ~torso
     if hair is None:
-        z_half = float(t_all.max()) + grid.step
+        sd_b, t_b = sd_all, t_all
+        if off_torso.any():
+            sd_b = grid.sample_image(signed_distance(mask & ~off_torso))
+            t_b = _thickness(sd_b, grid, cfg, cap_px)
+        arm_fields = _arm_fields(arms, t_b, grid, cfg, cap_px)
+        z_half = max([float(t_all.max())] + [float(c.max() + t.max()) for _, _, t, c in arm_fields]) + grid.step
         grid = grid_around(mask, cfg.grid_resolution, z_half)
         z = grid.zs[None, None, :]
-        F_body = np.maximum(np.abs(z) - t_all[:, :, None], _extrude(sd_all))
+        F_body = np.maximum(np.abs(z) - t_b[:, :, None], _extrude(sd_b))
         layers.append((0, F_body, grid))
     else:
         t1 = time.perf_counter()
@@ -157,9 +172,12 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
         if body_mask.sum() == 0:
             raise InputError(f"nothing of {src} is left as body once the hair mask is removed; check the hair mask")
         hair_back = hlm.back_hair_mask(hair)
+        body_mask = body_mask & ~off_torso
         sd_body = grid.sample_image(signed_distance(body_mask))
         t_body = _thickness(sd_body, grid, cfg, cap_px)
-        z_half = max(float(t_all.max()), float(t_body.max()) + tau) + grid.step
+        arm_fields = _arm_fields(arms, t_body, grid, cfg, cap_px)
+        z_half = max([float(t_all.max()), float(t_body.max()) + tau]
+                     + [float(c.max() + t.max()) for _, _, t, c in arm_fields]) + grid.step
         grid = grid_around(mask, cfg.grid_resolution, z_half)
         z = grid.zs[None, None, :]
         F_all = np.maximum(np.abs(z) - t_all[:, :, None], _extrude(sd_all))
@@ -188,10 +206,15 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
             over = np.maximum(np.maximum(I[lower], -z), _extrude(grid.sample_image(signed_distance(hair & body_mask))[lower]))
             F_hair[lower] = np.minimum(sheet, over)
         F_hair = np.maximum(F_hair, gap - F_body)
+        for _, sd_a, t_a, c_a in arm_fields:  # hair stays out of the arms in front
+            F_hair = np.maximum(F_hair, gap - np.maximum(np.abs(z - c_a[:, :, None]) - t_a[:, :, None], _extrude(sd_a)))
         layers.append((0, F_body, grid))
         layers.append((1, F_hair, grid))
         timings["hlm"] = time.perf_counter() - t1
 
+    z = grid.zs[None, None, :]
+    for part, sd_a, t_a, c_a in arm_fields:  # each arm drawn over the torso: its own tube in front of it
+        layers.append((part, np.maximum(np.abs(z - c_a[:, :, None]) - t_a[:, :, None], _extrude(sd_a)), grid))
     t2 = time.perf_counter()
     verts_list, faces_list, part_list = [], [], []
     offset = 0
@@ -201,7 +224,8 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
             if part == 0:
                 raise InputError(f"the body of {src} produced no surface at grid_resolution="
                                  f"{cfg.grid_resolution}; raise reconstruct.grid_resolution")
-            notes.append("the hair layer produced no surface (too thin at this resolution)")
+            notes.append("the hair layer produced no surface (too thin at this resolution)" if part == 1 else
+                         f"an arm over the body (part {part}) produced no surface (too thin at this resolution)")
             continue
         xy = framing.to_world(v_px[:, :2])
         v = np.concatenate([xy, (v_px[:, 2:3] * framing.metres_per_px).astype(np.float32)], axis=1)
@@ -217,7 +241,7 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
     image_nc = np.asarray(drawing.image_nc)[..., :3]
     texture_front, texture_back = surface_textures(image_nc, mask, hair, hair_back, drawing.joints2d,
                                                    float(drawing.line_width_px), cfg.texture_pad_px,
-                                                   image=np.asarray(drawing.image)[..., :3])
+                                                   image=np.asarray(drawing.image)[..., :3], arms=arms)
     sdi = back_project_sdi(mesh.vertices, mesh.vertex_normals(), framing,
                            None if drawing.sdi_front is None else np.asarray(drawing.sdi_front, bool),
                            None if drawing.sdi_back is None else np.asarray(drawing.sdi_back, bool),
@@ -227,11 +251,33 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
         "timings_s": timings,
         "grid": [grid.ny, grid.nx, grid.nz],
         "voxel_px": float(grid.step),
-        "vertices": {"body": int((mesh.part == 0).sum()), "hair": int((mesh.part == 1).sum())},
+        "vertices": {"body": int((mesh.part == 0).sum()), "hair": int((mesh.part == 1).sum()),
+                     "arms_in_front": int((mesh.part >= 2).sum())},
         "faces": int(len(mesh.faces)),
         "hlm": hair is not None,
         "hair_right": "given" if drawing.hair_right is not None else ("derived" if hair is not None else None),
         "notes": notes,
     }
     return Reconstruction(mesh, framing, texture_front, texture_back, sdi, meta,
-                          body_mask=body_mask if hair is not None else None, hair_back_mask=hair_back)
+                          body_mask=body_mask if hair is not None else None, hair_back_mask=hair_back,
+                          arm_masks=arms)
+
+
+def _arm_fields(arms: dict[str, np.ndarray], t_body: np.ndarray, grid: Grid, cfg: ReconstructConfig,
+                cap_px: float) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    """(part, sd (ny, nx), half-thickness t (ny, nx), axis depth c (ny, nx)) of every arm drawn over the body
+    (:func:`limbs.arms_in_front`), px on ``grid``: a round tube (the arm's own ball-union inflation) whose axis
+    lies in front of the torso's surface (:func:`limbs.arm_centre_depth`); the left arm (drawn over the right
+    where they cross) rises over the right one."""
+    out = []
+    gap = max(cfg.hair_gap_vox, 1.0) * grid.step
+    below = None
+    for side in ("right", "left"):
+        if side not in arms:
+            continue
+        sd_a = grid.sample_image(signed_distance(arms[side]))
+        t_a = _thickness(sd_a, grid, cfg, cap_px)
+        c_a = limbs.arm_centre_depth(t_body, t_a, gap, grid.step, below)
+        out.append((limbs.LIMB_PARTS[side], sd_a, t_a, c_a))
+        below = sd_a < 0 if below is None else below | (sd_a < 0)
+    return out

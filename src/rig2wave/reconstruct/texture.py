@@ -8,6 +8,7 @@ from scipy import ndimage
 
 from rig2wave.domain import Framing
 from rig2wave.reconstruct.fields import disk
+from rig2wave.reconstruct.limbs import segment_distance
 
 #: Face features to wipe from the back texture: pixels at least this much darker (0..255
 #: luminance) than their local median, inside the head region.
@@ -157,16 +158,6 @@ def complete_rim(image: np.ndarray, mask: np.ndarray, band_px: float) -> np.ndar
     return out
 
 
-def _segment_distance_map(shape: tuple[int, int], a, b) -> np.ndarray:
-    """(H, W) float32 distance (px) of every pixel to the segment a -> b (pixel (x, y))."""
-    H, W = shape
-    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
-    a, b = np.asarray(a, np.float32), np.asarray(b, np.float32)
-    ab = b - a
-    t = np.clip(((xx - a[0]) * ab[0] + (yy - a[1]) * ab[1]) / max(float(ab @ ab), 1e-6), 0.0, 1.0)
-    return np.hypot(xx - (a[0] + t * ab[0]), yy - (a[1] + t * ab[1]))
-
-
 _TORSO_CORNERS = ("right_arm", "left_arm", "left_up_leg", "right_up_leg")
 _ARM_CHAINS = (("right_arm", "right_forearm", "right_hand"), ("left_arm", "left_forearm", "left_hand"))
 
@@ -194,7 +185,7 @@ def arms_over_torso(mask: np.ndarray, joints2d: dict[str, np.ndarray]) -> tuple[
         y, x = np.clip(mid[1], 0, m.shape[0] - 1), np.clip(mid[0], 0, m.shape[1] - 1)
         r = float(D[y, x]) if not torso[y, x] and D[y, x] > 0 else (rows.max() - rows.min() + 1) / 40.0
         for a, b in zip(p[:-1], p[1:]):
-            arms |= _segment_distance_map(m.shape, a, b) <= 1.3 * r
+            arms |= segment_distance(m.shape, a, b) <= 1.3 * r
     arms &= torso
     return arms, torso & ~arms
 
@@ -282,13 +273,50 @@ def front_texture(image_nc: np.ndarray, mask: np.ndarray, hair_front: np.ndarray
 
 def surface_textures(image_nc: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
                      hair_back: np.ndarray | None, joints2d: dict[str, np.ndarray], line_width_px: float,
-                     pad_px: int, image: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                     pad_px: int, image: np.ndarray | None = None,
+                     arms: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The character's (front, back) textures, (H, W, 3) uint8 each: :func:`front_texture`, the back
-    from :func:`back_texture`, both padded past the silhouette (:func:`pad_texture`)."""
+    from :func:`back_texture`, both padded past the silhouette (:func:`pad_texture`).
+
+    arms: side -> (H, W) bool arms drawn over the torso that have their own surfaces
+    (:func:`rig2wave.reconstruct.limbs.arms_in_front`); they sample these textures (the torso samples the
+    body's own pair, :func:`hidden_surface_textures`), so their back shows their own colours, not the torso's."""
     mask = np.asarray(mask, bool)
     front = front_texture(image_nc, mask, hair_front, line_width_px, image)
     back = back_texture(front, mask, hair_front, hair_back, joints2d, line_width_px)
+    if arms:
+        own = np.logical_or.reduce(list(arms.values())) & mask
+        if hair_front is not None:  # the hair (and the hair sheet behind the back) keeps its colour
+            own &= ~hair_covered_back(mask, np.asarray(hair_front, bool), hair_back, joints2d) & ~np.asarray(hair_front, bool)
+        back[own] = wipe_dark_features(front, mask, joints2d)[own]
     return pad_texture(front, mask, pad_px), pad_texture(back, mask, pad_px)
+
+
+def fill_behind_arms(texture: np.ndarray, mask: np.ndarray, joints2d: dict[str, np.ndarray],
+                     arms: dict[str, np.ndarray], line_width_px: float) -> np.ndarray:
+    """(H, W, 3) uint8 ``texture`` with the arms drawn over the torso (``arms``: side -> (H, W) bool, grown by
+    the line width + 1 px to take their outlines) repainted from the torso's own colours: the nearest pixel of
+    the torso (:func:`rig2wave.reconstruct.limbs.torso_quad` minus the arms, eroded by the line width so its
+    outlines are no source), blurred (sigma ``_HIDDEN_BLUR_PX``). Never white, never the arm's colour: the torso
+    completed behind the arms. Unchanged without arms or without torso pixels to copy."""
+    from rig2wave.reconstruct.limbs import torso_quad
+
+    out = np.array(texture[..., :3], np.uint8, copy=True)
+    m = np.asarray(mask, bool)
+    if not arms:
+        return out
+    grow = disk(float(line_width_px) + 1.0)
+    region = (cv2.dilate(np.logical_or.reduce(list(arms.values())).astype(np.uint8), grow) > 0) & m
+    torso = torso_quad(m, joints2d) & ~region
+    src = cv2.erode(torso.astype(np.uint8), disk(max(1.0, float(line_width_px)))) > 0
+    if src.sum() < _MIN_SOURCE_PX:
+        src = torso
+    if src.sum() < _MIN_SOURCE_PX:
+        return out
+    _, (iy, ix) = ndimage.distance_transform_edt(~src, return_indices=True)
+    filled = cv2.GaussianBlur(np.ascontiguousarray(out[iy, ix]), (0, 0), _HIDDEN_BLUR_PX)
+    out[region] = filled[region]
+    return out
 
 
 # ---------------------------------------------------------------- hidden surfaces (issue 11)
@@ -356,7 +384,8 @@ def inpaint_by_label(texture: np.ndarray, labels: np.ndarray, hidden: np.ndarray
 def hidden_surface_textures(image_nc: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
                             joints2d: dict[str, np.ndarray], line_width_px: float, pad_px: int,
                             framing: Framing, vertices: np.ndarray, normals: np.ndarray, group: np.ndarray,
-                            image: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+                            image: np.ndarray | None = None,
+                            arms: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray] | None:
     """(front, back) textures of the body layer, (H, W, 3) uint8 each, with the surfaces the hair
     hides completed; None without hair (the body then samples the character's own textures).
 
@@ -372,13 +401,24 @@ def hidden_surface_textures(image_nc: np.ndarray, mask: np.ndarray, hair_front: 
     :func:`back_texture`, and the pixels under the hair (S_front^hair, S_back^hair) whose back part
     differs from the front's inpainted per back label. Elsewhere both equal the character's own
     textures.
+    arms: side -> (H, W) bool arms drawn over the torso with their own surfaces (mesh parts >= 2): the body
+    layer is the torso behind them, so its front there is the torso completed (:func:`fill_behind_arms`), with
+    or without hair (without hair the rest is the character's own textures).
     vertices / normals: (V, 3) rest, metres, of the body layer only."""
-    if hair_front is None or not np.asarray(hair_front).any():
+    has_hair = hair_front is not None and np.asarray(hair_front).any()
+    if not has_hair and not arms:
         return None
+    mask = np.asarray(mask, bool)
+    if not has_hair:
+        front = fill_behind_arms(front_texture(image_nc, mask, None, line_width_px, image), mask, joints2d, arms,
+                                 line_width_px)
+        return pad_texture(front, mask, pad_px), pad_texture(plain_back(front, mask, joints2d), mask, pad_px)
     from rig2wave.reconstruct.hlm import back_hair_mask
 
-    mask, hair = np.asarray(mask, bool), np.asarray(hair_front, bool)
+    hair = np.asarray(hair_front, bool)
     drawn = front_texture(image_nc, mask, hair, line_width_px, image)
+    if arms:
+        drawn = np.where(hair[..., None], drawn, fill_behind_arms(drawn, mask, joints2d, arms, line_width_px))
     hair_back = back_hair_mask(hair)
     scalp = back_of_head(mask.shape, joints2d, hair, mask)
     # sources skip the outline band along the hair (lines the contour removal left)
@@ -441,9 +481,16 @@ def character_body_textures(image_nc: np.ndarray, drawing, mesh, parents: np.nda
                             image: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
     """:func:`hidden_surface_textures` of a rigged character: the body layer (``mesh.part == 0``) of
     ``mesh`` (domain.Mesh), grouped by :func:`limb_groups` of its skin; ``drawing`` the prepared
-    domain.Drawing (mask, hair, joints, line width); None without hair."""
-    body = np.asarray(mesh.part) == 0
+    domain.Drawing (mask, hair, joints, line width); the arms over the torso are those of
+    :func:`rig2wave.reconstruct.limbs.arms_in_front` that have their own mesh part; None without hair or such arms."""
+    from rig2wave.reconstruct.limbs import LIMB_PARTS, arms_in_front
+
+    part = np.asarray(mesh.part)
+    body = part == 0
+    arms = {k: v for k, v in arms_in_front(drawing.mask, drawing.joints2d, np.asarray(drawing.image)[..., :3],
+                                                   drawing.hair_front, drawing.contour_mask,
+                                                   float(drawing.line_width_px)).items() if (part == LIMB_PARTS[k]).any()}
     group = limb_groups(parents, np.asarray(skin_joints)[body], np.asarray(skin_weights)[body])
     return hidden_surface_textures(np.asarray(image_nc)[..., :3], drawing.mask, drawing.hair_front, drawing.joints2d,
                                    float(drawing.line_width_px), pad_px, framing, mesh.vertices[body],
-                                   mesh.vertex_normals()[body], group, image=image)
+                                   mesh.vertex_normals()[body], group, image=image, arms=arms)

@@ -330,6 +330,7 @@ class Rasterizer:
         self._buffers: list = []
         self._atlas = None
         self._lines = None  # (H, W) float32 line coverage of the front texture's size, None: none
+        self._body_lines = None  # the body layer's own, None: _lines
         self._atlas_rgb = None  # (2H, 2W, 3) uint8 of set_textures
         self._atlas_lod = None  # the line filter level the atlas texture holds (None: to be uploaded)
         self._framing = None
@@ -427,11 +428,15 @@ class Rasterizer:
         self._framing = (tuple(float(x) for x in framing.origin_px), float(framing.metres_per_px),
                          (float(front.shape[1]), float(front.shape[0])))
 
-    def set_lines(self, lines: np.ndarray | None) -> None:
+    def set_lines(self, lines: np.ndarray | None, body_lines: np.ndarray | None = None) -> None:
         """(H, W) float coverage 0..1 in the front texture's framing (resized to its size if another), or None:
         no lines (the buffer is 0). Stored in the atlas's alpha on the front halves, filtered for the render's
-        scale at the first draw (:func:`line_level`)."""
+        scale at the first draw (:func:`line_level`). body_lines: the same for the body layer's half (part 0, the
+        body textures; e.g. without the lines of arms drawn over the torso that have their own surfaces), or
+        None: ``lines`` there too."""
         self._lines = None if lines is None else np.clip(np.asarray(lines, np.float32), 0.0, 1.0)
+        self._body_lines = None if lines is None or body_lines is None else \
+            np.clip(np.asarray(body_lines, np.float32), 0.0, 1.0)
         self._atlas_lod = None
 
     def _upload_atlas(self, camera: Camera) -> None:
@@ -445,11 +450,11 @@ class Rasterizer:
         H, W = int(th), int(tw)
         alpha = np.zeros(self._atlas_rgb.shape[:2], np.uint8)
         if self._lines is not None:
-            lines = self._lines
-            if lines.shape != (H, W):
-                lines = cv2.resize(lines, (W, H), interpolation=cv2.INTER_LINEAR)
-            a = np.rint(np.clip(line_level(lines, lod), 0.0, 1.0) * 255.0).astype(np.uint8)
-            alpha[:H, :W] = alpha[H:, :W] = a
+            for rows, lines in ((slice(0, H), self._lines),
+                                (slice(H, 2 * H), self._lines if self._body_lines is None else self._body_lines)):
+                if lines.shape != (H, W):
+                    lines = cv2.resize(lines, (W, H), interpolation=cv2.INTER_LINEAR)
+                alpha[rows, :W] = np.rint(np.clip(line_level(lines, lod), 0.0, 1.0) * 255.0).astype(np.uint8)
         rgba = np.ascontiguousarray(np.dstack([self._atlas_rgb, alpha]))
         size = (rgba.shape[1], rgba.shape[0])
         if self._atlas is None or self._atlas.size != size:
@@ -484,7 +489,13 @@ class Rasterizer:
                           character.texture_body_front, character.texture_body_back)
         d = character.drawing
         ok = d is not None and d.contour_mask is not None and d.mask.shape == character.texture_front.shape[:2]
-        self.set_lines(interior_lines(d) if ok else None)
+        lines = interior_lines(d) if ok else None
+        body_lines = None
+        if lines is not None and (mesh.part >= 2).any():  # arms over the torso: the torso has no copy of
+            from rig2wave.reconstruct.limbs import lines_off_arms  # their outlines (they move with the arms)
+            body_lines = lines_off_arms(lines, d.mask, d.joints2d, 1.0, mesh.part, np.asarray(d.image)[..., :3],
+                                        d.hair_front, d.contour_mask, float(d.line_width_px))
+        self.set_lines(lines, body_lines)
         if character.skeleton.num_joints <= MAX_GPU_JOINTS:
             self.set_skin(rm.skin_joints, rm.skin_weights, character.skeleton.num_joints)
 

@@ -4,7 +4,9 @@ x, y come from the 2D joints through the framing; z is the middle of the body's 
 (x, y): a ray along z through the body layer (``mesh.part == 0``) gives its crossings, and the joint
 sits at the midpoint of the front-most inside interval. Face points (nose, eyes, ears) sit on the
 front surface of the head. Where the ray misses the body (a joint on the outline), the nearest body
-vertices in (x, y) decide.
+vertices in (x, y) decide. An arm drawn over the torso has its own surface in front of it (mesh part
+``domain.LIMB_PARTS[side]``): that arm's joints (``*_arm``, ``*_forearm``, ``*_hand``) are placed
+in the body together with that surface, so they sit inside the arm, not inside the torso behind it.
 
 Extra limbs: a joint named ``<canonical name>_<k>`` (e.g. ``right_arm_2``, ``right_forearm_2``,
 ``right_hand_2`` for a second right arm) extends the canonical skeleton with a copy of that chain;
@@ -19,7 +21,7 @@ import re
 
 import numpy as np
 
-from rig2wave.domain import CANONICAL_JOINTS, LANDMARK_JOINTS, Framing, Mesh, Skeleton
+from rig2wave.domain import CANONICAL_JOINTS, LANDMARK_JOINTS, LIMB_PARTS, Framing, Mesh, Skeleton
 from rig2wave.errors import InputError
 from rig2wave.rig.geometry import ZCrossings, edge_lengths
 
@@ -112,8 +114,18 @@ def lift_skeleton(joints2d: dict[str, np.ndarray], mesh: Mesh, framing: Framing,
     cell = float(np.median(edge_lengths(mesh.vertices, body_faces)))
     zc = ZCrossings.build(mesh.vertices, body_faces, cell)
     bv = mesh.vertices[body].astype(np.float64)
+    hits_of = zc.hits(xy)
+    for side, part in LIMB_PARTS.items():
+        own = (mesh.part == 0) | (mesh.part == part)
+        faces = mesh.faces[own[mesh.faces].all(axis=1)]
+        if not (mesh.part == part).any() or len(faces) == 0:
+            continue
+        idx = [j for j, n in enumerate(names) if base_name(n) in (f"{side}_arm", f"{side}_forearm", f"{side}_hand")]
+        arm_hits = ZCrossings.build(mesh.vertices, faces, cell).hits(xy[idx])
+        for j, h in zip(idx, arm_hits):
+            hits_of[j] = h
     z = np.zeros(len(names))
-    for j, (n, hits) in enumerate(zip(names, zc.hits(xy))):
+    for j, (n, hits) in enumerate(zip(names, hits_of)):
         front = base_name(n) in FACE_POINTS
         if len(hits) >= 2:
             z[j] = hits[-1] if front else 0.5 * (hits[-1] + hits[-2])

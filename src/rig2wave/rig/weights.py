@@ -14,7 +14,9 @@ right-hand sides at once (:func:`lu_solve_many`; 1.2-2x faster than ``SuperLU.so
 Then, so that weights never leak across the torso, each vertex keeps only joints on its own side:
 a vertex whose nearest visible bone is on the character's right keeps no weight of a left-side
 joint and vice versa (torso vertices keep both). Hair components (``part == 1``) see only ``head``
-and ``neck`` with plain Euclidean heat (a hair shell contains no bone). At last the ``max_influences``
+and ``neck`` with plain Euclidean heat (a hair shell contains no bone). An arm drawn over the body, its own
+surface in front of the torso (``part`` in ``domain.LIMB_PARTS``), sees only its own arm's joints (shoulder,
+arm, forearm, hand of its side): the other arm crossing it is no bone of its own. At last the ``max_influences``
 largest weights are kept and renormalised.
 """
 
@@ -27,7 +29,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu, spsolve_triangular
 
 from rig2wave.config import check_range
-from rig2wave.domain import LANDMARK_JOINTS, Mesh, Skeleton
+from rig2wave.domain import LANDMARK_JOINTS, LIMB_PARTS, Mesh, Skeleton
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.rig.geometry import ZCrossings, connected_components, cotan_laplacian, edge_lengths, point_segment_distance
 from rig2wave.rig.skeleton import base_name, joint_side
@@ -161,6 +163,8 @@ def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None =
     if not hair_cols:
         raise InputError("the skeleton has no head/neck joint to carry the hair layer")
 
+    limb_joints = {side: [j for j, n in enumerate(skeleton.names) if base_name(n) in
+                          (f"{side}_shoulder", f"{side}_arm", f"{side}_forearm", f"{side}_hand")] for side in LIMB_PARTS}
     W = np.zeros((V, B))
     comp = connected_components(V, faces)
     face_comp = comp[faces[:, 0]]
@@ -179,8 +183,11 @@ def compute_skin_weights(mesh: Mesh, skeleton: Skeleton, cfg: RigConfig | None =
         lf = local[cf]
         p = verts[vids]
         is_hair = np.mean(mesh.part[vids] == 1) > 0.5
+        limb = next((side for side, p in LIMB_PARTS.items() if np.mean(mesh.part[vids] == p) > 0.5), None)
         if is_hair:
             allowed = np.isin(seg_col, hair_cols)
+        elif limb is not None and np.isin(seg_joint, limb_joints[limb]).any():
+            allowed = np.isin(seg_joint, limb_joints[limb])
         else:
             allowed = np.ones(len(seg_col), bool)
         d_seg, t_seg = point_segment_distance(p, seg_a[allowed], seg_b[allowed])
