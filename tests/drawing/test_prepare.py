@@ -130,3 +130,17 @@ def test_prepare_every_shared_character(shared_data):
         for n, (x, y) in drawing.joints2d.items():
             assert drawing.mask[int(round(y)), int(round(x))], (char, n)
         assert drawing.contour_mask.any() and 1.0 <= drawing.line_width_px <= 25.0
+
+
+def test_a_character_cut_by_the_page_border_is_named(tmp_path, capsys):
+    from rig2wave.assets.testset import EXTRA_SPECS, write_character
+
+    spec = next(s for s in EXTRA_SPECS if s.name == "touching_border")
+    files = write_character(spec, tmp_path / "c", seed=0)
+    prepare_drawing(DrawingConfig(image=str(files["drawing"])))
+    err = capsys.readouterr()
+    lines = [l for l in (err.out + err.err).splitlines() if "page's" in l]
+    assert len(lines) == 1 and "touches the page's top and bottom border" in lines[0] and "--mask" in lines[0]
+    prepare_drawing(DrawingConfig(image=str(files["drawing"]), mask=str(files["mask"])))  # a given mask: no word
+    err = capsys.readouterr()
+    assert "page's" not in err.out + err.err

@@ -90,6 +90,17 @@ def _optional_mask(path: str | None, what: str, shape, image_path, silhouette=No
     return m
 
 
+def _warn_if_cut(mask: np.ndarray, image) -> None:
+    """One warning line when the segmented character runs into the page border: its outline is open there,
+    so an unfilled inside that reaches the border is taken for paper (a line drawing cut at the edge)."""
+    sides = [name for name, edge in (("top", mask[0]), ("bottom", mask[-1]), ("left", mask[:, 0]),
+                                     ("right", mask[:, -1])) if edge.sum() > 2]
+    if sides:
+        info(f"warning: the character in drawing '{image}' touches the page's {' and '.join(sides)} border; an "
+             f"outline cut by the border is open there, and a white inside reaching it becomes background. Give "
+             f"a --mask (255 = character), or a drawing with some paper around the character")
+
+
 def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawing:
     """Read, validate and prepare a drawing: foreground, masks, joints, contour-free image, line style.
 
@@ -123,6 +134,8 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
             info(f"warning: the foreground ({source}) of drawing '{cfg.image}' holds {len(figures)} separate figures "
                  f"({', '.join(str(a) for a in figures[:4])} pixels); they are rigged as ONE character. Give one "
                  f"character per drawing, or a --mask of one of them")
+        if source == "segmentation":
+            _warn_if_cut(mask, cfg.image)
         paper = rgb.copy()  # the drawing on its own background: strokes are measured against it
         rgb[~mask] = 255
         hair_front = _optional_mask(cfg.hair_front, "hair_front mask", shape, cfg.image, mask)
