@@ -172,6 +172,14 @@ def write_exporter_bvh(path: Path, s: SourceMotion, ex: Exporter) -> Path:
     return path
 
 
+def _chain(parents: np.ndarray, j: int) -> list[int]:
+    out = []
+    while j >= 0:
+        out.append(j)
+        j = int(parents[j])
+    return out
+
+
 def _renamed(s: SourceMotion, names: dict[str, str | None]) -> SourceMotion:
     drop = [s.index(b) for b, n in names.items() if n is None]
     for j in sorted(drop, reverse=True):
@@ -315,6 +323,15 @@ def build(kind: str, frames: int = 40, clip: str = "walk") -> tuple[SourceMotion
         s.translations[:, 0] = 0.0
         s.translations[:, 1] = hips
         return _renamed(s, {}), Exporter(order="XYZ", unit_per_m=100.0, frames=frames)
+    if kind == "upper_body":  # a seated / webcam capture: no legs below the hips
+        for leg in ("RightUpLeg", "LeftUpLeg"):
+            sub = [j for j in range(len(s.names)) if s.index(leg) in _chain(s.parents, j)]
+            keep = [k for k in range(len(s.names)) if k not in sub]
+            par = [int(s.parents[k]) - sum(1 for d in sub if d < s.parents[k]) if s.parents[k] >= 0 else -1
+                   for k in keep]
+            s = _with(s, [s.names[k] for k in keep], par, s.offsets[keep], s.rotations[:, keep],
+                      s.translations[:, keep], s.end_site[keep])
+        return _renamed(s, {}), Exporter(order="ZXY", unit_per_m=100.0, frames=frames)
     if kind == "text_oddities":  # tabs, CRLF, scientific notation, trailing blanks, odd frame time
         return _renamed(s, {}), Exporter(number="{:.9e}", newline="\r\n", indent="\t", trailing=" \t",
                                          frame_time_text="3.3333333e-02", frames=frames)

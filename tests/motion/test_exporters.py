@@ -24,7 +24,7 @@ from rig2wave.motion.retarget import rest_facing
 #: exporter -> (up axis it writes, its frame rate)
 EXPECT = {"mixamo": ("y", 30), "cmu_cgspeed": ("y", 120), "motionbuilder": ("y", 120), "max_biped": ("z", 30),
           "unreal": ("y", 24), "blender_zup": ("z", 25), "rokoko_reference": ("y", 30), "truebones_root": ("y", 30),
-          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "armature_zup": ("y", 30), "text_oddities": ("y", 30),
+          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "armature_zup": ("y", 30), "upper_body": ("y", 30), "text_oddities": ("y", 30),
           "one_frame": ("y", 30)}
 
 
@@ -97,3 +97,30 @@ def test_decimal_commas_are_named_with_the_fix(tmp_path):
     with pytest.raises(InputError, match=r"c\.bvh', line \d+: '[-0-9,]+' is not a number; the file writes decimal "
                                          r"commas: export it with '\.' as the decimal separator"):
         parse_bvh(tmp_path / "c.bvh")
+
+
+def test_upper_body_capture_keeps_the_legs_at_rest(tmp_path):
+    """A file without legs (a seated or webcam capture) drives the trunk, arms and head; the character's legs
+    stand in their rest pose on the ground (it was 'unknown skeleton': no legs to map)."""
+    path, orig = E.write("upper_body", tmp_path / "u.bvh", frames=16)
+    src = load_source(path)
+    assert "left_foot" not in src.joint_map and src.meta["metres_per_unit"] == pytest.approx(0.01, rel=0.01)
+    sk = reference_skeleton()
+    P = forward_kinematics(sk, retarget(src, sk))[..., :3, 3]
+    P0 = forward_kinematics(sk, retarget(orig, sk))[..., :3, 3]
+    for a, b in (("left_arm", "left_forearm"), ("right_forearm", "right_hand"), ("chest", "head")):
+        u, v = P[:, sk.index(b)] - P[:, sk.index(a)], P0[:, sk.index(b)] - P0[:, sk.index(a)]
+        cos = np.sum(u * v, -1) / np.linalg.norm(u, axis=-1) / np.linalg.norm(v, axis=-1)
+        assert cos.min() > 0.9999, (a, b)
+    Q = sk.rest_positions
+    feet = [sk.index("left_foot"), sk.index("right_foot")]
+    assert P[:, feet, 1].min() == pytest.approx(Q[feet, 1].min(), abs=1e-4)  # on the ground
+
+
+def test_legs_under_other_names_still_ask_for_a_mapping(tmp_path):
+    s, ex = E.build("one_frame", frames=1)
+    s = E._renamed(s, {n: n.replace("UpLeg", "Oberschenkel").replace("Leg", "Bein").replace("Foot", "Fuss")
+                       for n in s.names if n.startswith(("Left", "Right")) and ("Leg" in n or "Foot" in n)})
+    path = E.write_exporter_bvh(tmp_path / "de.bvh", s, ex)
+    with pytest.raises(InputError, match="(?s)cannot find the joints left_up_leg, left_leg, left_foot.*--mapping FILE"):
+        load_source(path)

@@ -11,6 +11,8 @@ from rig2wave.errors import ConfigError
 UNITS_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "ft": 0.3048}
 #: With ``unit="auto"`` the source is scaled so that its rest hip height is this (metres).
 REFERENCE_HIP_HEIGHT_M = 0.9
+#: ... and a source without legs (an upper-body capture) so that its rest hips -> head is this (metres).
+REFERENCE_TRUNK_M = 0.6
 
 
 @dataclass
@@ -25,7 +27,7 @@ class MotionConfig:
       an exporter lays the rest pose along +X), "y" (CMU, Mixamo), "z" (the AnimatedDrawings fair1
       files), "x", "-y", "-z" or "-x". A Z-up source is turned by -90 deg about X.
     unit: metres per source unit, a name in UNITS_M, a number, or "auto" (rest hip height
-      scaled to REFERENCE_HIP_HEIGHT_M). Only absolute thresholds depend on it; retargeting
+      scaled to REFERENCE_HIP_HEIGHT_M; without legs, hips -> head scaled to REFERENCE_TRUNK_M). Only absolute thresholds depend on it; retargeting
       scales the root by the target/source leg-length ratio either way.
     heading: "first_frame" turns the whole motion about the vertical so the character faces
       the camera (+Z) at the first output frame (later turns are kept); "source" keeps the

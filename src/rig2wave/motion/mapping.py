@@ -26,6 +26,9 @@ CANONICAL_NAMES = tuple(n for n, _ in CANONICAL_JOINTS)
 LIMB = ("shoulder", "arm", "forearm", "hand", "up_leg", "leg", "foot")
 #: Canonical joints a source must provide (the rest are optional or follow their parent).
 REQUIRED = ("hips", "head") + tuple(f"{s}_{p}" for s in ("left", "right") for p in LIMB if p != "shoulder")
+#: The leg joints: a source without all of them and without any unnamed chain below its hips is an upper-body
+#: capture (the character's legs stand in their rest pose).
+LEG_JOINTS = tuple(f"{s}_{p}" for s in ("left", "right") for p in ("up_leg", "leg", "foot"))
 
 #: Naming profiles tried in order: per limb part, candidate normalised names, "{S}" = side token.
 PROFILES: dict[str, dict] = {
@@ -213,6 +216,8 @@ def map_joints(names: list[str], parents: np.ndarray, rest: np.ndarray, source: 
             found[k] = hit
         profile_used = f"{profile_used}+{user_file or 'user'}"
     missing = [k for k in REQUIRED if k not in found]
+    if missing and set(missing) == set(LEG_JOINTS) and not _has_unnamed_legs(names, parents, rest, found):
+        missing = []  # an upper-body capture: the character's legs keep their rest pose below the hips
     if missing:
         raise InputError(
             f"{source}: unknown skeleton, rig2wave cannot find the joints {', '.join(missing)}.\n"
@@ -229,6 +234,25 @@ def map_joints(names: list[str], parents: np.ndarray, rest: np.ndarray, source: 
                 auto.pop(k, None)
     _check_chains(names, parents, auto, source)
     return {k: auto[k] for k in CANONICAL_NAMES if k in auto}, profile_used
+
+
+def _has_unnamed_legs(names: list[str], parents: np.ndarray, rest: np.ndarray, m: dict[str, str]) -> bool:
+    """Whether a chain hangs from the hips besides the trunk (the way to the head and arms, and below it): legs
+    the names did not tell (then a mapping file is the fix), not an upper-body capture."""
+    idx = {n: i for i, n in enumerate(names)}
+    hips = idx[m["hips"]]
+    trunk = set()
+    for k in ("head", "left_arm", "right_arm"):
+        if k in m:
+            trunk.update(_ancestors(parents, idx[m[k]]))
+    size = max(float(np.linalg.norm(rest[idx[m["head"]]] - rest[hips])), 1e-9)
+    for j in range(len(names)):
+        anc = _ancestors(parents, j)
+        if j in trunk or hips not in anc or any(a in trunk and a != hips for a in anc[1:]):
+            continue  # the trunk, what hangs from it above the hips, or not below the hips at all
+        if np.linalg.norm(rest[j] - rest[hips]) > 0.3 * size:
+            return True
+    return False
 
 
 def _check_chains(names: list[str], parents: np.ndarray, m: dict[str, str], source: str) -> None:

@@ -28,6 +28,7 @@ from rig2wave.errors import InputError
 from rig2wave.motion import rotations as rot
 from rig2wave.motion.config import MotionConfig
 from rig2wave.motion.ik import two_bone_ik
+from rig2wave.motion.mapping import LEG_JOINTS
 from rig2wave.motion.source import SourceMotion, read_settings, source_from_ad_motion, source_from_bvh
 
 #: joint -> the child that defines its bone direction
@@ -97,12 +98,19 @@ def prepare_source(source: SourceMotion, cfg: MotionConfig) -> SourceMotion:
     return source.resampled(fps).trimmed(cfg.start, cfg.end)
 
 
-def heading_rotation(P: np.ndarray, jidx: dict[str, int]) -> np.ndarray:
-    """Yaw (3, 3) about +Y turning the frame's right -> left hip and arm vectors onto +X."""
+def _lateral(P: np.ndarray, jidx: dict[str, int]) -> np.ndarray:
+    """(3,) sum of the unit right -> left hip and arm vectors of P (J, 3) (the arms alone without legs)."""
     lat = np.zeros(3)
     for l, r in (("left_up_leg", "right_up_leg"), ("left_arm", "right_arm")):
-        v = P[jidx[l]] - P[jidx[r]]
-        lat += v / max(np.linalg.norm(v), 1e-12)
+        if l in jidx and r in jidx:
+            v = P[jidx[l]] - P[jidx[r]]
+            lat += v / max(np.linalg.norm(v), 1e-12)
+    return lat
+
+
+def heading_rotation(P: np.ndarray, jidx: dict[str, int]) -> np.ndarray:
+    """Yaw (3, 3) about +Y turning the frame's right -> left hip and arm vectors onto +X."""
+    lat = _lateral(P, jidx)
     theta = np.arctan2(lat[2], lat[0])
     return rot.axis_rotation("Y", theta)
 
@@ -117,10 +125,7 @@ def rest_facing(Prest: np.ndarray, sj: dict[str, int]) -> np.ndarray:
     turned by that angle: the rest alignment O_j only swings bone directions (a head facing backwards,
     elbows bending sideways)."""
     up = Prest[sj["head"]] - Prest[sj["hips"]]
-    lat = np.zeros(3)
-    for l, r in (("left_up_leg", "right_up_leg"), ("left_arm", "right_arm")):
-        v = Prest[sj[l]] - Prest[sj[r]]
-        lat += v / max(np.linalg.norm(v), 1e-12)
+    lat = _lateral(Prest, sj)
     n_up, n_lat = np.linalg.norm(up), np.linalg.norm(lat)
     if n_up < 1e-12 or n_lat < 1e-12 or abs(np.dot(up, lat)) > 0.7 * n_up * n_lat:
         return np.eye(3)
@@ -252,7 +257,11 @@ def retarget(source: SourceMotion, skeleton: Skeleton, cfg: MotionConfig | None 
         L[:, j] = G[:, j] if p < 0 else np.swapaxes(G[:, p], -1, -2) @ G[:, j]
 
     # ------------------------------------------------------------------ root translation
-    s = _leg_length(Q, tj) / _leg_length(Prest, sj_body)
+    if all(k in sj_body for k in LEG_JOINTS):
+        s = _leg_length(Q, tj) / _leg_length(Prest, sj_body)
+    else:  # an upper-body capture: the trunk's length (hips -> head) gives the scale; the legs stand at rest
+        s = float(np.linalg.norm(Q[tj["head"]] - Q[tj["hips"]])
+                  / max(np.linalg.norm(Prest[sj_body["head"]] - Prest[sj_body["hips"]]), 1e-9))
     hips_src = P[:, sj["hips"]]
     root = Q[tj["hips"]] + s * (hips_src - hips_src[0])  # horizontal: displacement from frame 0
     root[:, 1] = s * hips_src[:, 1]  # vertical: grounded below

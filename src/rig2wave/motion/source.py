@@ -15,7 +15,7 @@ import numpy as np
 
 from rig2wave.errors import InputError
 from rig2wave.motion import rotations as rot
-from rig2wave.motion.config import REFERENCE_HIP_HEIGHT_M, UNITS_M, MotionConfig
+from rig2wave.motion.config import REFERENCE_HIP_HEIGHT_M, REFERENCE_TRUNK_M, UNITS_M, MotionConfig
 
 def _up_basis(axis: str) -> np.ndarray:
     """(3, 3) rotation taking the file's ``axis`` (e.g. "y", "-x") onto world +Y, keeping the frame
@@ -247,7 +247,9 @@ def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None, wanted=No
         raise InputError(f"BVH file '{path}': with up_axis '{up}' the character would not stand upright "
                          f"(hips -> head points along {_seen_text(seen)}); {hint}")
     rest = rest_file @ B.T
-    if cfg.unit == "auto":
+    if cfg.unit == "auto" and "left_foot" not in jmap:  # an upper-body capture: its trunk's length
+        unit = REFERENCE_TRUNK_M / max(float(np.linalg.norm(rest_file[head] - rest_file[hips])), 1e-9)
+    elif cfg.unit == "auto":
         # hip height of the rest pose, or of the frames when the rest pose does not stand on its feet
         P_world = P_file @ B.T
         rest_hip = rest[hips, 1] - rest[:, 1].min()
