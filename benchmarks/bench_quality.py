@@ -36,6 +36,7 @@ of largest secondary motion and two frames of the turn) into OUT/sheets/, plus O
 OUT/quality.md.
 
     python benchmarks/bench_quality.py --out /tmp/quality [--size 384] [--frames 72] [--only NAME ...]
+                                       [--hair-model springs|strands]
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ from rig2wave.domain import forward_kinematics, skinning_transforms
 from rig2wave.drawing import DrawingConfig
 from rig2wave.dynamics import simulate_detailed
 from rig2wave.dynamics.colliders import bone_capsules
-from rig2wave.dynamics.config import DynamicsConfig
+from rig2wave.dynamics.config import HAIR_MODELS, DynamicsConfig
 from rig2wave.evaluation import quality as Q
 from rig2wave.motion.config import MotionConfig
 from rig2wave.render.camera import Camera
@@ -271,7 +272,7 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
             m = load_motion(src, ch, acfg)
             world = forward_kinematics(ch.skeleton, m)
             kin = SKINNING["lbs"](rest, ch.skin_joints, ch.skin_weights, skinning_transforms(ch.skeleton, world))
-            res = simulate_detailed(ch, world, kin, m.fps, DynamicsConfig())
+            res = simulate_detailed(ch, world, kin, m.fps, DynamicsConfig(hair_model=args.hair_model))
             dyn = res.vertices
             mcam = Camera.fit(S, S, rest, kin[::4].reshape(-1, 3), num_frames=len(kin))
             px_per_m = mcam.height / mcam.view_height
@@ -342,6 +343,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=72, help="frames of each clip (30 fps)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", nargs="*", default=None)
+    ap.add_argument("--hair-model", default="springs", choices=HAIR_MODELS, help="DynamicsConfig.hair_model")
     args = ap.parse_args(argv)
     out = Path(args.out)
     sheets = out / "sheets"

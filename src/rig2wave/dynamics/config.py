@@ -38,6 +38,9 @@ REACH_MIN = {"hair": 0.8, "skirt": 0.0}
 #: The links' spring constant times the squared time step (dimensionless; stable below 0.5).
 LINK_STIFFNESS = 0.1
 REGION_SOURCES = ("auto", "sdi", "suggested")
+#: How hair chains move (DynamicsConfig.hair_model): "springs" (every joint pulled towards its rigid position,
+#: gravity cancelled at rest; springbone.step, as for cloth) or "strands" (springbone.strand_step).
+HAIR_MODELS = ("springs", "strands")
 
 
 @dataclass
@@ -113,6 +116,10 @@ class DynamicsConfig:
     smooth_binding: mesh-smoothing iterations of the vertex-to-chain weights (0: nearest segments only).
     cloth_smooth_m: radius (metres) over which a cloth region's displacement and its collision push-out are
     diffused along the mesh, so the sheet moves as one piece (0: per vertex).
+    hair_model: "springs" (default; every hair joint pulled towards its rigid position, gravity cancelled at
+    rest, as the cloth chains) or "strands" (full gravity with tension along each strand, bending springs in the
+    parent segment's frame falling off towards the tip by ``taper``, follow-the-leader inextensibility with
+    DFTL's velocity correction; the drawn shape is the equilibrium under gravity; springbone.strand_step).
     """
 
     mode: str = "auto"
@@ -133,6 +140,7 @@ class DynamicsConfig:
     links: bool = True
     smooth_binding: int = 4
     cloth_smooth_m: float = 0.05
+    hair_model: str = "springs"
 
     def validate(self) -> None:
         if self.mode not in MODES:
@@ -142,6 +150,8 @@ class DynamicsConfig:
                               "(override single values with dynamics.hair / dynamics.skirt)")
         if self.regions not in REGION_SOURCES:
             raise ConfigError(f"dynamics.regions = {self.regions!r}; use one of {list(REGION_SOURCES)}")
+        if self.hair_model not in HAIR_MODELS:
+            raise ConfigError(f"dynamics.hair_model = {self.hair_model!r}; use one of {list(HAIR_MODELS)}")
         check_range("dynamics", "time_step", self.time_step, 1e-4, 1.0 / 30.0)
         check_range("dynamics", "preroll_s", self.preroll_s, 0.0, 10.0)
         check_range("dynamics", "chains_hair", self.chains_hair, 1, 256)

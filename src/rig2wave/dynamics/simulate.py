@@ -22,7 +22,8 @@ from rig2wave.dynamics.chains import (Binding, Chains, bind_vertices, build_chai
 from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out_frames
 from rig2wave.dynamics.config import BEND_MIN, LINK_RANGE, REACH_MIN, LINK_STIFFNESS, DynamicsConfig
 from rig2wave.dynamics.regions import Region, find_regions
-from rig2wave.dynamics.springbone import ChainParams, relax, step
+from rig2wave.dynamics.springbone import (ChainParams, StrandParams, relax, rest_bias, rest_correction, step,
+                                          strand_relax, strand_step)
 from rig2wave.errors import ConfigError, InputError
 from rig2wave import runtime
 
@@ -55,6 +56,8 @@ class Rig:
     vertex_radius: np.ndarray  # (R, K) capsule radii for region vertices, per region (the floor)
     point_radius: np.ndarray  # (n, K) per bound vertex: never nearer a bone than at rest, nor than the body
     sheet: "Sheet | None" = None  # the cloth vertices' mesh smoothing (None: no cloth region)
+    strand: np.ndarray | None = None  # (C,) bool: chains simulated as hair strands (``strands``), not springs
+    strands: StrandParams | None = None  # the strands' constants (chains ``strand``, in order)
 
 
 @dataclass
@@ -256,7 +259,8 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
         # chain particles keep the region's radii: per-particle rest radii made the chains 3x more
         # sensitive to the frame rate (the body is interpolated between frames inside the steps)
         collide[ci] = np.where(rad > 0, rad + prm.radius, 0.0)[None]
-    if C and K.max() * cfg.time_step ** 2 > 0.5:
+    strand = np.array([cfg.hair_model == "strands" and regions[int(i)].kind == "hair" for i in chains.region], bool)
+    if C and K[~strand].max(initial=0.0) * cfg.time_step ** 2 > 0.5:
         raise ConfigError(f"dynamics: stiffness too high for time_step {cfg.time_step:.5f} s (spring constant "
                           f"{K.max():.0f}/s^2 on a {reach.min():.3f} m chain); lower the stiffness or the time_step")
     links, link_rest = lateral_links(chains) if cfg.links else (np.zeros((0, 2), np.int64), np.zeros((0, D)))
@@ -268,7 +272,43 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
     params = ChainParams(K, grav, hold, drag, chains.lengths, collide, links, link_rest, link_range,
                          LINK_STIFFNESS / cfg.time_step ** 2, bend_frac * skip, reach_frac * reach)
     sheet = _sheet(regions, binding, mesh.vertices.astype(np.float64), mesh.faces, mesh.part, cfg.cloth_smooth_m)
-    return Rig(regions, notes, chains, binding, capsules, params, vertex_radius, point_radius, sheet)
+    strands = _strand_params(chains, strand, params, cfg) if strand.any() else None
+    return Rig(regions, notes, chains, binding, capsules, params, vertex_radius, point_radius, sheet, strand, strands)
+
+
+def _strand_params(chains: Chains, strand: np.ndarray, params: ChainParams, cfg: DynamicsConfig) -> StrandParams:
+    """The StrandParams of the chains ``strand`` (C,) bool: bending constants kappa_k = s(u_k) / L_k, the
+    restoring acceleration s falling from the region's stiffness at the root to taper x it at the tip
+    (u_k: the joint's rest distance along the strand over the strand's length), so that a joint bent by a
+    small angle a is pulled back by s(u_k) a; the natural-curvature bias from ``rest_bias``; the links
+    between two strands (remapped)."""
+    idx = np.nonzero(strand)[0]
+    rest = chains.rest[idx]
+    L = chains.lengths[idx]
+    arc = np.concatenate([np.zeros((len(idx), 1)), np.cumsum(L, axis=1)[:, :-1]], axis=1)  # joint k's arc from root
+    u = arc / np.maximum(L.sum(axis=1, keepdims=True), 1e-9)
+    prm = cfg.params("hair")  # strands are hair chains
+    kappa = np.minimum(prm.stiffness * (1.0 - (1.0 - prm.taper) * u) / np.maximum(L, 1e-3),
+                       STRAND_KAPPA_DT2 / cfg.time_step ** 2)
+    d = np.diff(rest, axis=1)
+    rest_dir = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+    g = params.gravity[idx]
+    local = np.full(len(strand), -1)
+    local[idx] = np.arange(len(idx))
+    keep = strand[params.links[:, 0]] & strand[params.links[:, 1]] if len(params.links) else np.zeros(0, bool)
+    bias, tension = rest_bias(rest, g, STRAND_FTL_DAMP)
+    return StrandParams(rest_dir, kappa, bias, g, params.drag[idx], L, params.collide_radius[idx],
+                        STRAND_FTL_DAMP, tension, params.bend_min[idx] if params.bend_min.size else params.bend_min,
+                        params.reach_min[idx] if params.reach_min.size else params.reach_min,
+                        local[params.links[keep]].reshape(-1, 2), params.link_rest[keep], params.link_range[keep],
+                        params.link_k)
+
+
+#: the bending constants' ceiling times the squared time step (explicit springs: stable well below 1; a very
+#: short segment is as stiff as the time step allows)
+STRAND_KAPPA_DT2 = 0.25
+#: DFTL's velocity correction (Mueller et al. 2012 use 0.9..1)
+STRAND_FTL_DAMP = 0.9
 
 
 def _chain_drivers(rig: Rig, S: np.ndarray, joint_pos: np.ndarray):
@@ -288,15 +328,36 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
+def _take(p: ChainParams, idx: np.ndarray) -> ChainParams:
+    """The ChainParams of chains ``idx`` (links between two of them kept, remapped)."""
+    local = np.full(len(p.K), -1)
+    local[idx] = np.arange(len(idx))
+    keep = (local[p.links[:, 0]] >= 0) & (local[p.links[:, 1]] >= 0) if len(p.links) else np.zeros(0, bool)
+    return dataclasses.replace(p, K=p.K[idx], gravity=p.gravity[idx], hold=p.hold[idx], drag=p.drag[idx],
+                               length=p.length[idx], collide_radius=p.collide_radius[idx],
+                               links=local[p.links[keep]].reshape(-1, 2), link_rest=p.link_rest[keep],
+                               link_range=p.link_range[keep],
+                               bend_min=p.bend_min[idx] if p.bend_min.size else p.bend_min,
+                               reach_min=p.reach_min[idx] if p.reach_min.size else p.reach_min)
+
+
 def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: DynamicsConfig) -> tuple[np.ndarray, np.ndarray]:
     """Simulated and rigid chain joints (F, C, D+1, 3) at the frame times f / fps.
 
     The body drivers are interpolated linearly between frames at the internal steps n * dt;
-    the outputs are interpolated between the two steps around each frame time."""
+    the outputs are interpolated between the two steps around each frame time. Spring chains
+    (``springbone.step``) and hair strands (``springbone.strand_step``, chains ``rig.strand``) step side
+    by side against the same drivers."""
     _, Rs, kin, A, B = _chain_drivers(rig, S, joint_pos)
     F = S.shape[0]
     dt = cfg.time_step
     collide = cfg.collide and A.shape[1] > 0
+    strand = rig.strand if rig.strand is not None and rig.strands is not None else np.zeros(kin.shape[1], bool)
+    si, ci = np.nonzero(strand)[0], np.nonzero(~strand)[0]
+    p = _take(rig.params, ci) if len(si) else rig.params
+    kin_c, R_c = (kin[:, ci], Rs[:, ci]) if len(si) else (kin, Rs)
+    root_s, R_s = kin[:, si, 0], Rs[:, si]
+    ps = rig.strands
 
     def driver(t: float):
         u = min(max(t * fps, 0.0), F - 1.0)
@@ -304,32 +365,52 @@ def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: 
         a = u - f0 if F > 1 else 0.0
         f1 = min(f0 + 1, F - 1)
         lerp = lambda x: x[f0] * (1.0 - a) + x[f1] * a  # noqa: E731
-        return lerp(kin), lerp(Rs), (lerp(A) if collide else None), (lerp(B) if collide else None)
+        caps = (lerp(A), lerp(B)) if collide else (None, None)
+        springs = (lerp(kin_c), lerp(R_c)) + caps if len(ci) else None
+        strands = (lerp(root_s), lerp(R_s)) + caps if len(si) else None
+        return springs, strands
 
-    p = rig.params
-    xhat0, R0, A0, B0 = driver(0.0)
-    X = relax(xhat0, xhat0, R0, p, A0, B0)
-    X_prev = X.copy()
+    def advance(state, drv, pc, pss, still: bool = False):
+        (X, X_prev), (Xs, Xs_prev, corr) = state
+        moved = 0.0
+        if drv[0] is not None:
+            X, X_prev = step(X, X_prev, *drv[0], pc, dt, cfg.max_speed), X
+            moved = np.abs(X - X_prev).max() if still else 0.0
+        if drv[1] is not None:
+            Y, corr = strand_step(Xs, Xs_prev, corr, *drv[1], pss, dt, cfg.max_speed)
+            moved = max(moved, np.abs(Y - Xs).max()) if still else 0.0
+            Xs, Xs_prev = Y, Xs
+        return ((X, X_prev), (Xs, Xs_prev, corr)), moved
+
+    d0 = driver(0.0)
+    X = relax(d0[0][0], d0[0][0], d0[0][1], p, d0[0][2], d0[0][3]) if len(ci) else np.zeros((0,) + kin.shape[2:])
+    Xs = strand_relax(kin[0, si], d0[1][0], d0[1][1], ps, d0[1][2], d0[1][3]) if len(si) else X[:0]
+    state = ((X, X.copy()), (Xs, Xs.copy(), rest_correction(ps, d0[1][1], dt) if len(si) else np.zeros_like(Xs)))
     # pre-roll holding the first pose, near-critically damped so that it settles quickly
     p_pre = dataclasses.replace(p, drag=np.maximum(p.drag, 2.0 * np.sqrt(p.K.min(axis=1, initial=np.inf))))
+    ps_pre = (dataclasses.replace(ps, drag=np.maximum(ps.drag, 2.0 * np.sqrt(ps.kappa.min(axis=1, initial=np.inf))))
+              if len(si) else None)
     n_min = int(round(cfg.preroll_s / dt))
     for n_pre in range(4 * n_min):  # at least preroll_s; then on until still (slow modes), at most 4x
-        X, X_prev = step(X, X_prev, xhat0, R0, A0, B0, p_pre, dt, cfg.max_speed), X
-        if n_pre >= n_min and np.abs(X - X_prev).max() < PREROLL_STILL_M:
+        state, moved = advance(state, d0, p_pre, ps_pre, still=n_pre >= n_min)
+        if n_pre >= n_min and moved < PREROLL_STILL_M:
             break
-    X_prev = X.copy()  # the pre-roll holds the first pose: start at rest
+    (X, _), (Xs, _, corr) = state
+    state = ((X, X.copy()), (Xs, Xs.copy(), corr))  # the pre-roll holds the first pose: start at rest
     out = np.empty_like(kin)
     n = 0
     for f in runtime.progress(range(F), "dynamics", total=F):
         t_f = f / fps
         while n * dt < t_f - 1e-9:
             n += 1
-            X, X_prev = step(X, X_prev, *driver(n * dt), p, dt, cfg.max_speed), X
+            state, _ = advance(state, driver(n * dt), p, ps)
+        ((X, X_prev), (Xs, Xs_prev, _)) = state
         if n == 0:
-            out[f] = X
+            out[f, ci], out[f, si] = X, Xs
         else:
             alpha = (t_f - (n - 1) * dt) / dt
-            out[f] = X_prev + (X - X_prev) * alpha
+            out[f, ci] = X_prev + (X - X_prev) * alpha
+            out[f, si] = Xs_prev + (Xs - Xs_prev) * alpha
     return out, kin
 
 
