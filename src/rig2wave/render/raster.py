@@ -47,6 +47,13 @@ _LINE_OF_CODE = np.where(np.arange(256) > 0, (np.arange(256, dtype=np.float32) -
 
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 
+# The edge pass's pair bits (1, 2: an inner edge with the right neighbour, this pixel its front; 4, 8: the same with
+# the pixel below) -> EDGE_INNER of this pixel, of its right neighbour, of the pixel below it.
+_BITS = np.arange(256)
+_PAIR_SELF = (((_BITS & 3) == 3) | ((_BITS & 12) == 12)).astype(np.uint8)
+_PAIR_RIGHT = ((_BITS & 3) == 1).astype(np.uint8)
+_PAIR_BELOW = ((_BITS & 12) == 4).astype(np.uint8)
+
 #: Buffers drawn only when asked for (``edges``: after ``set_edges``).
 EXTRA_BUFFERS = ("edges",)
 
@@ -204,21 +211,19 @@ uniform ivec2 u_size;
 uniform float u_jump;         // occlusion: depth difference > u_jump metres
 uniform float u_cos;          // crease: n_p . n_q < u_cos
 uniform float u_inv;          // float32(1 / 32767), the snorm16 decode of Rasterizer._read
-uniform int u_kinds;          // 1 occlusion, 2 creases, 4 parts, 8 silhouette
-out uint out_edge;
-bool fg(uvec4 g) { return (g.w >> 16) != 0u; }
+uniform int u_kinds;          // 1 occlusion, 2 creases, 4 parts
+out uint out_edge;            // bits 0, 1: an inner edge with the right neighbour, p its front pixel; 2, 3: the same
+                              // with the image row below (each pair once: Rasterizer._edges flags the front pixel)
 vec3 normal(uvec4 g) {
     ivec3 s = ivec3(int(g.z << 16) >> 16, int(g.z) >> 16, int(g.w << 16) >> 16);
     return max(vec3(s) * u_inv, vec3(-1.0));
 }
-uint pair(ivec2 p, bool fp, uvec4 gp, vec3 np_, ivec2 q, bool tie) {
-    // flags of p from its pair with the neighbour q (0 outside the image); p is the front pixel of an
-    // inner edge if nearer, or as near and left of / above q (edge_map's a_front = depth_a <= depth_b)
+uint pair(uvec4 gp, vec3 np_, ivec2 q) {
+    // 1 | 2 (p is the front pixel: nearer or as near, edge_map's a_front = depth_a <= depth_b) for an inner edge
+    // between the character pixel p and q; 0 when q is outside the image or on the background
     if (q != clamp(q, ivec2(0), u_size - 1)) return 0u;
     uvec4 gq = texelFetch(u_geom, q, 0);
-    bool fq = fg(gq);
-    if (fp != fq) return (u_kinds & 8) != 0 ? (fp ? 2u : 4u) : 0u;
-    if (!fp) return 0u;
+    if ((gq.w >> 16) == 0u) return 0u;
     float dp = uintBitsToFloat(gp.x), dq = uintBitsToFloat(gq.x);
     bool inner = (u_kinds & 1) != 0 && abs(dp - dq) > u_jump;
     if ((u_kinds & 2) != 0) {
@@ -229,16 +234,13 @@ uint pair(ivec2 p, bool fp, uvec4 gp, vec3 np_, ivec2 q, bool tie) {
         inner = inner || dot3 < u_cos;
     }
     inner = inner || ((u_kinds & 4) != 0 && (gp.w >> 16) != (gq.w >> 16));
-    return inner && (tie ? dp <= dq : dp < dq) ? 1u : 0u;
+    return inner ? (dp <= dq ? 3u : 1u) : 0u;
 }
-void main() {
+void main() {  // on the character's pixels only (the depth test)
     ivec2 p = ivec2(gl_FragCoord.xy);
     uvec4 gp = texelFetch(u_geom, p, 0);
-    bool fp = fg(gp);
     vec3 np_ = normal(gp);
-    // right, left, the image row below (GL y - 1), the image row above (GL y + 1)
-    out_edge = pair(p, fp, gp, np_, p + ivec2(1, 0), true) | pair(p, fp, gp, np_, p + ivec2(-1, 0), false)
-             | pair(p, fp, gp, np_, p + ivec2(0, -1), true) | pair(p, fp, gp, np_, p + ivec2(0, 1), false);
+    out_edge = pair(gp, np_, p + ivec2(1, 0)) | (pair(gp, np_, p + ivec2(0, -1)) << 2);  // right; below (GL y - 1)
 }
 """
 
@@ -666,7 +668,7 @@ class Rasterizer:
             self._edge_vao = ctx.vertex_array(self._edge_prog, [])
         prog = self._edge_prog
         for k, v in self._edge_params.items():
-            prog[k].value = v
+            prog[k].value = v & 7 if k == "u_kinds" else v
         prog["u_inv"].value = float(np.float32(1.0 / 32767.0))
         prog["u_size"].value = (W, H)
         prog["u_geom"].value = 3
@@ -684,13 +686,18 @@ class Rasterizer:
             ctx.scissor = None
             ctx.depth_func = "<"
         raw = self._edge_fbo.read(viewport=(x0, H - y1, x1 - x0, y1 - y0), components=1, dtype="u1")
-        m = fg[y0:y1, x0:x1]
-        e = np.where(m, np.frombuffer(raw, np.uint8).reshape(y1 - y0, x1 - x0)[::-1], np.uint8(0))  # stale off m
-        if self._edge_params["u_kinds"] & 8:  # the background pixels with a character 4-neighbour
-            sil_out = cv2.dilate(m.view(np.uint8), _CROSS) > 0
-            sil_out &= ~m
-            e[sil_out] = EDGE_SIL_OUT
-        out[y0:y1, x0:x1] = e
+        m = fg[y0:y1, x0:x1].view(np.uint8)  # 0 / 1
+        pairs = cv2.flip(np.frombuffer(raw, np.uint8).reshape(y1 - y0, x1 - x0), 0)
+        pairs *= m  # stale off the character
+        # each pair's inner edge on its front pixel: this one, its right neighbour or the pixel below it
+        e = out[y0:y1, x0:x1]
+        e[:] = cv2.LUT(pairs, _PAIR_SELF)
+        e[:, 1:] |= cv2.LUT(pairs[:, :-1], _PAIR_RIGHT)
+        e[1:] |= cv2.LUT(pairs[:-1], _PAIR_BELOW)
+        if self._edge_params["u_kinds"] & 8:  # silhouette: character pixels with a background 4-neighbour (none
+            # across the image border: cv2's erode takes outside as character), background ones with a character one
+            e |= cv2.subtract(m, cv2.erode(m, _CROSS)) * np.uint8(EDGE_SIL_IN)
+            e |= cv2.subtract(cv2.dilate(m, _CROSS), m) * np.uint8(EDGE_SIL_OUT)
         return out
 
     def release(self) -> None:
