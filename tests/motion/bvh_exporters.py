@@ -323,6 +323,18 @@ def build(kind: str, frames: int = 40, clip: str = "walk") -> tuple[SourceMotion
         s.translations[:, 0] = 0.0
         s.translations[:, 1] = hips
         return _renamed(s, {}), Exporter(order="XYZ", unit_per_m=100.0, frames=frames)
+    if kind == "kinect_v2":  # Kinect v2 names: SpineBase root, side after the part (ShoulderLeft = the arm joint)
+        names = {"Hips": "SpineBase", "Spine": "SpineMid", "Spine1": "SpineShoulder", "Neck": "Neck", "Head": "Head"}
+        names.update(_side_names({"Shoulder": "Collar{Side}", "Arm": "Shoulder{Side}", "ForeArm": "Elbow{Side}",
+                                  "Hand": "Wrist{Side}", "UpLeg": "Hip{Side}", "Leg": "Knee{Side}", "Foot": "Ankle{Side}",
+                                  "ToeBase": "Foot{Side}"}))
+        return _renamed(s, names), Exporter(order="ZXY", unit_per_m=1.0, fps=30.0, frames=frames)
+    if kind == "ipi":  # iPi Soft: Hip, LowerSpine, Chest; LClavicle, LShoulder (the arm), LForearm, LThigh, LShin
+        names = {"Hips": "Hip", "Spine": "LowerSpine", "Spine1": "Chest", "Neck": "Neck", "Head": "Head"}
+        names.update(_side_names({"Shoulder": "{S}Clavicle", "Arm": "{S}Shoulder", "ForeArm": "{S}Forearm",
+                                  "Hand": "{S}Hand", "UpLeg": "{S}Thigh", "Leg": "{S}Shin", "Foot": "{S}Foot",
+                                  "ToeBase": "{S}Toe"}))
+        return _renamed(s, names), Exporter(order="ZXY", unit_per_m=100.0, fps=30.0, frames=frames)
     if kind == "upper_body":  # a seated / webcam capture: no legs below the hips
         for leg in ("RightUpLeg", "LeftUpLeg"):
             sub = [j for j in range(len(s.names)) if s.index(leg) in _chain(s.parents, j)]
@@ -341,7 +353,7 @@ def build(kind: str, frames: int = 40, clip: str = "walk") -> tuple[SourceMotion
 
 
 KINDS = ("mixamo", "cmu_cgspeed", "motionbuilder", "max_biped", "unreal", "blender_zup", "rokoko_reference",
-         "truebones_root", "xsens", "daz", "optitrack", "armature_zup", "text_oddities", "one_frame")
+         "truebones_root", "xsens", "daz", "optitrack", "armature_zup", "kinect_v2", "ipi", "text_oddities", "one_frame")
 
 
 def write(kind: str, path: Path, frames: int = 40, clip: str = "walk") -> tuple[Path, SourceMotion]:

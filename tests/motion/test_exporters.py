@@ -24,7 +24,7 @@ from rig2wave.motion.retarget import rest_facing
 #: exporter -> (up axis it writes, its frame rate)
 EXPECT = {"mixamo": ("y", 30), "cmu_cgspeed": ("y", 120), "motionbuilder": ("y", 120), "max_biped": ("z", 30),
           "unreal": ("y", 24), "blender_zup": ("z", 25), "rokoko_reference": ("y", 30), "truebones_root": ("y", 30),
-          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "armature_zup": ("y", 30), "upper_body": ("y", 30), "text_oddities": ("y", 30),
+          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "armature_zup": ("y", 30), "upper_body": ("y", 30), "kinect_v2": ("y", 30), "ipi": ("y", 30), "text_oddities": ("y", 30),
           "one_frame": ("y", 30)}
 
 
@@ -124,3 +124,15 @@ def test_legs_under_other_names_still_ask_for_a_mapping(tmp_path):
     path = E.write_exporter_bvh(tmp_path / "de.bvh", s, ex)
     with pytest.raises(InputError, match="(?s)cannot find the joints left_up_leg, left_leg, left_foot.*--mapping FILE"):
         load_source(path)
+
+
+def test_fingers_named_alike_below_both_hands_are_read(tmp_path):
+    """'Thumb1' below both hands (exporters that name fingers without a side): the second is 'Thumb1.001'
+    (it was 'appears twice' and nothing was read)."""
+    s, ex = E.build("one_frame", frames=1)
+    s = E.add_leaf(s, "LeftHand", "Thumb1", [0.02, 0.0, 0.0])
+    s = E.add_leaf(s, "RightHand", "Thumb1", [-0.02, 0.0, 0.0])
+    path = E.write_exporter_bvh(tmp_path / "t.bvh", s, ex)
+    d = parse_bvh(path)
+    assert "Thumb1" in d.names and "Thumb1.001" in d.names and d.meta["renamed_joints"] == {"Thumb1.001": "Thumb1"}
+    assert load_source(path).joint_map["left_hand"] == "LeftHand"

@@ -7,8 +7,8 @@ listed order, ``R = R_c0 @ R_c1 @ R_c2`` (BVH's intrinsic convention), degrees. 
 position channels *replace* its OFFSET for that frame. Keywords and channel names are read in any
 case (``Joint``, ``End site``, ``XROTATION``: some exporters write them so); a one-frame pose file
 may give ``Frame Time: 0`` (read as 30 fps). End Sites become leaf joints named
-``<parent>_End`` (no channels). Every malformed input raises InputError naming the file and
-line.
+``<parent>_End`` (no channels); a joint name used twice is read as ``name.001``
+(``meta["renamed_joints"]``). Every malformed input raises InputError naming the file and line.
 """
 
 from __future__ import annotations
@@ -207,12 +207,17 @@ def _parse(f, path: Path, frames_wanted) -> BvhData:
         return name
 
     open_joints: list[tuple[int, str, bool]] = []  # the joints whose block is open: (index, name, End Site)
+    renamed: dict[str, str] = {}  # a repeated joint name -> 'name.001', ... (as Blender's importer does)
 
     def open_joint(name: str, parent: int, line: int, is_end: bool) -> None:
         """Read a joint's header (name, '{', OFFSET, CHANNELS) and open its block."""
         j = len(names)
-        if name in seen:
-            raise tk.error(f"joint name '{name}' appears twice; joint names must be unique", line)
+        if name in seen:  # e.g. 'Thumb1' below both hands, or a joint named like another's End Site
+            base, k = name, 1
+            while f"{base}.{k:03d}" in seen:
+                k += 1
+            name = f"{base}.{k:03d}"
+            renamed[name] = base
         seen.add(name)
         names.append(name)
         parents.append(parent)
@@ -342,7 +347,8 @@ def _parse(f, path: Path, frames_wanted) -> BvhData:
                     raise InputError(f"BVH file '{path}', line {n + 1}: '{v}' is not a number{hint}") from None
         raise
     data = BvhData(names, np.array(parents, np.int32), np.array(offsets, np.float64), channels,
-                   np.array(end_site, bool), frames, frame_time, str(path), {"frames_in_file": in_file})
+                   np.array(end_site, bool), frames, frame_time, str(path),
+                   {"frames_in_file": in_file, **({"renamed_joints": renamed} if renamed else {})})
     _check_values(data, data_idx)
     return data
 

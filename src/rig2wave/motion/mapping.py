@@ -2,7 +2,7 @@
 
 Limbs and hips/head are matched by name through a table of naming profiles (CMU as converted
 by cgspeed, the AnimatedDrawings ``cmu1``/``fair1`` files, Mixamo with ``mixamorig:`` or
-``mixamorig_`` prefixes, Rokoko, Xsens MVN, Daz/Poser and Genesis' Bend joints, 3ds Max Biped,
+``mixamorig_`` prefixes, Rokoko, Xsens MVN, Kinect, iPi, Daz/Poser and Genesis' Bend joints, 3ds Max Biped,
 Unreal/Blender ``thigh_l``/``thigh.L`` suffixes, OptiTrack's ``LUArm``); a side token may open or close a
 name (``LeftArm``, ``lShldr``, ``upperarm_l``), and a prefix every joint shares (``Bip01 ``,
 ``Character1_``, ``Skeleton_``) is ignored; the trunk (spine, chest, neck) and head_top are
@@ -33,7 +33,8 @@ LEG_JOINTS = tuple(f"{s}_{p}" for s in ("left", "right") for p in ("up_leg", "le
 #: Naming profiles tried in order: per limb part, candidate normalised names, "{S}" = side token.
 PROFILES: dict[str, dict] = {
     # AnimatedDrawings cmu1 (and ASF-derived CMU BVHs): LeftShoulder is the shoulder *joint*.
-    "cmu_asf": {"sides": ("left", "right"), "hips": ["hips", "root"], "head": ["head"],
+    # Xsens MVN and Kinect (ShoulderLeft, ElbowLeft, ...; root SpineBase / HipCenter) name the joints so too.
+    "cmu_asf": {"sides": ("left", "right"), "hips": ["hips", "root", "spinebase", "hipcenter"], "head": ["head"],
                 "shoulder": ["{S}collar", "{S}clavicle"], "arm": ["{S}shoulder", "{S}humerus"],
                 "forearm": ["{S}elbow", "{S}radius"], "hand": ["{S}wrist"],
                 "up_leg": ["{S}hip", "{S}femur"], "leg": ["{S}knee", "{S}tibia"], "foot": ["{S}ankle", "{S}foot"]},
@@ -49,7 +50,7 @@ PROFILES: dict[str, dict] = {
                  "foot": ["{S}foot", "{S}ankle"]},
     # Daz / Poser (lShldr, rThigh, ...) and Genesis 3/8 (lShldrBend, lForearmBend, lThighBend).
     "daz": {"sides": ("l", "r"), "hips": ["hip", "hips", "pelvis"], "head": ["head"],
-            "shoulder": ["{S}collar"], "arm": ["{S}shldr", "{S}shldrbend", "{S}shoulder"],
+            "shoulder": ["{S}collar", "{S}clavicle"], "arm": ["{S}shldr", "{S}shldrbend", "{S}shoulder"],
             "forearm": ["{S}forearm", "{S}forearmbend"], "hand": ["{S}hand"], "up_leg": ["{S}thigh", "{S}thighbend"],
             "leg": ["{S}shin"], "foot": ["{S}foot"]},
 }
