@@ -95,9 +95,11 @@ def test_context_is_reused_across_frames():
 
 
 def test_partial_clears_leave_no_trace_of_earlier_frames():
-    """Each draw clears only where the draws before it wrote (colour and depth: the previous draw's box; the
-    packed target: every box since the edge pass cleared it): a rasterizer that drew other frames, with other
-    buffers and another background, returns exactly what a fresh one returns, every buffer."""
+    """Each draw clears only the previous draw's box (colour and depth; the packed target is never cleared but
+    every MAX_TAG draws: the edge pass takes another draw's tag as background): a rasterizer that drew other
+    frames, with other buffers and another background, returns exactly what a fresh one returns, every buffer,
+    also across the tags' wrap."""
+    from rig2wave.render.raster import MAX_TAG
     from rig2wave.style import StyleConfig, edge_params
 
     c = boxes_character()
@@ -107,20 +109,26 @@ def test_partial_clears_leave_no_trace_of_earlier_frames():
     sequence = [(0, ("color", "alpha")), (1, every), (2, ("color", "alpha", "depth")), (0, ("color", "alpha", "edges")),
                 (3, every), (1, ("color", "alpha", "line", "edges")), (2, every)]
     backgrounds = [(255, 255, 255), (255, 255, 255), (10, 20, 30), (10, 20, 30), (255, 255, 255), (0, 0, 0), (0, 0, 0)]
-    with Rasterizer(48, 40) as used:
-        used.set_character(c)
-        used.set_edges(**edge_params(StyleConfig()))
-        got = [used.render(c.mesh.vertices + moves[k], cam, buffers=b, background=bg)
-               for (k, b), bg in zip(sequence, backgrounds)]
-    for ((k, b), bg), g in zip(zip(sequence, backgrounds), got):
+    got = []
+    for tag in (None, MAX_TAG - 2):  # the tags wrap at the fourth draw, back to the tag of a draw beside it
+        with Rasterizer(48, 40) as used:
+            used.set_character(c)
+            used.set_edges(**edge_params(StyleConfig()))
+            if tag is not None:
+                used.render(c.mesh.vertices + [0.08, 0.0, 0.5], cam, buffers=every)  # tag 1, 1-2 px aside, 0.5 m off
+                used._tag = tag
+            got.append([used.render(c.mesh.vertices + moves[k], cam, buffers=b, background=bg)
+                        for (k, b), bg in zip(sequence, backgrounds)])
+    for i, ((k, b), bg) in enumerate(zip(sequence, backgrounds)):
         with Rasterizer(48, 40) as fresh:
             fresh.set_character(c)
             fresh.set_edges(**edge_params(StyleConfig()))
             w = fresh.render(c.mesh.vertices + moves[k], cam, buffers=b, background=bg)
-        assert set(g) == set(w)
-        for name in w:
-            np.testing.assert_array_equal(g[name], w[name], err_msg=f"pose {k}, {name}")
-    assert not got[4]["alpha"].any() and got[6]["alpha"].any()  # pose 3 leaves the image
+        for g in (got[0][i], got[1][i]):
+            assert set(g) == set(w)
+            for name in w:
+                np.testing.assert_array_equal(g[name], w[name], err_msg=f"draw {i}, pose {k}, {name}")
+    assert not got[0][4]["alpha"].any() and got[0][6]["alpha"].any()  # pose 3 leaves the image
 
 
 def test_missing_egl_is_a_clear_error(monkeypatch):

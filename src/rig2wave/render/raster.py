@@ -66,6 +66,13 @@ MAX_GPU_JOINTS = 64
 #: Most influences per vertex the GPU skinning path takes (two ivec4 / vec4 attributes).
 MAX_INFLUENCES = 8
 
+#: Tags of the packed target (8 bits; 0 = cleared): draws MAX_TAG apart share one, so the target is cleared
+#: once every MAX_TAG draws.
+MAX_TAG = 255
+
+#: Parts the packed target holds (part + 1 in 8 bits).
+MAX_PARTS = 255
+
 #: Vertex positions: given per frame, or skinned in the vertex shader (LBS / DQS).
 MODES = {"given": 0, "lbs": 1, "dqs": 2}
 
@@ -73,7 +80,8 @@ MODES = {"given": 0, "lbs": 1, "dqs": 2}
 # work its buffers need. llvmpipe's cost grows with every varying and, steeply, with a third render
 # target (about 3x the fragment cost of two at 500x500), so everything but the face id is packed
 # into two targets: RGBA8 (colour, alpha = coverage code of the line buffer) and RGBA32UI (depth and
-# attr as float bits, the face normal as 3 x snorm16, part + 1 in the last 16 bits).
+# attr as float bits, the face normal as 3 x snorm16, part + 1 in bits 16-23 of the last word and the draw's tag
+# in bits 24-31: the edge pass takes a pixel of another tag as background, so the packed target needs no clearing).
 _VERT = """
 uniform mat4 u_view;
 uniform mat4 u_proj;
@@ -158,7 +166,8 @@ in float v_attr;
 #endif
 layout(location = 0) out vec4 out_color;   // rgb, alpha = (1 + 254 line) / 255 (0 = background)
 #if GEOM
-layout(location = 1) out uvec4 out_geom;   // depth bits, attr bits, snorm16 (nx, ny), snorm16 nz | part + 1
+layout(location = 1) out uvec4 out_geom;   // depth bits, attr bits, snorm16 (nx, ny), snorm16 nz | part + 1 | tag
+uniform uint u_tag;           // 1..MAX_TAG, a new one per draw (Rasterizer._tag)
 #endif
 #if FACE
 layout(location = 2) out vec4 out_face;    // face id
@@ -185,7 +194,7 @@ void main() {
     n = gl_FrontFacing ? n : -n;
 #endif
     out_geom = uvec4(floatBitsToUint(-v_cam.z), floatBitsToUint(v_attr), snorm16(n.x) | (snorm16(n.y) << 16),
-                     snorm16(n.z) | (uint(int(v_part) + 1) << 16));
+                     snorm16(n.z) | (uint(int(v_part) + 1) << 16) | (u_tag << 24));
 #endif
 #if FACE
     out_face = vec4(float(gl_PrimitiveID));
@@ -206,7 +215,8 @@ void main() {  // one triangle covering the viewport
 
 _EDGE_FRAG = """
 #version 330
-uniform usampler2D u_geom;    // packed target: depth bits, attr bits, snorm16 normal, part + 1 (cleared: 0 = background)
+uniform usampler2D u_geom;    // packed target: depth bits, attr bits, snorm16 normal, part + 1, tag
+uniform uint u_tag;           // the tag of the draw the pass reads: other tags (earlier draws, the clear's 0) are background
 uniform ivec2 u_size;
 uniform float u_jump;         // occlusion: depth difference > u_jump metres
 uniform float u_cos;          // crease: n_p . n_q < u_cos
@@ -223,7 +233,7 @@ uint pair(uvec4 gp, vec3 np_, ivec2 q) {
     // between the character pixel p and q; 0 when q is outside the image or on the background
     if (q != clamp(q, ivec2(0), u_size - 1)) return 0u;
     uvec4 gq = texelFetch(u_geom, q, 0);
-    if ((gq.w >> 16) == 0u) return 0u;
+    if ((gq.w >> 24) != u_tag) return 0u;
     float dp = uintBitsToFloat(gp.x), dq = uintBitsToFloat(gq.x);
     bool inner = (u_kinds & 1) != 0 && abs(dp - dq) > u_jump;
     if ((u_kinds & 2) != 0) {
@@ -318,14 +328,14 @@ class Rasterizer:
         self._clear_face = ctx.framebuffer(color_attachments=[self._targets[2]])  # face id -1 on the background
         self._edge_target = ctx.texture(size, 1, dtype="u1")  # written (and read) inside the character's box only
         self._edge_fbo = ctx.framebuffer(color_attachments=[self._edge_target], depth_attachment=self._depth)
-        self._clear_geom = ctx.framebuffer(color_attachments=[self._targets[1]])  # for the edge pass: 0 = background
+        self._clear_geom = ctx.framebuffer(color_attachments=[self._targets[1]])  # tag 0: background
         self._edge_prog = None
         self._edge_params: dict | None = None
         # Where the targets may hold drawn pixels, as GL viewports (x, y, w, h), None = nowhere: each draw clears
         # only the previous draw's box (colour + depth; the packed target: every box drawn since the edge pass
         # last cleared it), not the whole frame; everything outside stays the cleared values.
         self._dirty: tuple | None = (0, 0, self.width, self.height)
-        self._geom_dirty: tuple | None = (0, 0, self.width, self.height)
+        self._tag = MAX_TAG  # the packed target's tag of the last draw; the first draw clears it (tag 0) and takes 1
         self._cleared_with = None  # the background colour of the last clear
         self._programs: dict[tuple, object] = {}
         self._vaos: dict[tuple, object] = {}
@@ -372,6 +382,8 @@ class Rasterizer:
             b.release()
         self._vaos = {}
         self.render_mesh = None
+        if len(part) and (part.min() < 0 or part.max() >= MAX_PARTS):
+            raise ValueError(f"the rasterizer draws parts 0..{MAX_PARTS - 1}, got {part.min():g}..{part.max():g}")
         self.num_vertices = V
         static = np.concatenate([np.asarray(rest_vertices, np.float32), np.asarray(rest_normals, np.float32),
                                  part[:, None]], 1)
@@ -581,20 +593,18 @@ class Rasterizer:
         self._cleared_with = bg
         if face:
             self._clear_face.clear(-1.0)
-        if "edges" in buffers and self._geom_dirty is not None:
-            self._clear_geom.clear(viewport=self._geom_dirty)
-            self._geom_dirty = None
-        geom_before = self._geom_dirty
-        if targets >= 2:
-            self._geom_dirty = full
+        if geom:  # a new tag (after MAX_TAG draws the target is cleared to tag 0 and they start again)
+            if self._tag >= MAX_TAG:
+                self._clear_geom.clear()
+                self._tag = 0
+            self._tag += 1
+            prog["u_tag"].value = self._tag
         fbo.use()
         ctx.viewport = full
         vao.render(self._triangles)
         out, box = self._read(fbo, buffers, targets)
         # the pixels this draw wrote lie in box (every drawn fragment has alpha >= 1 / 255)
         self._dirty = None if box is None else (box[2], self.height - box[1], box[3] - box[2], box[1] - box[0])
-        if targets >= 2:
-            self._geom_dirty = _union(geom_before, self._dirty)
         return out
 
     def _read_target(self, fbo, i: int, components: int, dtype: str, box=None) -> np.ndarray:
@@ -639,13 +649,13 @@ class Rasterizer:
                     np.copyto(out["depth"][crop], g[..., 0].view(np.float32), where=m)
                 if "attr" in buffers:
                     np.copyto(out["attr"][crop], g[..., 1].view(np.float32), where=m)
-                s16 = g[..., 2:].view(np.int16)  # (h, w, 4): nx, ny, nz (snorm16), part + 1 (uint16)
+                s16 = g[..., 2:].view(np.int16)  # (h, w, 4): nx, ny, nz (snorm16), part + 1 | tag << 8 (uint16)
                 if "normal" in buffers:
                     n = out["normal"][crop]
                     np.multiply(s16[..., :3], np.float32(1.0 / 32767.0), out=n, where=m[..., None], casting="unsafe")
                     np.maximum(n, np.float32(-1.0), out=n)
-                if "part" in buffers:  # uint16 part + 1 minus 1 into int16 (0 - 1 wraps to -1, as before)
-                    np.subtract(s16[..., 3].view(np.uint16), np.uint16(1), out=out["part"][crop], where=m,
+                if "part" in buffers:  # part + 1 (the low byte) minus 1 into int16
+                    np.subtract(s16[..., 3].view(np.uint16) & np.uint16(0xFF), np.uint16(1), out=out["part"][crop], where=m,
                                 casting="unsafe")
         if "edges" in buffers:
             out["edges"] = self._edges(fg, box)
@@ -671,6 +681,7 @@ class Rasterizer:
             prog[k].value = v & 7 if k == "u_kinds" else v
         prog["u_inv"].value = float(np.float32(1.0 / 32767.0))
         prog["u_size"].value = (W, H)
+        prog["u_tag"].value = self._tag
         prog["u_geom"].value = 3
         self._targets[1].use(3)
         ctx.disable(ctx.CULL_FACE)
@@ -730,14 +741,6 @@ def line_level(lines: np.ndarray, lod: float) -> np.ndarray:
 
     out = level(k)
     return out if t == 0 else out * (np.float32(1.0) - t) + level(k + 1) * t
-
-
-def _union(a: tuple | None, b: tuple | None) -> tuple | None:
-    """The smallest viewport (x, y, w, h) holding both (None: empty)."""
-    if a is None or b is None:
-        return a if b is None else b
-    x0, y0 = min(a[0], b[0]), min(a[1], b[1])
-    return (x0, y0, max(a[0] + a[2], b[0] + b[2]) - x0, max(a[1] + a[3], b[1] + b[3]) - y0)
 
 
 def reference_render(vertices, faces, rest_vertices, rest_normals, part, attr, front, back,
