@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
+import threading
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -158,18 +159,70 @@ def deform(character: Character, motion: Motion, cfg: AnimateConfig,
     return world, (skinned if dynamic is None else dynamic)
 
 
+class ClipTransforms:
+    """The clip's joint transforms (F, J, 4, 4) float32 computed on demand from ``motion``, ``chunk`` frames at
+    a time (the chunk of the last frame read is cached): world transforms (``forward_kinematics``) or, with
+    ``skinning``, their ``skinning_transforms``. ``t[f]``, ``t[f, ...]`` and ``t[a:b]`` equal the rows of the
+    whole-clip array bit for bit (every frame is computed on its own); ``len``, ``shape``; ``np.asarray(t)``
+    builds the whole clip. No (F, J, 4, 4) array is held: memory flat in clip length. Thread-safe."""
+
+    def __init__(self, skeleton, motion: Motion, skinning: bool = False, chunk: int = 64) -> None:
+        self.skeleton, self.motion, self.skinning, self.chunk = skeleton, motion, bool(skinning), int(chunk)
+        self.dtype, self.ndim = np.dtype(np.float32), 4
+        self._lock = threading.Lock()
+        self._start, self._data = -1, None
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        return (self.motion.num_frames, self.skeleton.num_joints, 4, 4)
+
+    def __len__(self) -> int:
+        return self.motion.num_frames
+
+    def frames(self, start: int, stop: int) -> np.ndarray:
+        """(stop - start, J, 4, 4) float32: the transforms of frames start .. stop."""
+        m = self.motion
+        G = forward_kinematics(self.skeleton, Motion(m.rotations[start:stop], m.root_positions[start:stop], m.fps))
+        return skinning_transforms(self.skeleton, G) if self.skinning else G
+
+    def __getitem__(self, key):
+        if isinstance(key, tuple) and key and isinstance(key[0], (int, np.integer, slice)):  # frames, then the rest
+            head = self[key[0]]
+            return head[(slice(None),) + key[1:]] if isinstance(key[0], slice) else head[key[1:]]
+        if isinstance(key, (int, np.integer)):
+            f = int(key) + (len(self) if key < 0 else 0)
+            if not 0 <= f < len(self):
+                raise IndexError(key)
+            start = f - f % self.chunk
+            with self._lock:
+                if start != self._start:
+                    self._data = None  # not held while the next chunk is computed
+                    self._data, self._start = self.frames(start, min(len(self), start + self.chunk)), start
+                return self._data[f - start]
+        if isinstance(key, slice):
+            start, stop, step = key.indices(len(self))
+            if step == 1:
+                return self.frames(start, max(start, stop))
+        return np.asarray(self)[key]
+
+    def __array__(self, dtype=None, copy=None):
+        out = self.frames(0, len(self))
+        return out if dtype is None else out.astype(dtype)
+
+
 def dynamics_offsets(character: Character, motion: Motion, cfg: AnimateConfig, report: dict | None = None,
-                     keep: dict | None = None):
-    """What the GPU skinning path uploads: world transforms (F, J, 4, 4), the indices (n,) of the
+                     keep: dict | None = None, spool_dir: str | Path | None = None):
+    """What the GPU skinning path uploads: world transforms (F, J, 4, 4) (a :class:`ClipTransforms`), the indices (n,) of the
     vertices the secondary dynamics drive and their displacements from plain skinning, (F, n, 3) float32
     metres read frame by frame and computed in frame chunks (rig2wave.dynamics.simulate.Offsets: memory
     flat in clip length; n = 0 with dynamics off or no dynamic region); ``report``, ``keep`` as in
     :func:`deform`, except that with ``keep`` the secondary-motion figure is gathered from the chunks as the
     renderer reads them (``keep["motion_figure"]``, a :class:`_StreamedMotion`: its ``result()`` once every
-    frame was read), without ``keep`` at once (one more pass over the displacements)."""
+    frame was read), without ``keep`` at once (one more pass over the displacements). The simulated chain
+    joints are spooled to unnamed temporary files in ``spool_dir`` (None: the system's temporary folder)."""
     from rig2wave.dynamics.simulate import Offsets, simulate_streamed
 
-    world = forward_kinematics(character.skeleton, motion)
+    world = ClipTransforms(character.skeleton, motion)
     if cfg.dynamics.mode == "off":
         return world, np.zeros(0, np.int64), np.zeros((len(world), 0, 3), np.float32)
 
@@ -177,7 +230,7 @@ def dynamics_offsets(character: Character, motion: Motion, cfg: AnimateConfig, r
         return SKINNING[cfg.skinning](character.mesh.vertices[idx], character.skin_joints[idx],
                                       character.skin_weights[idx], skinning_transforms(character.skeleton, w))
 
-    res = simulate_streamed(character, world, motion.fps, cfg.dynamics, skin)
+    res = simulate_streamed(character, world, motion.fps, cfg.dynamics, skin, spool_dir=spool_dir)
     offsets = Offsets(res)
     if keep is not None:
         keep["dynamics"] = res
@@ -193,20 +246,24 @@ def dynamics_offsets(character: Character, motion: Motion, cfg: AnimateConfig, r
     return world, res.vertex, offsets
 
 
+#: distances (float32, 4 bytes each) the secondary-motion figure keeps for its p95 (frame-strided beyond)
+MOTION_FIGURE_SAMPLES = 1_000_000
+
+
 class _StreamedMotion:
     """The secondary-motion figure of :func:`deform` (metres, rig2wave.dynamics.metrics) of the streamed
     displacements ``offsets`` (rig2wave.dynamics.simulate.Offsets), gathered from its chunks as they are
     computed (``add``: each chunk once, any order): mean and max exact; p95 over at most ``max_samples``
-    (frame-strided beyond)."""
+    (None: MOTION_FIGURE_SAMPLES; frame-strided beyond)."""
 
-    def __init__(self, character: Character, res, offsets, max_samples: int = 4_000_000) -> None:
+    def __init__(self, character: Character, res, offsets, max_samples: int | None = None) -> None:
         sdi = character.sdi_weight
         w = sdi if sdi is not None and np.any(sdi > 0) else res.weight
         self.inside_all = int((w >= 0.5).sum())
         wv = w[res.vertex]
         self.inside, self.outside = wv >= 0.5, wv == 0
         self.offsets, self.F = offsets, len(offsets)
-        self.stride = max(1, -(-self.F * self.inside_all // max_samples))
+        self.stride = max(1, -(-self.F * self.inside_all // (max_samples or MOTION_FIGURE_SAMPLES)))
         self.total, self.peak, self.leak, self.kept = 0.0, 0.0, 0.0, {}
         offsets.on_chunk = self.add
 
@@ -440,10 +497,10 @@ def animate(character: Character, motion: str | Path | Motion, cfg: AnimateConfi
     with timings("skinning"):
         gpu = gpu_skinning(character, cfg)
         if gpu and cfg.dynamics.mode == "off":
-            world, moved, offsets = forward_kinematics(character.skeleton, m), None, None
+            world, moved, offsets = ClipTransforms(character.skeleton, m), None, None
         else:
-            world, moved, offsets = dynamics_offsets(character, m, cfg, dyn_report, kept)
-        S = skinning_transforms(character.skeleton, world)
+            world, moved, offsets = dynamics_offsets(character, m, cfg, dyn_report, kept, spool_dir=out_dir.parent)
+        S = ClipTransforms(character.skeleton, m, skinning=True)  # world and S per frame chunk: flat in F
         verts = None
         if not gpu:  # CPU skinning in frame chunks (no (F, V, 3) array); the displacements go into verts
             verts, offsets = CpuVertices(character, S, cfg.skinning, moved, offsets), None

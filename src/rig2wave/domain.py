@@ -171,6 +171,7 @@ def forward_kinematics(skeleton: Skeleton, motion: Motion) -> np.ndarray:
 
 def skinning_transforms(skeleton: Skeleton, world: np.ndarray) -> np.ndarray:
     """S_j = G_j @ inv(G_j_rest) for world transforms (F, J, 4, 4) -> (F, J, 4, 4) float32."""
+    world = np.asarray(world)  # also a clip computed per frame chunk (rig2wave.animate.ClipTransforms)
     S = world.copy()
     # inv([I | r]) = [I | -r]  =>  S = [R | t - R r]
     S[..., :3, 3] = world[..., :3, 3] - np.einsum("fjab,jb->fja", world[..., :3, :3], skeleton.rest_positions)

@@ -194,3 +194,20 @@ def test_character_stops_hair_lags_then_settles(ch):
     # the swing decays like its envelope: within 5 % after settle_s (allow 1.3x)
     quiet = np.nonzero(np.convolve(after > band, np.ones(10), "valid") == 0)[0]
     assert len(quiet) and quiet[0] <= peak + 1.3 * settle_s * fps, (peak, quiet[:1])
+
+
+def test_simulate_is_the_module_and_calling_it_simulates(ch):
+    import importlib
+    import types
+
+    import rig2wave.dynamics
+    import rig2wave.dynamics.simulate as module
+
+    assert isinstance(module, types.ModuleType) and module is importlib.import_module("rig2wave.dynamics.simulate")
+    assert rig2wave.dynamics.simulate is module and simulate is module and callable(module.build_rig)
+    m = synth.motion(ch.skeleton, "sway", 0.3, 30)
+    world, skinned = synth.pose(ch, m)
+    report: dict = {}
+    got = simulate(ch, world, skinned, 30, DynamicsConfig(), report)  # the public function, as before
+    assert np.array_equal(got, simulate_detailed(ch, world, skinned, 30, DynamicsConfig()).vertices)
+    assert report["chains"] > 0

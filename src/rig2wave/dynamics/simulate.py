@@ -25,6 +25,7 @@ from rig2wave.dynamics.regions import Region, find_regions
 from rig2wave.dynamics.springbone import (ChainParams, StrandParams, relax, rest_bias, rest_correction, step,
                                           strand_relax, strand_step)
 from rig2wave.errors import ConfigError, InputError
+from rig2wave.io.spool import FrameSpool
 from rig2wave import runtime
 
 
@@ -176,7 +177,8 @@ def _check_inputs(character: Character, world: np.ndarray, skinned: np.ndarray |
         raise InputError(f"dynamics: skinned vertices must be ({world.shape[0]}, {V}, 3), got {skinned.shape}")
     if not (np.isfinite(fps) and fps > 0):
         raise InputError(f"dynamics: fps must be a positive number, got {fps!r}")
-    if not (np.isfinite(world).all() and (skinned is None or np.isfinite(skinned).all())):
+    finite = all(np.isfinite(world[f0:f0 + 256]).all() for f0 in range(0, world.shape[0], 256))  # chunks: world
+    if not (finite and (skinned is None or np.isfinite(skinned).all())):  # may be computed per frame chunk
         raise InputError("dynamics: the motion holds NaN/inf values; check the motion file")
 
 
@@ -341,30 +343,46 @@ def _take(p: ChainParams, idx: np.ndarray) -> ChainParams:
                                reach_min=p.reach_min[idx] if p.reach_min.size else p.reach_min)
 
 
-def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: DynamicsConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Simulated and rigid chain joints (F, C, D+1, 3) at the frame times f / fps.
+#: frames of body drivers (and of chain outputs) the chain simulation holds at a time
+CHAIN_CHUNK = 256
 
-    The body drivers are interpolated linearly between frames at the internal steps n * dt;
-    the outputs are interpolated between the two steps around each frame time. Spring chains
+
+def chain_frames(rig: Rig, drivers, F: int, fps: float, cfg: DynamicsConfig, chunk: int | None = None):
+    """The chain simulation of ``run_chains``, in frame order and ``chunk`` frames at a time: yields (start,
+    joints, kin), the simulated and rigid chain joints (f, C, D+1, 3) of frames start .. start + f.
+    ``drivers(frames)`` -> ``_chain_drivers`` of a slice of the F frames. Only a window of about ``chunk``
+    frames of drivers is held (the steps move forward in time); the state carried between chunks (the
+    particles at the last two internal steps, the step count) is the whole-clip loop's, so the frames are
+    the same bit for bit whatever ``chunk`` (None: CHAIN_CHUNK; memory flat in clip length). Spring chains
     (``springbone.step``) and hair strands (``springbone.strand_step``, chains ``rig.strand``) step side
     by side against the same drivers."""
-    _, Rs, kin, A, B = _chain_drivers(rig, S, joint_pos)
-    F = S.shape[0]
+    chunk = int(chunk or CHAIN_CHUNK)
     dt = cfg.time_step
-    collide = cfg.collide and A.shape[1] > 0
-    strand = rig.strand if rig.strand is not None and rig.strands is not None else np.zeros(kin.shape[1], bool)
+    collide = cfg.collide and len(rig.capsules.joints) > 0
+    C = rig.chains.rest.shape[0]
+    strand = rig.strand if rig.strand is not None and rig.strands is not None else np.zeros(C, bool)
     si, ci = np.nonzero(strand)[0], np.nonzero(~strand)[0]
     p = _take(rig.params, ci) if len(si) else rig.params
-    kin_c, R_c = (kin[:, ci], Rs[:, ci]) if len(si) else (kin, Rs)
-    root_s, R_s = kin[:, si, 0], Rs[:, si]
     ps = rig.strands
+
+    def window(sl: slice):  # springs' rigid joints and anchors, strands' roots and anchors, capsule ends
+        _, Rs, kin, A, B = drivers(sl)
+        kin_c, R_c = (kin[:, ci], Rs[:, ci]) if len(si) else (kin, Rs)
+        return kin_c, R_c, kin[:, si, 0], Rs[:, si], A, B
+
+    win = {"lo": 0, "hi": 0, "d": None}  # window(frames lo .. hi)
 
     def driver(t: float):
         u = min(max(t * fps, 0.0), F - 1.0)
         f0 = min(int(math.floor(u)), max(F - 2, 0))
         a = u - f0 if F > 1 else 0.0
         f1 = min(f0 + 1, F - 1)
-        lerp = lambda x: x[f0] * (1.0 - a) + x[f1] * a  # noqa: E731
+        if f0 < win["lo"] or f1 >= win["hi"]:  # the steps only move forward: the next window starts at f0
+            win["lo"], win["hi"] = f0, min(F, f0 + chunk + 1)
+            win["d"] = window(slice(win["lo"], win["hi"]))
+        kin_c, R_c, root_s, R_s, A, B = win["d"]
+        i0, i1 = f0 - win["lo"], f1 - win["lo"]
+        lerp = lambda x: x[i0] * (1.0 - a) + x[i1] * a  # noqa: E731
         caps = (lerp(A), lerp(B)) if collide else (None, None)
         springs = (lerp(kin_c), lerp(R_c)) + caps if len(ci) else None
         strands = (lerp(root_s), lerp(R_s)) + caps if len(si) else None
@@ -383,8 +401,9 @@ def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: 
         return ((X, X_prev), (Xs, Xs_prev, corr)), moved
 
     d0 = driver(0.0)
-    X = relax(d0[0][0], d0[0][0], d0[0][1], p, d0[0][2], d0[0][3]) if len(ci) else np.zeros((0,) + kin.shape[2:])
-    Xs = strand_relax(kin[0, si], d0[1][0], d0[1][1], ps, d0[1][2], d0[1][3]) if len(si) else X[:0]
+    kin0 = drivers(slice(0, 1))[2][0]
+    X = relax(d0[0][0], d0[0][0], d0[0][1], p, d0[0][2], d0[0][3]) if len(ci) else np.zeros((0,) + kin0.shape[1:])
+    Xs = strand_relax(kin0[si], d0[1][0], d0[1][1], ps, d0[1][2], d0[1][3]) if len(si) else X[:0]
     state = ((X, X.copy()), (Xs, Xs.copy(), rest_correction(ps, d0[1][1], dt) if len(si) else np.zeros_like(Xs)))
     # pre-roll holding the first pose, near-critically damped so that it settles quickly
     p_pre = dataclasses.replace(p, drag=np.maximum(p.drag, 2.0 * np.sqrt(p.K.min(axis=1, initial=np.inf))))
@@ -397,20 +416,39 @@ def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: 
             break
     (X, _), (Xs, _, corr) = state
     state = ((X, X.copy()), (Xs, Xs.copy(), corr))  # the pre-roll holds the first pose: start at rest
-    out = np.empty_like(kin)
     n = 0
-    for f in runtime.progress(range(F), "dynamics", total=F):
-        t_f = f / fps
-        while n * dt < t_f - 1e-9:
-            n += 1
-            state, _ = advance(state, driver(n * dt), p, ps)
-        ((X, X_prev), (Xs, Xs_prev, _)) = state
-        if n == 0:
-            out[f, ci], out[f, si] = X, Xs
-        else:
-            alpha = (t_f - (n - 1) * dt) / dt
-            out[f, ci] = X_prev + (X - X_prev) * alpha
-            out[f, si] = Xs_prev + (Xs - Xs_prev) * alpha
+    frames = iter(runtime.progress(range(F), "dynamics", total=F))
+    for start in range(0, F, chunk):
+        kin_out = drivers(slice(start, min(F, start + chunk)))[2]
+        out = np.empty_like(kin_out)
+        for f in range(start, start + len(out)):
+            next(frames)
+            t_f = f / fps
+            while n * dt < t_f - 1e-9:
+                n += 1
+                state, _ = advance(state, driver(n * dt), p, ps)
+            ((X, X_prev), (Xs, Xs_prev, _)) = state
+            if n == 0:
+                out[f - start, ci], out[f - start, si] = X, Xs
+            else:
+                alpha = (t_f - (n - 1) * dt) / dt
+                out[f - start, ci] = X_prev + (X - X_prev) * alpha
+                out[f - start, si] = Xs_prev + (Xs - Xs_prev) * alpha
+        yield start, out, kin_out
+    next(frames, None)  # closes the progress bar
+
+
+def run_chains(rig: Rig, S: np.ndarray, joint_pos: np.ndarray, fps: float, cfg: DynamicsConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Simulated and rigid chain joints (F, C, D+1, 3) at the frame times f / fps, for skinning transforms
+    S (F, J, 4, 4) and joint positions (F, J, 3) (float64).
+
+    The body drivers are interpolated linearly between frames at the internal steps n * dt;
+    the outputs are interpolated between the two steps around each frame time (``chain_frames``)."""
+    F = S.shape[0]
+    C, D1 = rig.chains.rest.shape[:2]
+    out, kin = np.empty((F, C, D1, 3)), np.empty((F, C, D1, 3))
+    for start, x, k in chain_frames(rig, lambda sl: _chain_drivers(rig, S[sl], joint_pos[sl]), F, fps, cfg):
+        out[start:start + len(x)], kin[start:start + len(x)] = x, k
     return out, kin
 
 
@@ -532,7 +570,8 @@ def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarr
 class StreamedDynamics:
     """The secondary dynamics of a clip computed lazily, frame chunk by frame chunk (memory flat in clip
     length: no (F, V, 3) array). vertex: (n,) sorted indices of the vertices the chains drive; weight: (V,)
-    region weight; joints / kin_joints: (F, C, D+1, 3) simulated and rigid chain joints; rig; report.
+    region weight; joints / kin_joints: (F, C, D+1, 3) simulated and rigid chain joints (FrameSpools, read
+    by frame slices, or arrays); rig; report.
     ``displacement(frames)`` -> (f, n, 3) float32 metres, the driven minus the plainly skinned positions
     of ``vertex`` (``drive_region``, the same math as ``drive_vertices``: frames are independent, so
     the result does not depend on the chunking)."""
@@ -591,6 +630,7 @@ class Offsets:
             raise IndexError(f)
         start = f - f % self.chunk
         if start != self._start:
+            self._data = None  # the chunk before is not held while the next one is computed
             self._data, self._start = self.compute_chunk(start), start
         return self._data[f - start]
 
@@ -607,22 +647,41 @@ class Offsets:
 
 
 def simulate_streamed(character: Character, world: np.ndarray, fps: float, cfg: DynamicsConfig, skin,
-                      rig: Rig | None = None) -> StreamedDynamics:
+                      rig: Rig | None = None, spool_dir=None) -> StreamedDynamics:
     """The chains of ``simulate_detailed`` for world (F, J, 4, 4) at ``fps``; the vertices are driven later,
-    per frame chunk (StreamedDynamics). ``skin(idx, world_chunk) -> (f, n, 3)`` skins vertices ``idx``."""
+    per frame chunk (StreamedDynamics). ``skin(idx, world_chunk) -> (f, n, 3)`` skins vertices ``idx``.
+    The chain joints are kept in FrameSpools (``spool_chains``; ``spool_dir``: where their unnamed files go);
+    ``world`` may be any (F, J, 4, 4) object read by frame slices (``world[a:b]``), it is never read whole."""
     t0 = time.perf_counter()
     cfg.validate()
-    world = np.asarray(world)
+    world = world if hasattr(world, "shape") else np.asarray(world)  # or per frame chunk (animate.ClipTransforms)
     _check_inputs(character, world, None, fps)
     empty = np.zeros((world.shape[0], 0, cfg.segments + 1, 3))
     rig, weight, report = _start(character, cfg, rig)
     if rig is None:
         return StreamedDynamics(None, weight, empty, empty, report, world, skin, False)
-    S = skinning_transforms(character.skeleton, world).astype(np.float64)
-    joints, kin = run_chains(rig, S, world[..., :3, 3].astype(np.float64), float(fps), cfg)
-    del S
+    joints, kin = spool_chains(character, rig, world, float(fps), cfg, spool_dir)
     report["seconds"] = round(time.perf_counter() - t0, 4)
     return StreamedDynamics(rig, weight, joints, kin, report, world, skin, cfg.collide)
+
+
+def spool_chains(character: Character, rig: Rig, world: np.ndarray, fps: float, cfg: DynamicsConfig,
+                 spool_dir=None) -> tuple[FrameSpool, FrameSpool]:
+    """``run_chains`` for world (F, J, 4, 4), its drivers computed from ``world`` per frame chunk and its
+    outputs written to two FrameSpools (unnamed temporary files in ``spool_dir``, None: the system's): the
+    same (F, C, D+1, 3) float64 values, memory flat in clip length."""
+    C, D1 = rig.chains.rest.shape[:2]
+    joints, kin = FrameSpool((C, D1, 3), np.float64, spool_dir), FrameSpool((C, D1, 3), np.float64, spool_dir)
+
+    def drivers(sl: slice):
+        w = world[sl]
+        return _chain_drivers(rig, skinning_transforms(character.skeleton, w).astype(np.float64),
+                              w[..., :3, 3].astype(np.float64))
+
+    for _, x, k in chain_frames(rig, drivers, len(world), fps, cfg):
+        joints.append(x)
+        kin.append(k)
+    return joints, kin
 
 
 def simulate(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float,
@@ -633,3 +692,10 @@ def simulate(character: Character, world: np.ndarray, skinned: np.ndarray, fps: 
     if report is not None:
         report.update(res.report)
     return res.vertices
+
+
+from rig2wave import _entry  # noqa: E402  (last: the module is complete)
+
+# ``rig2wave.dynamics.simulate`` is this module (``import rig2wave.dynamics.simulate`` gives a module), and
+# calling it calls ``simulate`` (the package's public function; rig2wave._entry)
+_entry.install(__name__, simulate)

@@ -203,7 +203,8 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
                fps: float = 30.0, bone_names: str = "rig2wave", springs: SpringBoneData | None = None,
                lines: bool = False, outline: float = 0.0) -> Path:
     """Write ``character`` as a skinned GLB at ``path`` (atomically); animated when
-    ``world_transforms`` (F, J, 4, 4) float, metres, are given, sampled at ``fps``. ``bone_names``:
+    ``world_transforms`` (F, J, 4, 4) float, metres, are given, sampled at ``fps`` (an array, or any object
+    with ``shape`` read by frame slices, such as ``rig2wave.animate.ClipTransforms``: it is read in chunks). ``bone_names``:
     "rig2wave" (canonical joint names) or "mixamo" (rig2wave.io.bone_names); ``springs`` adds the baked
     secondary-dynamics bones (needs ``world_transforms``); ``lines``: the drawing's lines in the texture;
     ``outline`` > 0: a second primitive, the inverted hull (``outline_hull``) in the drawing's line colour,
@@ -216,10 +217,12 @@ def export_glb(character: Character, path: str | Path, world_transforms: np.ndar
     mesh, skel = character.mesh, character.skeleton
     J = skel.num_joints
     if world_transforms is not None:
-        world_transforms = np.asarray(world_transforms)
-        if world_transforms.ndim != 4 or world_transforms.shape[1:] != (J, 4, 4) or len(world_transforms) == 0:
-            raise InputError(f"world transforms have shape {world_transforms.shape}; expected (F, {J}, 4, 4)")
-        if not np.isfinite(world_transforms).all():
+        if not hasattr(world_transforms, "shape"):  # else an array, or any (F, J, 4, 4) read by frame slices
+            world_transforms = np.asarray(world_transforms)
+        shape = tuple(world_transforms.shape)
+        if len(shape) != 4 or shape[1:] != (J, 4, 4) or shape[0] == 0:
+            raise InputError(f"world transforms have shape {shape}; expected (F, {J}, 4, 4)")
+        if not all(np.isfinite(world_transforms[f0:f0 + 256]).all() for f0 in range(0, shape[0], 256)):
             raise InputError("world transforms contain NaN or infinite values; check the motion")
     if springs is not None and world_transforms is None:
         raise InputError("spring bones need the clip's world transforms; pass world_transforms too")
