@@ -144,3 +144,24 @@ def test_a_character_cut_by_the_page_border_is_named(tmp_path, capsys):
     prepare_drawing(DrawingConfig(image=str(files["drawing"]), mask=str(files["mask"])))  # a given mask: no word
     err = capsys.readouterr()
     assert "page's" not in err.out + err.err
+
+
+def test_an_opaque_page_with_an_alpha_channel_is_segmented(tmp_path, capsys):
+    """A drawing saved with an alpha channel that is opaque over the whole page (but a margin or a corner) is
+    segmented from its page, with a note; before, the alpha was the mask: '100 % of the image' (an error) or
+    the white page itself ('no head'). A cut-out (transparent around the character) still uses its alpha."""
+    from rig2wave.assets.testset import SPECS, draw
+    from rig2wave.io.files import write_image
+
+    d = draw(SPECS[0], seed=0)
+    for name, clear in (("corner", np.s_[:2, :2]), ("margin", np.s_[:, :40])):
+        alpha = np.full(d.mask.shape, 255, np.uint8)
+        alpha[clear] = 0
+        path = write_image(tmp_path / f"{name}.png", np.dstack([d.image, alpha]))
+        got = prepare_drawing(DrawingConfig(image=str(path)))
+        assert got.meta["mask_source"] == "segmentation", name
+        assert (got.mask & d.mask).sum() / (got.mask | d.mask).sum() >= 0.9
+        assert "a page, not a cut-out" in capsys.readouterr().err
+    cut = write_image(tmp_path / "cut.png", np.dstack([d.image, d.mask.astype(np.uint8) * 255]))
+    got = prepare_drawing(DrawingConfig(image=str(cut)))
+    assert got.meta["mask_source"] == "alpha" and np.array_equal(got.mask, d.mask)

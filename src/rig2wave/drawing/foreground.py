@@ -200,6 +200,27 @@ def composite_on_white(img: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     return out, a
 
 
+#: An alpha channel is a page (not a cut-out of the character) when this share of the opaque region's rim is
+#: one light colour (see canvas_colour).
+CANVAS_RIM_SHARE = 0.8
+
+
+def canvas_colour(rgb: np.ndarray, opaque: np.ndarray) -> np.ndarray | None:
+    """The paper colour (3,) uint8 when an alpha channel's opaque region (H, W) bool is a page rather than the
+    character cut out: its rim (within 2 px of a transparent pixel or the image border) is mostly
+    (CANVAS_RIM_SHARE) one light colour (an opaque white page with a transparent margin, or a drawing saved
+    with an alpha channel that is opaque nearly everywhere); None for a cut-out, whose rim is its outline
+    and colours."""
+    if not opaque.any():
+        return None
+    inner = cv2.erode(np.pad(opaque, 1).astype(np.uint8), _disk(2))[1:-1, 1:-1].astype(bool)
+    rim = rgb[opaque & ~inner].astype(np.float32)
+    med = np.median(rim, axis=0)
+    share = float(np.mean(np.linalg.norm(rim - med, axis=1) < 24.0))
+    light = float(med @ np.array([0.299, 0.587, 0.114])) > 150.0
+    return np.round(med).astype(np.uint8) if share >= CANVAS_RIM_SHARE and light else None
+
+
 def check_mask(mask: np.ndarray, shape: tuple[int, int], what: str, path: str | Path | None,
                image_path: str | Path | None = None, allow_full: bool = False) -> np.ndarray:
     """Validate a (H, W) bool mask: size equal to ``shape`` (H, W), not empty, not everything.

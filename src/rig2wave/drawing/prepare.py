@@ -10,7 +10,8 @@ import numpy as np
 from rig2wave.config import check_range
 from rig2wave.domain import Drawing
 from rig2wave.drawing.contours import detect_contours, line_style, remove_contours
-from rig2wave.drawing.foreground import check_mask, composite_on_white, segment_paper, separate_figures
+from rig2wave.drawing.foreground import (canvas_colour, check_mask, composite_on_white, segment_paper,
+                                         separate_figures)
 from rig2wave.drawing.body_plan import BODY_PLANS, silhouette_plan
 from rig2wave.drawing.char_cfg import EXTRA_JOINTS_MODES, SNAP_PX, read_char_cfg_joints
 from rig2wave.drawing.detect_joints import auto_joints
@@ -118,10 +119,14 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
         if cfg.mask:
             mask = check_mask(read_mask(cfg.mask, what="mask"), shape, "mask", cfg.mask, cfg.image)
             source = "mask file"
-        elif alpha is not None:
+        elif alpha is not None and (paper_rgb := canvas_colour(rgb, alpha > 127)) is None:
             mask = check_mask(alpha > 127, shape, f"alpha channel of drawing '{cfg.image}'", None)
             source = "alpha"
         else:
+            if alpha is not None:  # an opaque page with a transparent margin: the character is on the page
+                info(f"note: the alpha channel of drawing '{cfg.image}' is opaque around the character (a page, "
+                     f"not a cut-out); the character is segmented from the page")
+                rgb[alpha <= 127] = paper_rgb
             mask = segment_paper(rgb, cfg.seg_k_sigma, cfg.seg_min_contrast, cfg.seg_close_px, cfg.seg_grow_px,
                                  cfg.seg_fringe_px)
             try:
