@@ -335,6 +335,19 @@ def build(kind: str, frames: int = 40, clip: str = "walk") -> tuple[SourceMotion
                                   "Hand": "{S}Hand", "UpLeg": "{S}Thigh", "Leg": "{S}Shin", "Foot": "{S}Foot",
                                   "ToeBase": "{S}Toe"}))
         return _renamed(s, names), Exporter(order="ZXY", unit_per_m=100.0, fps=30.0, frames=frames)
+    if kind == "mmd":  # MikuMikuDance bones (a VMD converted to BVH): センター above 上半身 and 下半身, Japanese names
+        s = insert_above(s, "Spine", "下半身", 0.0)  # the lower body: the legs hang from it
+        low = s.index("下半身")
+        par = s.parents.copy()
+        for side in ("Left", "Right"):
+            par[s.index(f"{side}UpLeg")] = low
+        s = _with(s, s.names, par, s.offsets, s.rotations, s.translations, s.end_site)
+        names = {"Hips": "センター", "Spine": "上半身", "Spine1": "上半身2", "Neck": "首", "Head": "頭"}
+        for side, k in (("Left", "左"), ("Right", "右")):
+            names.update({f"{side}Shoulder": f"{k}肩", f"{side}Arm": f"{k}腕", f"{side}ForeArm": f"{k}ひじ",
+                          f"{side}Hand": f"{k}手首", f"{side}UpLeg": f"{k}足", f"{side}Leg": f"{k}ひざ",
+                          f"{side}Foot": f"{k}足首", f"{side}ToeBase": f"{k}つま先"})
+        return _renamed(s, names), Exporter(order="YXZ", unit_per_m=12.5, fps=30.0, frames=frames)
     if kind == "upper_body":  # a seated / webcam capture: no legs below the hips
         for leg in ("RightUpLeg", "LeftUpLeg"):
             sub = [j for j in range(len(s.names)) if s.index(leg) in _chain(s.parents, j)]
@@ -353,7 +366,7 @@ def build(kind: str, frames: int = 40, clip: str = "walk") -> tuple[SourceMotion
 
 
 KINDS = ("mixamo", "cmu_cgspeed", "motionbuilder", "max_biped", "unreal", "blender_zup", "rokoko_reference",
-         "truebones_root", "xsens", "daz", "optitrack", "armature_zup", "kinect_v2", "ipi", "text_oddities", "one_frame")
+         "truebones_root", "xsens", "daz", "optitrack", "armature_zup", "kinect_v2", "ipi", "mmd", "text_oddities", "one_frame")
 
 
 def write(kind: str, path: Path, frames: int = 40, clip: str = "walk") -> tuple[Path, SourceMotion]:

@@ -24,7 +24,7 @@ from rig2wave.motion.retarget import rest_facing
 #: exporter -> (up axis it writes, its frame rate)
 EXPECT = {"mixamo": ("y", 30), "cmu_cgspeed": ("y", 120), "motionbuilder": ("y", 120), "max_biped": ("z", 30),
           "unreal": ("y", 24), "blender_zup": ("z", 25), "rokoko_reference": ("y", 30), "truebones_root": ("y", 30),
-          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "armature_zup": ("y", 30), "upper_body": ("y", 30), "kinect_v2": ("y", 30), "ipi": ("y", 30), "text_oddities": ("y", 30),
+          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "armature_zup": ("y", 30), "upper_body": ("y", 30), "kinect_v2": ("y", 30), "ipi": ("y", 30), "mmd": ("y", 30), "text_oddities": ("y", 30),
           "one_frame": ("y", 30)}
 
 
@@ -136,3 +136,13 @@ def test_fingers_named_alike_below_both_hands_are_read(tmp_path):
     d = parse_bvh(path)
     assert "Thumb1" in d.names and "Thumb1.001" in d.names and d.meta["renamed_joints"] == {"Thumb1.001": "Thumb1"}
     assert load_source(path).joint_map["left_hand"] == "LeftHand"
+
+
+def test_japanese_joint_names_in_shift_jis(tmp_path):
+    """MikuMikuDance converters write the Japanese bone names in Shift-JIS: read as such, mapped by the mmd
+    profile (the names were replacement characters before)."""
+    path, _ = E.write("mmd", tmp_path / "a.bvh", frames=1)
+    sjis = tmp_path / "sjis.bvh"
+    sjis.write_bytes(path.read_text(encoding="utf-8").encode("cp932"))
+    src = load_source(sjis)
+    assert src.meta["mapping_profile"] == "mmd" and src.joint_map["left_forearm"] == "左ひじ"

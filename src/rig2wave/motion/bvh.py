@@ -137,11 +137,22 @@ class _Tokens:
 MAX_HIERARCHY_LINES = 200_000
 
 
+def _decode(raw: bytes) -> str:
+    """A hierarchy line: UTF-8, else Shift-JIS (cp932: MikuMikuDance converters write Japanese joint names so),
+    else UTF-8 with replacement characters."""
+    for enc in ("utf-8", "cp932"):
+        try:
+            return raw.decode(enc)
+        except UnicodeDecodeError:
+            pass
+    return raw.decode("utf-8", errors="replace")
+
+
 def _read_hierarchy(f, path: Path) -> tuple[list[str], bool]:
     """The lines up to (excluding) the MOTION line, and whether a MOTION line was found; bounded."""
     lines: list[str] = []
     for raw in f:
-        line = raw.decode("utf-8", errors="replace")
+        line = _decode(raw)
         if not lines:
             line = line.lstrip("\ufeff")
         if line.strip().upper().startswith("MOTION"):

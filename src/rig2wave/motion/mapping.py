@@ -2,7 +2,7 @@
 
 Limbs and hips/head are matched by name through a table of naming profiles (CMU as converted
 by cgspeed, the AnimatedDrawings ``cmu1``/``fair1`` files, Mixamo with ``mixamorig:`` or
-``mixamorig_`` prefixes, Rokoko, Xsens MVN, Kinect, iPi, Daz/Poser and Genesis' Bend joints, 3ds Max Biped,
+``mixamorig_`` prefixes, Rokoko, Xsens MVN, Kinect, iPi, MikuMikuDance (Japanese names), Daz/Poser and Genesis' Bend joints, 3ds Max Biped,
 Unreal/Blender ``thigh_l``/``thigh.L`` suffixes, OptiTrack's ``LUArm``); a side token may open or close a
 name (``LeftArm``, ``lShldr``, ``upperarm_l``), and a prefix every joint shares (``Bip01 ``,
 ``Character1_``, ``Skeleton_``) is ignored; the trunk (spine, chest, neck) and head_top are
@@ -53,6 +53,10 @@ PROFILES: dict[str, dict] = {
             "shoulder": ["{S}collar", "{S}clavicle"], "arm": ["{S}shldr", "{S}shldrbend", "{S}shoulder"],
             "forearm": ["{S}forearm", "{S}forearmbend"], "hand": ["{S}hand"], "up_leg": ["{S}thigh", "{S}thighbend"],
             "leg": ["{S}shin"], "foot": ["{S}foot"]},
+    # MikuMikuDance (VMD/PMX converted to BVH): Japanese standard bone names, the centre bone above the lower body.
+    "mmd": {"sides": ("左", "右"), "hips": ["センター", "グルーブ", "下半身"], "head": ["頭"], "shoulder": ["{S}肩"],
+            "arm": ["{S}腕"], "forearm": ["{S}ひじ", "{S}肘"], "hand": ["{S}手首"], "up_leg": ["{S}足"],
+            "leg": ["{S}ひざ", "{S}膝"], "foot": ["{S}足首"]},
 }
 _PROFILE_NEEDS = {"cmu_asf": ("left_forearm",)}  # only chosen when its distinctive names exist
 
@@ -61,7 +65,7 @@ def normalize(name: str) -> str:
     """'mixamorig:LeftUpLeg' / 'mixamorig_LeftUpLeg' / 'Left_Up_Leg' -> 'leftupleg'."""
     n = name.rsplit(":", 1)[-1]
     n = re.sub(r"^mixamorig\d*_", "", n, flags=re.IGNORECASE)
-    return re.sub(r"[^0-9a-z]", "", n.lower())
+    return re.sub(r"[\W_]", "", n.lower())  # letters and digits of any script (MMD's 左腕) stay
 
 
 def shared_prefix(names: list[str], share: float = 0.6) -> str:
