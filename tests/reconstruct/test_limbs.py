@@ -127,7 +127,12 @@ def test_arm_and_torso_skin_apart(crossed):
     assert chest.sum() > 10 and w_arm[chest].max() < 0.05  # the torso under the hands follows the torso
 
 
-def test_a_pose_drawing_keeps_one_body_surface():
-    d = draw(SPEC["long_dress"], seed=0)
+@pytest.mark.parametrize("name,sides", [("long_dress", set()), ("long_cape_hidden", set()), ("long_dress_hidden", set()),
+                                        ("bun_trousers_hidden", {"right", "left"})])
+def test_only_arms_drawn_against_the_torso_hanging_are_cut_out(name, sides):
+    """A-pose arms stand apart; arms under a cloak or long hair are not drawn (no surface of their own); arms
+    hanging drawn against the torso's sides (merged silhouette, skin colour) are cut out."""
+    d = draw(SPEC[name], seed=0)
     J = ad_to_canonical({k: np.asarray(v, np.float64) for k, v in d.joints.items()}, d.mask)
-    assert arms_in_front(d.mask, J, d.image) == {}
+    hair = d.hair_front if d.hair_front.any() else None
+    assert set(arms_in_front(d.mask, J, d.image, hair)) == sides

@@ -320,3 +320,22 @@ def test_the_body_layer_samples_its_own_lines():
     assert body.any() and other.any()
     assert b["line"][body].max() == 0.0 and b["line"][other].max() > 0.9
     assert same["line"][body].max() > 0.9  # without body lines the body layer samples the lines too
+
+
+def test_arms_drawn_over_the_body_take_the_front_texture_all_round():
+    """Parts >= 2 (arms with their own surfaces in front of the torso) sample the front texture on their back
+    too: the drawing shows their front only (the back texture there belongs to the torso or the hair)."""
+    import dataclasses
+
+    c = boxes_character()
+    cam = dataclasses.replace(Camera.fit(48, 48, c.mesh.vertices), azimuth_deg=np.array([180.0], np.float32))
+    with Rasterizer(48, 48) as r:
+        r.set_character(c)
+        plain = r.render(c.mesh.vertices, cam, buffers=("color", "part"))
+        c.mesh.part = np.where(c.mesh.part == 1, 2, c.mesh.part).astype(np.uint8)
+        r.set_character(c)
+        limb = r.render(c.mesh.vertices, cam, buffers=("color", "part"))
+    was, now = plain["part"] == 1, limb["part"] == 2
+    assert was.any() and (was == now).all()
+    # synthetic textures: the front's blue channel is 200 everywhere, the back's red channel 30
+    assert (plain["color"][was][:, 0] == 30).mean() > 0.9 and (limb["color"][now][:, 2] == 200).mean() > 0.9

@@ -99,51 +99,112 @@ def off_torso_arm(mask: np.ndarray, joints2d: dict[str, np.ndarray], side: str, 
     return out if hair is None else out & ~np.asarray(hair, bool)
 
 
-#: Upper arm over the torso, with the drawing's lines: the outlined regions inside this many half-widths of the
-#: upper arm that the arm's other pixels reach without crossing a line (its sleeve, its skin).
-UPPER_REACH = 1.6
+#: With the drawing's lines, an arm is the outlined regions within OUTLINED_REACH half-widths of its bones that its
+#: bones' cores (CORE half-widths) and its forearm's drawn pixels reach without crossing a line, nearer its bones
+#: than any other limb's, plus the lines bordering them (grown by the line width).
+OUTLINED_REACH = 1.6
+CORE = 0.35
+#: ... where pixels of the torso's colour (within HAND_COLOUR_TOL of its median off the arm; ``image`` given) count
+#: only within this many half-widths (a sleeve), so a gap in the arm's outline does not let the torso in.
+TORSO_COLOUR_REACH = 1.3
 
 
-def outlined_upper_arm(mask: np.ndarray, joints2d: dict[str, np.ndarray], side: str, torso: np.ndarray,
-                       arm: np.ndarray, lines: np.ndarray, line_width_px: float) -> np.ndarray:
-    """(H, W) bool ``arm`` whose upper arm over the torso is what the drawing outlines: inside the torso, the
-    capsule of the upper arm (ARM_REACH half-widths) is replaced by the pixels within UPPER_REACH half-widths of
-    it that the arm's pixels off the torso and its forearm reach without crossing a drawn line (``lines``: (H, W)
-    bool contour pixels), plus the lines bordering them (grown by ``line_width_px``). A sleeve in the torso's
-    colour ends at its outline, not at a capsule that draws a line down the chest."""
-    p = [np.asarray(joints2d[k], np.float64) for k in ARM_CHAINS[side]]
+def outlined_arm(mask: np.ndarray, joints2d: dict[str, np.ndarray], side: str, torso: np.ndarray,
+                 arm: np.ndarray, lines: np.ndarray, line_width_px: float, hair: np.ndarray | None = None,
+                 image: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) bool: the arm as the drawing outlines it (see OUTLINED_REACH / CORE; the flood runs over the region
+    opened by the line width, and pixels of the torso's colour count only within TORSO_COLOUR_REACH, so a gap in a
+    broken line does not let it into the torso), from ``arm`` (its capsules with
+    the forearm refined by colour, :func:`forearm_pixels`) and ``lines`` ((H, W) bool contour pixels). A sleeve in
+    the torso's colour ends at its outline, not at a capsule that would draw a line down the chest. ``arm``
+    unchanged when the lines do not close the arm (the result under a quarter of it)."""
     r = arm_radius(mask, joints2d, side, torso)
-    d_up = segment_distance(mask.shape, p[0], p[1])
-    capsule = (d_up <= ARM_REACH * r) & torso
-    lines = np.asarray(lines, bool)
-    allowed = (d_up <= UPPER_REACH * r) & mask & ~lines
-    seeds = arm & ~capsule & ~lines
-    n, lab = cv2.connectedComponents(allowed.astype(np.uint8), connectivity=4)
-    keep = np.zeros(n, bool)
-    keep[np.unique(lab[seeds & allowed])] = True
-    keep[0] = False
-    inner = keep[lab] & torso
+    d = chain_distance(mask.shape, joints2d, ARM_CHAINS[side])
+    other = np.minimum.reduce([chain_distance(mask.shape, joints2d, c) for c in
+                               _OTHER_CHAINS + (ARM_CHAINS["left" if side == "right" else "right"],)])
+    p = [np.asarray(joints2d[k], np.float64) for k in ARM_CHAINS[side]]
+    fore = arm & (segment_distance(mask.shape, p[1], p[2]) <= FOREARM_REACH * r)
+    near = np.asarray(mask, bool) & (d <= OUTLINED_REACH * r) & ((d < other) | fore)
+    if hair is not None:
+        near &= ~np.asarray(hair, bool)
+    ink = np.asarray(lines, bool)
+    allowed = near & ~ink
+    if image is not None:  # the torso's own colour (a sleeve of it) only within TORSO_COLOUR_REACH half-widths
+        img = np.asarray(image)[..., :3].astype(np.float32)
+        body = torso & ~ink & (d > OUTLINED_REACH * r)
+        if body.sum() >= 16:
+            ref = np.median(img[body], axis=0)
+            allowed &= ~((np.linalg.norm(img - ref, axis=-1) <= HAND_COLOUR_TOL) & (d > TORSO_COLOUR_REACH * r))
     k = max(int(np.ceil(line_width_px)), 1)
-    border = (cv2.dilate(inner.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))) > 0) \
-        & lines & (d_up <= UPPER_REACH * r)
-    upper = inner | border
-    if upper.sum() < 0.25 * capsule.sum():  # the lines do not close the arm: keep the capsule
-        return arm
-    return (arm & ~capsule) | upper
+    ball = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
+    # flood over the region opened by the line width, so gaps in broken (pencil) lines do not leak into the torso
+    opened = cv2.morphologyEx(allowed.astype(np.uint8), cv2.MORPH_OPEN, ball) > 0
+    seeds = opened & ((d <= CORE * r) | fore)
+    n, lab = cv2.connectedComponents(opened.astype(np.uint8), connectivity=4)
+    keep = np.zeros(n, bool)
+    keep[np.unique(lab[seeds])] = True
+    keep[0] = False
+    inner = (cv2.dilate(keep[lab].astype(np.uint8), ball) > 0) & allowed
+    border = (cv2.dilate(inner.astype(np.uint8), ball) > 0) & ink & near
+    out = inner | border
+    return out if out.sum() >= 0.25 * arm.sum() else arm
+
+
+#: A hanging arm is merged with the torso when at least MERGED_INSIDE of the points MERGED_OFFSET half-widths
+#: beside its forearm, towards the spine, are silhouette (no paper between arm and torso), and at least
+#: MERGED_DRAWN of its forearm capsule is drawn in the hand's colour, which differs from the torso's (an arm
+#: drawn beside the torso, not one hidden under a cloak or hair).
+MERGED_OFFSET, MERGED_INSIDE, MERGED_DRAWN = 1.8, 0.7, 0.4
+#: An arm of which less than this fraction of its capsule is visible outside the front hair gets no surface
+#: of its own.
+HAIR_HIDDEN = 0.6
+
+
+def merged_hanging_arm(mask: np.ndarray, image: np.ndarray, joints2d: dict[str, np.ndarray], side: str,
+                       torso: np.ndarray, hair: np.ndarray | None = None) -> bool:
+    """Whether an arm hanging below its shoulder is drawn against the torso, its silhouette merged with it (see
+    MERGED_OFFSET / MERGED_INSIDE / MERGED_DRAWN): raising it would tear the torso's side with it."""
+    p = [np.asarray(joints2d[k], np.float64) for k in ARM_CHAINS[side]]
+    if p[2][1] <= p[0][1] or "hips" not in joints2d or "neck" not in joints2d:
+        return False
+    r = arm_radius(mask, joints2d, side, torso)
+    spine_x = 0.5 * (float(joints2d["hips"][0]) + float(joints2d["neck"][0]))
+    t = np.linspace(0.1, 0.9, 9)[:, None]
+    pts = p[1] + t * (p[2] - p[1])
+    d = p[2] - p[1]
+    n = np.array([-d[1], d[0]]) / max(float(np.linalg.norm(d)), 1e-6)
+    n = n if np.sign(n[0]) == np.sign(spine_x - float(pts[:, 0].mean())) else -n
+    q = np.round(pts + MERGED_OFFSET * r * n).astype(int)
+    H, W = mask.shape
+    ok = (q[:, 0] >= 0) & (q[:, 0] < W) & (q[:, 1] >= 0) & (q[:, 1] < H)
+    body = np.asarray(mask, bool) & (~np.asarray(hair, bool) if hair is not None else True)
+    if not ok.any() or body[q[ok, 1], q[ok, 0]].mean() < MERGED_INSIDE:
+        return False
+    img = image.astype(np.float32)
+    yy, xx = np.mgrid[0:H, 0:W]
+    near = body & (np.hypot(xx - p[2][0], yy - p[2][1]) <= 0.5 * r)
+    rest = torso & body & (segment_distance(mask.shape, p[0], p[2]) > 2.0 * r)
+    if near.sum() < 4 or rest.sum() < 16:
+        return False
+    ref = np.median(img[near], axis=0)
+    if np.linalg.norm(np.median(img[rest], axis=0) - ref) <= HAND_COLOUR_TOL:
+        return False
+    fore = body & (segment_distance(mask.shape, p[1], p[2]) <= r)
+    return bool(fore.any()) and float((np.linalg.norm(img[fore] - ref, axis=-1) <= HAND_COLOUR_TOL).mean()) >= MERGED_DRAWN
 
 
 def arms_in_front(mask: np.ndarray, joints2d: dict[str, np.ndarray],
                   image: np.ndarray | None = None, hair: np.ndarray | None = None,
                   lines: np.ndarray | None = None, line_width_px: float = 2.0) -> dict[str, np.ndarray]:
-    """side -> (H, W) bool mask of each arm whose hand lies on the torso (:func:`torso_quad`): its pixels
-    within ARM_REACH half-widths of its bones (:func:`arm_mask`), the parts off the torso included. Arms whose
-    hand is off the torso (A-pose, raised, hanging) are not listed: their silhouette already separates them.
+    """side -> (H, W) bool mask of each arm whose hand lies on the torso (:func:`torso_quad`), or that hangs
+    drawn against the torso's side (:func:`merged_hanging_arm`, needs ``image``): its pixels within ARM_REACH
+    half-widths of its bones (:func:`arm_mask`), the parts off the torso included. Other arms (A-pose, raised,
+    hanging apart) are not listed: their silhouette already separates them.
     image: (H, W, 3) uint8 drawing; when given, the forearm keeps only the pixels of its capsule (FOREARM_REACH
     half-widths) drawn in the hand's colour or in line colour (:func:`forearm_pixels`), so the arm's own surface
-    follows the drawn forearm, not the torso beside it. Off the torso the arm also takes its drawn elbow and
-    sleeve (:func:`off_torso_arm`; ``hair``: (H, W) bool front hair, never an arm's). lines: (H, W) bool the
-    drawing's contour pixels; when given, the upper arm over the torso follows its outline
-    (:func:`outlined_upper_arm`)."""
+    follows the drawn forearm, not the torso beside it. lines: (H, W) bool the drawing's contour pixels; when
+    given, the arm is what they outline (:func:`outlined_arm`), else off the torso it also takes the silhouette
+    around its elbow and sleeve (:func:`off_torso_arm`). ``hair``: (H, W) bool front hair, never an arm's. An arm mostly under the hair (less than HAIR_HIDDEN visible) is not listed."""
     m = np.asarray(mask, bool)
     torso = torso_quad(m, joints2d)
     out: dict[str, np.ndarray] = {}
@@ -153,26 +214,26 @@ def arms_in_front(mask: np.ndarray, joints2d: dict[str, np.ndarray],
         if not all(k in joints2d for k in chain):
             continue
         hx, hy = np.round(np.asarray(joints2d[chain[2]], np.float64)).astype(int)
-        if not (0 <= hy < m.shape[0] and 0 <= hx < m.shape[1]) or not torso[hy, hx]:
+        inside = 0 <= hy < m.shape[0] and 0 <= hx < m.shape[1]
+        if not (inside and torso[hy, hx]) and not (image is not None and np.shape(image)[:2] == m.shape and
+                                                   merged_hanging_arm(m, np.asarray(image)[..., :3], joints2d, side,
+                                                                      torso, hair)):
             continue
         arm = arm_mask(m, joints2d, side, ARM_REACH, torso)
+        if hair is not None and (arm & ~np.asarray(hair, bool)).sum() < HAIR_HIDDEN * arm.sum():
+            continue  # mostly under the hair: completed as a hidden surface instead
         if image is not None and np.shape(image)[:2] == m.shape:
-            arm = forearm_pixels(np.asarray(image)[..., :3], m, joints2d, side, torso, arm)
-        extra = off_torso_arm(m, joints2d, side, torso, hair)
-        if extra.any():  # only the pieces that touch the arm's capsule (without crossing a drawn line)
-            ink = np.asarray(lines, bool) if lines is not None and np.shape(lines) == m.shape else np.zeros_like(m)
-            n, lab = cv2.connectedComponents(((extra | arm) & ~ink).astype(np.uint8), connectivity=4 if ink.any() else 8)
+            ink = np.asarray(lines, bool) if lines is not None and np.shape(lines) == m.shape else None
+            arm = forearm_pixels(np.asarray(image)[..., :3], m, joints2d, side, torso, arm, ink)
+        if lines is not None and np.shape(lines) == m.shape and np.asarray(lines).any():
+            arm = outlined_arm(m, joints2d, side, torso, arm, lines, line_width_px, hair, image)
+        else:  # without lines: the capsules, and off the torso the silhouette's pieces that touch them
+            extra = off_torso_arm(m, joints2d, side, torso, hair)
+            n, lab = cv2.connectedComponents((extra | arm).astype(np.uint8), connectivity=8)
             keep = np.zeros(n, bool)
-            keep[np.unique(lab[arm & ~ink])] = True
+            keep[np.unique(lab[arm])] = True
             keep[0] = False
-            got = extra & keep[lab]
-            if ink.any():  # and the lines bordering them
-                k = max(int(np.ceil(line_width_px)), 1)
-                got |= (cv2.dilate(got.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1)))
-                        > 0) & extra & ink
-            arm = arm | got
-        if lines is not None and np.shape(lines) == m.shape:
-            arm = outlined_upper_arm(m, joints2d, side, torso, arm, lines, line_width_px)
+            arm = arm | (extra & keep[lab])
         if hair is not None:
             arm &= ~np.asarray(hair, bool)
         if arm.sum() >= 16:
@@ -188,7 +249,7 @@ LINE_LUMA = 0.6
 
 
 def forearm_pixels(image: np.ndarray, mask: np.ndarray, joints2d: dict[str, np.ndarray], side: str,
-                   torso: np.ndarray, arm: np.ndarray) -> np.ndarray:
+                   torso: np.ndarray, arm: np.ndarray, lines: np.ndarray | None = None) -> np.ndarray:
     """(H, W) bool ``arm`` whose forearm part follows the drawing: the upper arm's capsule (sleeves may have the
     torso's colour) plus the forearm's capsule of FOREARM_REACH half-widths restricted to pixels within
     HAND_COLOUR_TOL of the hand's colour (the median within half a half-width of the hand joint) or darker than
@@ -206,7 +267,8 @@ def forearm_pixels(image: np.ndarray, mask: np.ndarray, joints2d: dict[str, np.n
     if np.linalg.norm(np.median(img[body], axis=0) - ref) <= HAND_COLOUR_TOL:
         return arm
     luma = img @ np.array([0.299, 0.587, 0.114], np.float32)
-    like = (np.linalg.norm(img - ref, axis=-1) <= HAND_COLOUR_TOL) | (luma < LINE_LUMA * float(ref @ [0.299, 0.587, 0.114]))
+    ink = np.asarray(lines, bool) if lines is not None else luma < LINE_LUMA * float(ref @ [0.299, 0.587, 0.114])
+    like = (np.linalg.norm(img - ref, axis=-1) <= HAND_COLOUR_TOL) | ink
     fore = (segment_distance(mask.shape, p[1], p[2]) <= FOREARM_REACH * r) & mask
     upper = (segment_distance(mask.shape, p[0], p[1]) <= ARM_REACH * r) & mask
     keep = cv2.morphologyEx((fore & like).astype(np.uint8), cv2.MORPH_CLOSE,

@@ -241,7 +241,7 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
     image_nc = np.asarray(drawing.image_nc)[..., :3]
     texture_front, texture_back = surface_textures(image_nc, mask, hair, hair_back, drawing.joints2d,
                                                    float(drawing.line_width_px), cfg.texture_pad_px,
-                                                   image=np.asarray(drawing.image)[..., :3], arms=arms)
+                                                   image=np.asarray(drawing.image)[..., :3])
     sdi = back_project_sdi(mesh.vertices, mesh.vertex_normals(), framing,
                            None if drawing.sdi_front is None else np.asarray(drawing.sdi_front, bool),
                            None if drawing.sdi_back is None else np.asarray(drawing.sdi_back, bool),

@@ -273,22 +273,14 @@ def front_texture(image_nc: np.ndarray, mask: np.ndarray, hair_front: np.ndarray
 
 def surface_textures(image_nc: np.ndarray, mask: np.ndarray, hair_front: np.ndarray | None,
                      hair_back: np.ndarray | None, joints2d: dict[str, np.ndarray], line_width_px: float,
-                     pad_px: int, image: np.ndarray | None = None,
-                     arms: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                     pad_px: int, image: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The character's (front, back) textures, (H, W, 3) uint8 each: :func:`front_texture`, the back
-    from :func:`back_texture`, both padded past the silhouette (:func:`pad_texture`).
-
-    arms: side -> (H, W) bool arms drawn over the torso that have their own surfaces
-    (:func:`rig2wave.reconstruct.limbs.arms_in_front`); they sample these textures (the torso samples the
-    body's own pair, :func:`hidden_surface_textures`), so their back shows their own colours, not the torso's."""
+    from :func:`back_texture`, both padded past the silhouette (:func:`pad_texture`). Arms drawn over the torso
+    with their own surfaces (mesh parts >= 2) sample the front all round; the torso behind them samples the body's
+    own pair (:func:`hidden_surface_textures`)."""
     mask = np.asarray(mask, bool)
     front = front_texture(image_nc, mask, hair_front, line_width_px, image)
     back = back_texture(front, mask, hair_front, hair_back, joints2d, line_width_px)
-    if arms:
-        own = np.logical_or.reduce(list(arms.values())) & mask
-        if hair_front is not None:  # the hair (and the hair sheet behind the back) keeps its colour
-            own &= ~hair_covered_back(mask, np.asarray(hair_front, bool), hair_back, joints2d) & ~np.asarray(hair_front, bool)
-        back[own] = wipe_dark_features(front, mask, joints2d)[own]
     return pad_texture(front, mask, pad_px), pad_texture(back, mask, pad_px)
 
 

@@ -4,7 +4,8 @@ One :class:`Rasterizer` owns one GL context and its framebuffer and is reused fo
 A draw takes the deformed vertices of one frame and returns per-pixel buffers:
 
 * ``color`` (H, W, 3) uint8 — the texture rule of :class:`rig2wave.domain.Character`: the front
-  texture where the *rest* normal faces the camera (n_z >= 0), else the back texture, both indexed
+  texture where the *rest* normal faces the camera (n_z >= 0; everywhere on an arm drawn over the body, parts >= 2,
+  whose back the drawing does not show but whose front it does), else the back texture, both indexed
   by the *rest* position through ``character.framing``; the body layer (part 0) samples the body's
   own pair (``texture_body_front`` / ``_back``, the surfaces hidden under the hair completed) when
   the character has them; evaluated per fragment from the interpolated Framing pixel of the rest
@@ -141,7 +142,7 @@ vec3 skinned() {
 void main() {
     vec4 cam = u_view * vec4(skinned(), 1.0);
     v_px = vec2(in_rest.x / u_metres_per_px + u_origin_px.x, u_origin_px.y - in_rest.y / u_metres_per_px);
-    v_side = in_rest_normal.z;
+    v_side = in_part >= 2.0 ? abs(in_rest_normal.z) : in_rest_normal.z;  // arms drawn over the body: front all round
     v_row = in_part == 0.0 ? 1.0 : 0.0;
 #if GEOM
     v_cam = cam.xyz;

@@ -59,8 +59,8 @@ def render_view(character: Character, view: str, size: int, scale: float, centre
         nn = np.einsum("nk,nkd->nd", bary[sel], n[tri])
         nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
         px = character.framing.to_pixels(p)
-        col = np.where((nn[:, 2] >= 0)[:, None], _sample(character.texture_front, px),
-                       _sample(character.texture_back, px))
+        front = (nn[:, 2] >= 0) | (mesh.part[tri[:, 2]] >= 2)  # arms drawn over the body: front all round
+        col = np.where(front[:, None], _sample(character.texture_front, px), _sample(character.texture_back, px))
         if character.texture_body_front is not None and character.texture_body_back is not None:
             body = (mesh.part[tri[:, 2]] == 0)[:, None]  # the body layer's own textures, as the renderer
             col = np.where(body, np.where((nn[:, 2] >= 0)[:, None], _sample(character.texture_body_front, px),
