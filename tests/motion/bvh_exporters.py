@@ -348,6 +348,10 @@ def build(kind: str, frames: int = 40, clip: str = "walk") -> tuple[SourceMotion
                           f"{side}Hand": f"{k}手首", f"{side}UpLeg": f"{k}足", f"{side}Leg": f"{k}ひざ",
                           f"{side}Foot": f"{k}足首", f"{side}ToeBase": f"{k}つま先"})
         return _renamed(s, names), Exporter(order="YXZ", unit_per_m=12.5, fps=30.0, frames=frames)
+    if kind == "unity_mirrored":  # a left-handed (Unity) export that did not flip an axis: the body is mirrored
+        X = np.diag([-1.0, 1.0, 1.0])  # left limbs at -X while the body faces +Z
+        s = _with(s, s.names, s.parents, s.offsets @ X, X @ s.rotations @ X, s.translations @ X, s.end_site)
+        return _renamed(s, {}), Exporter(order="ZXY", unit_per_m=100.0, frames=frames)
     if kind == "upper_body":  # a seated / webcam capture: no legs below the hips
         for leg in ("RightUpLeg", "LeftUpLeg"):
             sub = [j for j in range(len(s.names)) if s.index(leg) in _chain(s.parents, j)]
@@ -366,7 +370,7 @@ def build(kind: str, frames: int = 40, clip: str = "walk") -> tuple[SourceMotion
 
 
 KINDS = ("mixamo", "cmu_cgspeed", "motionbuilder", "max_biped", "unreal", "blender_zup", "rokoko_reference",
-         "truebones_root", "xsens", "daz", "optitrack", "armature_zup", "kinect_v2", "ipi", "mmd", "text_oddities", "one_frame")
+         "truebones_root", "xsens", "daz", "optitrack", "armature_zup", "kinect_v2", "ipi", "mmd", "unity_mirrored", "text_oddities", "one_frame")
 
 
 def write(kind: str, path: Path, frames: int = 40, clip: str = "walk") -> tuple[Path, SourceMotion]:

@@ -3,7 +3,8 @@
 Mixamo, CMU (cgspeed, 120 fps), Motionbuilder, 3ds Max Biped (Z-up, inches, positions on every joint),
 Unreal and Blender names (``_l`` / ``.L``), Rokoko's ``Reference`` root, Truebones' ``root``, Xsens MVN, Daz
 Genesis (Bend/Twist joints, per-joint rotation orders), OptiTrack (mm, 6 channels everywhere), tabs/CRLF/
-scientific notation, an FBX-converted Z-up body below a turning 'Armature' root, one frame: the character's joints land where the plain walk puts them.
+scientific notation, an FBX-converted Z-up body below a turning 'Armature' root, Kinect, iPi, MikuMikuDance,
+a mirrored (left-handed, Unity) export, one frame: the character's joints land where the plain walk puts them.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from rig2wave.motion.retarget import rest_facing
 #: exporter -> (up axis it writes, its frame rate)
 EXPECT = {"mixamo": ("y", 30), "cmu_cgspeed": ("y", 120), "motionbuilder": ("y", 120), "max_biped": ("z", 30),
           "unreal": ("y", 24), "blender_zup": ("z", 25), "rokoko_reference": ("y", 30), "truebones_root": ("y", 30),
-          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "armature_zup": ("y", 30), "upper_body": ("y", 30), "kinect_v2": ("y", 30), "ipi": ("y", 30), "mmd": ("y", 30), "text_oddities": ("y", 30),
+          "xsens": ("y", 60), "daz": ("y", 30), "optitrack": ("y", 120), "armature_zup": ("y", 30), "upper_body": ("y", 30), "kinect_v2": ("y", 30), "ipi": ("y", 30), "mmd": ("y", 30), "unity_mirrored": ("y", 30), "text_oddities": ("y", 30),
           "one_frame": ("y", 30)}
 
 
@@ -33,7 +34,7 @@ def test_exporter_file_retargets_like_the_walk_it_holds(tmp_path, kind):
     path, orig = E.write(kind, tmp_path / f"{kind}.bvh", frames=16)
     up, fps = EXPECT[kind]
     src = load_source(path)
-    assert (src.meta["up_axis"], src.fps) == (up, fps)
+    assert (src.meta["up_axis"], src.fps, src.meta["mirrored"]) == (up, fps, kind == "unity_mirrored")
     assert set(orig.joint_map) <= set(src.joint_map)  # every canonical joint found by name or structure
     sk = reference_skeleton()
     cfg = MotionConfig(fps=fps)  # the walk resampled as the exporter sampled it

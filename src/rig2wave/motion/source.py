@@ -170,6 +170,32 @@ def _seen_text(seen: dict[str, tuple]) -> str:
     return " and ".join(f"{one(*t)} in its {k}" for k, t in seen.items())
 
 
+def mirror_plane(P: np.ndarray, parents: np.ndarray, sj: dict[str, int]) -> np.ndarray | None:
+    """The reflection (3, 3) across the body's sagittal plane when the frames P (F, J, 3) (world axes, +Y up)
+    are mirrored, else None: the toes (each foot's first child) point against lateral x up, where the right
+    -> left hips and arms vector is lateral (a left-handed export, e.g. from Unity, whose 'Left' limbs are on
+    the body's right). None too without toes below the feet or when the sign is not clear."""
+    toes = {}
+    for side in ("left", "right"):
+        f = sj.get(f"{side}_foot")
+        kids = [c for c in range(len(parents)) if f is not None and parents[c] == f]
+        if not kids:
+            return None
+        toes[side] = kids[0]
+    up = np.array([0.0, 1.0, 0.0])
+    lat = sum(P[:, sj[f"left_{k}"]] - P[:, sj[f"right_{k}"]] for k in ("up_leg", "arm"))
+    fwd = sum(P[:, toes[s]] - P[:, sj[f"{s}_foot"]] for s in ("left", "right"))
+    lat[:, 1] = 0.0
+    fwd[:, 1] = 0.0
+    n = np.linalg.norm(lat, axis=-1) * np.linalg.norm(fwd, axis=-1)
+    c = np.einsum("fa,fa->f", np.cross(lat, up), fwd) / np.maximum(n, 1e-12)
+    if np.median(c) > -0.5:
+        return None
+    l = np.median(lat / np.maximum(np.linalg.norm(lat, axis=-1, keepdims=True), 1e-12), axis=0)
+    l /= max(np.linalg.norm(l), 1e-12)
+    return np.eye(3) - 2.0 * np.outer(l, l)
+
+
 def read_settings(cfg: MotionConfig) -> dict[str, Any]:
     """The MotionConfig fields that decide how a BVH file is read (see ``retarget``)."""
     return {"mapping": cfg.mapping, "up_axis": cfg.up_axis, "unit": cfg.unit,
@@ -246,6 +272,13 @@ def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None, wanted=No
                 else f"pass the axis its head points along: one of {options}")
         raise InputError(f"BVH file '{path}': with up_axis '{up}' the character would not stand upright "
                          f"(hips -> head points along {_seen_text(seen)}); {hint}")
+    mirror = mirror_plane(P_file @ B.T, data.parents, {k: idx[v] for k, v in jmap.items()})
+    if mirror is not None:  # a left-handed export: its left limbs on the body's right
+        from rig2wave.runtime import info
+
+        info(f"note: BVH file '{path}' is mirrored (its left limbs are on the body's right: a left-handed "
+             f"export); it is read mirrored back")
+        B = mirror @ B  # a reflection: B R B^T stays a rotation
     rest = rest_file @ B.T
     if cfg.unit == "auto" and "left_foot" not in jmap:  # an upper-body capture: its trunk's length
         unit = REFERENCE_TRUNK_M / max(float(np.linalg.norm(rest_file[head] - rest_file[hips])), 1e-9)
@@ -264,6 +297,7 @@ def source_from_bvh(path: str | Path, cfg: MotionConfig | None = None, wanted=No
     Rw = B @ R @ B.T
     Tw = (T @ B.T) * unit
     meta = {"source": str(path), "format": "bvh", "read_with": read_settings(cfg), "up_axis": up,
+            "mirrored": mirror is not None,
             "up_seen": {k: v[0] for k, v in seen.items()},
             "metres_per_unit": unit,
             "mapping_profile": profile, "fps_in_file": data.fps,
