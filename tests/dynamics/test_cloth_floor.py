@@ -1,8 +1,8 @@
-"""Floors on cloth of a generated drawing (issue 11), with dynamics on: in a turn the dress stays one sheet
-(edge stretch <= 2x its rest length) and the legs do not poke through it (<= 5 mm); in the built-in jump
-(deep knee bends) the sheet holds (measured 1.97x) but the thighs still come through the front (measured
-48 mm: not held here). Plain skinning (dynamics off) keeps the sheet too, thanks to the build's cloth weights
-(bone heat alone tore it 25x between the legs)."""
+"""Floors on cloth of a generated drawing (issue 11), with dynamics on: in a turn and in the built-in jump (deep
+knee bends) the dress stays one sheet (edge stretch measured 1.50 / 1.65 x its rest length, held at 1.6 / 1.8)
+and the legs do not poke through it (measured 0.1 / 1.7 mm against each leg bone's own collider radius, held at
+5 mm; before the cloth lattice the jump's thighs came 48 mm through the front). Plain skinning (dynamics off)
+keeps the sheet too, thanks to the build's cloth weights (bone heat alone tore it 25x between the legs)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from rig2wave.build import BuildConfig, build_character
 from rig2wave.domain import forward_kinematics, skinning_transforms
 from rig2wave.drawing import DrawingConfig
 from rig2wave.dynamics import DynamicsConfig, simulate_detailed
+from rig2wave.dynamics.colliders import bone_capsules
 from rig2wave.evaluation import quality as Q
 from rig2wave.motion.config import MotionConfig
 from rig2wave.render.skinning import SKINNING
@@ -30,18 +31,13 @@ def dress(tmp_path_factory):
 
 
 def leg_capsules(ch, world):
-    """The four leg bones, rest (4, 2, 3) and per frame (F, 4, 2, 3), radius half the shin's width."""
-    names = ch.skeleton.names
-    bones = [(f"{s}_{a}", f"{s}_{b}") for s in ("right", "left") for a, b in (("up_leg", "leg"), ("leg", "foot"))]
-    idx = np.array([[names.index(a), names.index(b)] for a, b in bones])
+    """The four leg bones, rest (4, 2, 3) and per frame (F, 4, 2, 3), each with its own collider radius."""
+    caps = bone_capsules(ch)
     P = ch.skeleton.rest_positions.astype(np.float64)
-    v = ch.mesh.vertices[ch.mesh.part == 0]
-    r = [0.5 * Q.section_extent(v, P[names.index(f"{s}_leg")], P[names.index(f"{s}_foot")], 0.5, 0.015, 0.08)[0]
-         for s in ("right", "right", "left", "left")]
-    return P[idx], world[:, :, :3, 3][:, idx], np.array(r)
+    return P[caps.joints], world[:, :, :3, 3][:, caps.joints], caps.radius
 
 
-@pytest.mark.parametrize("motion, stretch, pen_m", [("spin", 2.0, 0.005), ("jump", 2.2, None)])
+@pytest.mark.parametrize("motion, stretch, pen_m", [("spin", 1.6, 0.005), ("jump", 1.8, 0.005)])
 def test_dress_stays_one_sheet_and_clears_the_legs(dress, motion, stretch, pen_m):
     ch = dress
     m = load_motion(motion, ch, AnimateConfig(motion=MotionConfig(end=36, fps=30.0)))
@@ -53,7 +49,6 @@ def test_dress_stays_one_sheet_and_clears_the_legs(dress, motion, stretch, pen_m
     assert (cloth >= 0.5).sum() > 500  # the dress is simulated
     assert np.abs(res.vertices - kin)[:, cloth >= 0.5].max() > 0.005  # and moves
     assert Q.edge_stretch(rest, kin, ch.mesh.faces, cloth) <= 2.0  # plain skinning: no tear between the legs
-    assert Q.edge_stretch(rest, res.vertices, ch.mesh.faces, cloth) <= stretch  # measured 1.40 / 1.97
-    if pen_m is not None:
-        c = cloth >= 0.5
-        assert Q.penetration(rest[c], res.vertices[:, c], *leg_capsules(ch, world)) <= pen_m  # measured 0.0
+    assert Q.edge_stretch(rest, res.vertices, ch.mesh.faces, cloth) <= stretch  # measured 1.50 / 1.65
+    c = cloth >= 0.5
+    assert Q.penetration(rest[c], res.vertices[:, c], *leg_capsules(ch, world)) <= pen_m  # measured 0.1 / 1.7 mm

@@ -70,3 +70,32 @@ def test_bone_capsules_are_the_body_capsules_of_the_legs_with_their_own_radii():
     for (a, b), r in zip(legs.joints.tolist(), legs.radius):
         k = caps.joints.tolist().index([a, b])
         assert r == caps.radius[k]  # each bone its own radius, not the shin's
+
+
+def test_a_point_past_the_axis_goes_back_to_its_own_side():
+    from rig2wave.dynamics.colliders import rest_sides
+
+    A, B = np.array([[0.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]])  # a bone along y, radius 0.1
+    rest = np.array([[0.0, 0.5, 0.05], [0.0, 0.5, 0.5]])  # in front of it at rest; one far away
+    side = rest_sides(rest, A, B, np.array([0.2]))
+    np.testing.assert_array_equal(side[:, 0], [[0, 0, 1], [0, 0, 0]])  # the far one has no side
+    p = np.array([[[0.0, 0.5, -0.02], [0.0, 0.5, -0.02]]])  # both now 2 cm behind the axis
+    rot = np.eye(3)[None, None]
+    got = push_out_frames(p, A[None], B[None], np.full((2, 1), 0.1), side=side, rot=rot)
+    np.testing.assert_allclose(got[0, 0], [0.0, 0.5, 0.1], atol=1e-12)  # its own side: front
+    np.testing.assert_allclose(got[0, 1], [0.0, 0.5, -0.1], atol=1e-12)  # no side: nearest way out
+    turned = np.array([[[[-1.0, 0, 0], [0, 1, 0], [0, 0, -1]]]])  # the bone turned 180 degrees about y
+    got = push_out_frames(p, A[None], B[None], np.full((2, 1), 0.1), side=side, rot=turned)
+    np.testing.assert_allclose(got[0, 0], [0.0, 0.5, -0.1], atol=1e-12)  # its side turned with the bone
+
+
+def test_reach_tapers_the_push_of_deep_points():
+    A, B = np.array([[[0.0, 0.0, 0.0]]]), np.array([[[0.0, 1.0, 0.0]]])
+    z = np.array([0.09, 0.08, 0.06, 0.04])  # 1, 2, 4, 6 cm deep in a 10 cm capsule
+    p = np.stack([np.zeros(4), np.full(4, 0.5), z], 1)[None]
+    got = push_out_frames(p, A, B, np.full((4, 1), 0.1), rounds=1, reach=0.02)
+    np.testing.assert_allclose(got[0, :, 2], [0.1, 0.1, 0.06, 0.04], atol=1e-12)  # 4 cm: 2*2 - 4 = 0
+    mid = push_out_frames(p[:, 2:3] + [0, 0, 0.01], A, B, np.full((1, 1), 0.1), rounds=1, reach=0.02)  # 3 cm: 1 cm
+    np.testing.assert_allclose(mid[0, 0, 2], 0.08, atol=1e-12)
+    inf = push_out_frames(p, A, B, np.full((4, 1), 0.1), reach=np.full(4, np.inf))
+    np.testing.assert_allclose(inf[0, :, 2], 0.1, atol=1e-12)

@@ -173,9 +173,33 @@ class CapsuleFrames:
         return np.concatenate(rows), np.concatenate(caps)
 
 
-def push_out_frames(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray, rounds: int = 4) -> np.ndarray:
+def rest_sides(points: np.ndarray, A: np.ndarray, B: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """(n, K, 3) float32 unit directions from each rest capsule axis A-B (K, 3) to points (n, 3), normal to
+    the axis at the closest point: the side of the bone a point belongs on; 0 for a point on the axis or
+    farther than reach (K,) metres from it (a point that was never near a bone has no side of it)."""
+    from rig2wave.dynamics.chains import point_segment_distance
+
+    d, q = point_segment_distance(points[:, None, :].astype(np.float64), A[None], B[None])
+    u = points[:, None, :] - q
+    near = (d > 1e-6) & (d < reach[None])
+    return np.where(near[..., None], u / np.maximum(d, 1e-12)[..., None], 0.0).astype(np.float32)
+
+
+def push_out_frames(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray, rounds: int = 4,
+                    side: np.ndarray | None = None, rot: np.ndarray | None = None,
+                    reach: "float | np.ndarray | None" = None) -> np.ndarray:
     """``push_out`` for every frame at once: points p (F, N, 3), capsules A, B (F, K, 3), radius
     (N, K); repeated ``rounds`` times for the points still pushed (neighbouring capsules).
+
+    side (N, K, 3) and rot (F, K, 3, 3), when given: each point's rest side of each bone (``rest_sides``) and
+    the bones' rotations from rest. A point that has crossed a bone's axis (its offset from the axis points
+    away from rot @ side: a leg that swung through the cloth within a frame) is put back on the surface on
+    its own side, q + r rot @ side (q the nearest axis point), not pushed out through the wrong one (where a
+    dress's front would end up behind the thigh that swung forward through it).
+
+    reach (metres; a number or (N,) per point, inf: no taper), when given: a point is pushed by its depth up to ``reach`` deep, then by less, down to 0 at
+    2 x reach in each round (a continuous taper: neighbouring points move alike; the deep ones are left to a
+    coarser solve; a later round sees the point shallower).
 
     Exact (point, capsule) tests only where the float32 prefilter (``CapsuleFrames``, with its error bound)
     says the point may be inside, so the result is the same as testing every pair."""
@@ -183,8 +207,13 @@ def push_out_frames(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndar
 
     out = p.copy()
     F, N = p.shape[:2]
-    if F == 0 or N == 0 or A.shape[1] == 0:
+    use = np.nonzero((radius > 0).any(axis=0))[0] if radius.ndim == 2 else np.nonzero(radius > 0)[0]
+    if F == 0 or N == 0 or len(use) == 0:
         return out
+    if len(use) < A.shape[1]:  # capsules no point collides with are left out
+        A, B, radius = A[:, use], B[:, use], radius[..., use]
+        side = None if side is None else side[:, use]
+        rot = None if rot is None else rot[:, use]
     caps = CapsuleFrames(A, B)
     r2 = np.where(radius > 0, radius ** 2, -np.inf)  # (N, K); a disabled capsule (radius 0) pushes nothing
     d2, tol = caps.distance2(p)
@@ -193,21 +222,39 @@ def push_out_frames(p: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndar
     flat = out.reshape(F * N, 3)
     K = A.shape[1]
     A2, B2, rad = A.reshape(F * K, 3), B.reshape(F * K, 3), radius.ravel()
-    for _ in range(rounds):
+    sides = side is not None and rot is not None
+    for n in range(rounds):
         if len(f) == 0:
             break
         idx = f * N + i  # sorted: pairs come row-major
         pts = flat[idx]
         d, q = point_segment_distance(pts, A2[f * K + k], B2[f * K + k])
-        pen = rad[i * K + k] - d
+        r = rad[i * K + k]
+        pen = r - d
         hit = pen > 0
         if not hit.any():
             break
         idx, pen, d, q, pts = idx[hit], pen[hit], d[hit], q[hit], pts[hit]
-        np.add.at(flat, idx, pen[:, None] * (pts - q) / np.maximum(d, 1e-12)[:, None])
+        if reach is not None:  # shallow points only: the push tapers to 0 from reach to 2 reach deep, continuously
+            rch = reach if np.ndim(reach) == 0 else reach[i[hit]]
+            pen = np.where(pen <= rch, pen, np.maximum(2.0 * rch - pen, 0.0))
+        push = pen[:, None] * (pts - q) / np.maximum(d, 1e-12)[:, None]
+        if sides:  # a point that crossed the axis goes back to the surface on its own side
+            fh, ih, kh = f[hit], i[hit], k[hit]
+            u = np.einsum("nab,nb->na", rot[fh, kh], side[ih, kh].astype(np.float64))
+            crossed = np.nonzero(np.add.reduce((pts - q) * u, -1) < 0.0)[0]  # (without a side: u = 0, never)
+            push[crossed] = q[crossed] + r[hit][crossed, None] * u[crossed] - pts[crossed]
+        first = np.concatenate([[True], idx[1:] != idx[:-1]])  # idx is sorted: repeats are runs
+        if first.all():
+            flat[idx] += push  # one capsule per point: no repeats to sum
+        else:
+            np.add.at(flat, idx, push)
+        if n == rounds - 1:
+            break
         # next round: the points that moved, against every capsule they may now be inside
-        moved = idx[np.concatenate([[True], idx[1:] != idx[:-1]])]
+        moved = idx[first]
         fm, im = moved // N, moved % N
-        a, k = caps.candidates(flat[moved], fm, r2[im])
+        dm, _ = point_segment_distance(flat[moved][:, None], A[fm], B[fm])  # (M, K) exact
+        a, k = np.nonzero(dm * dm < r2[im])
         f, i = fm[a], im[a]
     return out

@@ -4,7 +4,8 @@ Per call: find the regions (SDI masks or suggestions), build chains through them
 region vertices to the chains, fit the body capsules, then run the spring-bone chains at the
 fixed internal rate against the body motion (interpolated between frames), and move each region
 vertex by  fade(v) * (chain-driven position - skinned position).  Vertices outside every region
-are returned bit-for-bit as skinned.
+are returned bit-for-bit as skinned. Cloth ("skirt" regions) is driven, collided and strain-limited on a
+coarse lattice of its sheet (``dynamics.lattice``), its vertices following by interpolation.
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ import numpy as np
 from rig2wave.domain import Character, skinning_transforms
 from rig2wave.dynamics.chains import (Binding, Chains, bind_vertices, build_chains, lateral_links,
                                       point_segment_distance, smooth_binding)
-from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out_frames
+from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out_frames, rest_sides
+from rig2wave.dynamics.lattice import Lattice, build_lattice, solve, strain_limit
 from rig2wave.dynamics.config import BEND_MIN, LINK_RANGE, REACH_MIN, LINK_STIFFNESS, DynamicsConfig
 from rig2wave.dynamics.regions import Region, find_regions
 from rig2wave.dynamics.springbone import (ChainParams, StrandParams, relax, rest_bias, rest_correction, step,
@@ -56,116 +58,55 @@ class Rig:
     params: ChainParams
     vertex_radius: np.ndarray  # (R, K) capsule radii for region vertices, per region (the floor)
     point_radius: np.ndarray  # (n, K) per bound vertex: never nearer a bone than at rest, nor than the body
-    sheet: "Sheet | None" = None  # the cloth vertices' mesh smoothing (None: no cloth region)
+    sheet: "Sheet | None" = None  # the cloth vertices' lattice (None: no cloth region)
     strand: np.ndarray | None = None  # (C,) bool: chains simulated as hair strands (``strands``), not springs
     strands: StrandParams | None = None  # the strands' constants (chains ``strand``, in order)
+    point_side: "np.ndarray | None" = None  # (n, K, 3) float32 per bound vertex: its rest side of each bone
 
 
 @dataclass
 class Sheet:
-    """The bound vertices of the cloth ("skirt") regions as one sheet: index (m,) into the binding's
-    order; average (m, m) sparse: row i = the kernel-weighted mean, over every body vertex u within
-    ``DynamicsConfig.cloth_smooth_m`` of vertex i, of a field that is 0 off the sheet (so the sheet's
-    border stays put), kernel (1 - r^2 / R^2)^2 of the rest distance r; ``smooth`` applies it."""
+    """The bound vertices of the cloth ("skirt") regions as one sheet: index (m,) into the binding's order;
+    lattice: its coarse lattice (``dynamics.lattice``): the cloth's displacement is taken at the lattice's
+    nodes, stretch and collision are solved there, and the sheet's vertices follow by interpolation."""
 
     index: np.ndarray
-    average: "object"
+    lattice: Lattice
     edges: np.ndarray  # (E, 2) local indices of the mesh edges inside the sheet
     rest: np.ndarray  # (E,) their rest lengths (m), slivers floored at a quarter of the median edge
 
-    def limit(self, y: np.ndarray, stretch: float, iterations: int, relax: float = 1.0) -> np.ndarray:
-        """Strain limiting (Provot 1995): y (F, m, 3) with every sheet edge longer than ``stretch`` x its
-        rest length pulled back, both ends halfway, Jacobi-averaged over a vertex's violated edges,
-        ``iterations`` times, each step scaled by ``relax`` (over-relaxation). -> (F, m, 3).
+    @property
+    def node(self) -> np.ndarray:
+        """(N,) the nodes' positions in the binding's order."""
+        return self.index[self.lattice.node]
 
-        Sparse in the violations: each iteration works on the violated (edge, frame) pairs only and
-        re-measures only the edges touching a moved vertex, summing a vertex's pulls in edge order as the
-        dense incidence product would, so the result is that of the dense iteration, bit for bit."""
-        if len(self.edges) == 0:
-            return y
-        a, b = self.edges[:, 0], self.edges[:, 1]
-        F, m, _ = y.shape
-        E = len(a)
-        cap = stretch * self.rest  # (E,)
-        ends = np.concatenate([a, b])
-        by_vertex = np.argsort(ends, kind="stable") % E  # incident edges of vertex v: by_vertex[first[v]:first[v + 1]]
-        first = np.searchsorted(np.sort(ends), np.arange(m + 1))
-        Y = y.transpose(1, 0, 2).copy()  # (m, F, 3)
-        v = Y[a] - Y[b]
-        L = np.sqrt(np.add.reduce(v * v, -1)).ravel()  # (E F,) np.linalg.norm; pair (e, f) at e F + f
-        over = L > np.repeat(cap, F)
-        Yf = Y.reshape(m * F, 3)  # (vertex, frame) at vertex F + frame
-        for _ in range(iterations):
-            p = np.flatnonzero(over)
-            if len(p) == 0:
-                break
-            e, f = p // F, p % F
-            Lp = L[p]
-            k = (0.5 * (Lp - cap[e]) / np.maximum(Lp, 1e-12))[:, None] * (Yf[a[e] * F + f] - Yf[b[e] * F + f])
-            # +k at b, -k at a, summed per (vertex, frame) from 0 in edge order; divided by the count
-            key = np.concatenate([b[e], a[e]]) * F + np.concatenate([f, f])
-            order = np.argsort(key * E + np.concatenate([e, e]))  # by (vertex, frame), then edge
-            key = key[order]
-            pulls = np.concatenate([k, -k])[order]
-            new = np.concatenate([[True], key[1:] != key[:-1]])  # key is sorted: groups are runs
-            starts = np.flatnonzero(new)
-            moved, group = key[starts], np.cumsum(new) - 1
-            cnt = np.diff(np.append(starts, len(key)))
-            rank = np.arange(len(key)) - starts[group]
-            pull = np.zeros((len(moved), 3))
-            for r in range(int(cnt.max())):  # the r-th pull of every group: sequential sums, as add.at
-                at = rank == r
-                pull[group[at]] += pulls[at]
-            Yf[moved] += pull * (relax / np.maximum(cnt.astype(np.float64), 1.0))[:, None]
-            # the edges touching a moved vertex: new lengths
-            mv, mf = moved // F, moved % F
-            deg = first[mv + 1] - first[mv]
-            pos = np.repeat(first[mv] - np.cumsum(deg) + deg, deg) + np.arange(int(deg.sum()))
-            pk = np.sort(by_vertex[pos] * F + np.repeat(mf, deg))
-            pk = pk[np.concatenate([[True], pk[1:] != pk[:-1]])]
-            pe, pf = pk // F, pk % F
-            w = Yf[a[pe] * F + pf] - Yf[b[pe] * F + pf]
-            L[pk] = np.sqrt(np.add.reduce(w * w, -1))
-            over[pk] = L[pk] > cap[pe]
-        return Y.transpose(1, 0, 2)
-
-    def smooth(self, d: np.ndarray, iterations: int = 1) -> np.ndarray:
-        """d (F, m, 3) -> (F, m, 3): the field averaged over the sheet ``iterations`` times."""
-        F, m, _ = d.shape
-        D = np.ascontiguousarray(d.transpose(1, 0, 2).reshape(m, F * 3))
-        for _ in range(iterations):
-            D = self.average @ D
-        return D.reshape(m, F, 3).transpose(1, 0, 2)
+    def interpolate(self, D: np.ndarray) -> np.ndarray:
+        """Node displacements D (F, N, 3) -> the sheet's vertex displacements (F, m, 3) (lattice.interp)."""
+        F, N, _ = D.shape
+        m = len(self.index)
+        X = np.ascontiguousarray(D.transpose(1, 0, 2).reshape(N, F * 3))
+        return (self.lattice.interp @ X).reshape(m, F, 3).transpose(1, 0, 2)
 
 
 def _sheet(regions: list[Region], binding: Binding, vertices: np.ndarray, faces: np.ndarray, part: np.ndarray,
            radius_m: float) -> Sheet | None:
-    """The Sheet of the bound vertices of every "skirt" region (None when there are none or radius_m is 0)."""
-    import scipy.sparse as sp
-    from scipy.spatial import cKDTree
-
+    """The Sheet of the bound vertices of every "skirt" region (None when there are none or radius_m is 0):
+    lattice nodes SHEET_NODE_SPACING x radius_m apart, interpolated over radius_m."""
     kinds = np.array([r.kind == "skirt" for r in regions] + [False])
     idx = np.nonzero(kinds[binding.region])[0]
     if len(idx) == 0 or radius_m <= 0:
         return None
     V = len(vertices)
-    body = np.nonzero(part == 0)[0]
     local = np.full(V, -1)
     local[binding.vertex[idx]] = np.arange(len(idx))
     P = vertices[binding.vertex[idx]]
-    D = cKDTree(P).sparse_distance_matrix(cKDTree(vertices[body]), radius_m, output_type="coo_matrix")
-    k = (1.0 - (D.data / radius_m) ** 2) ** 2
-    total = np.bincount(D.row, weights=k, minlength=len(idx))  # over all body vertices near i
-    col = local[body[D.col]]
-    on = col >= 0
-    n = len(idx)
-    avg = sp.coo_matrix((k[on] / total[D.row[on]], (D.row[on], col[on])), shape=(n, n)).tocsr()
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]).astype(np.int64)
     e = np.unique(np.sort(local[e], axis=1), axis=0)
     e = e[e[:, 0] >= 0]
+    outside = vertices[(part == 0) & (local < 0)]
     L0 = np.linalg.norm(P[e[:, 0]] - P[e[:, 1]], axis=1)
     L0 = np.maximum(L0, 0.25 * float(np.median(L0))) if len(L0) else L0
-    return Sheet(idx, avg, e, L0)
+    return Sheet(idx, build_lattice(P, e, outside, SHEET_NODE_SPACING * radius_m, radius_m), e, L0)
 
 
 def _check_inputs(character: Character, world: np.ndarray, skinned: np.ndarray | None, fps: float) -> None:
@@ -241,6 +182,7 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
     vertex_radius = np.zeros((len(regions), len(capsules.radius)))
     point_radius = np.zeros((len(binding.vertex), len(capsules.radius)))
     reach = np.linalg.norm(chains.rest[:, 1:] - chains.rest[:, :1], axis=-1)  # (C, D) rest distance to root
+    cloth_caps = np.array([sk.names[a] in CLOTH_BONES for a in capsules.joints[:, 0]], bool)
     for i, r in enumerate(regions):
         ci = chains.region == i
         if not ci.any():
@@ -257,6 +199,8 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
         # cloth keeps its rest distance from every limb, even one its region's fit had to disable for
         # the chains (a vertex at the leg's junction): floor > 0 keeps the capsule
         floor = np.where(capsules.radius > 0, np.maximum(rad, 1e-9), 0.0) if r.kind == "skirt" else rad
+        if r.kind == "skirt":  # cloth collides with the trunk and the legs only (CLOTH_BONES)
+            floor = np.where(cloth_caps, floor, 0.0)
         point_radius[bi] = _rest_radius(mesh.vertices[binding.vertex[bi]], A0, B0, capsules.radius, floor)
         # chain particles keep the region's radii: per-particle rest radii made the chains 3x more
         # sensitive to the frame rate (the body is interpolated between frames inside the steps)
@@ -275,7 +219,9 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
                          LINK_STIFFNESS / cfg.time_step ** 2, bend_frac * skip, reach_frac * reach)
     sheet = _sheet(regions, binding, mesh.vertices.astype(np.float64), mesh.faces, mesh.part, cfg.cloth_smooth_m)
     strands = _strand_params(chains, strand, params, cfg) if strand.any() else None
-    return Rig(regions, notes, chains, binding, capsules, params, vertex_radius, point_radius, sheet, strand, strands)
+    side = rest_sides(mesh.vertices[binding.vertex].astype(np.float64), A0, B0, SIDE_REACH * capsules.radius)
+    return Rig(regions, notes, chains, binding, capsules, params, vertex_radius, point_radius, sheet, strand, strands,
+               side)
 
 
 def _strand_params(chains: Chains, strand: np.ndarray, params: ChainParams, cfg: DynamicsConfig) -> StrandParams:
@@ -463,7 +409,8 @@ def swing_matrices(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.ndarray,
-                   joint_pos: np.ndarray, collide: bool, chunk: int = 16) -> np.ndarray:
+                   joint_pos: np.ndarray, collide: bool, chunk: int = 16,
+                   joint_rot: np.ndarray | None = None) -> np.ndarray:
     """Region vertices moved by fade * (chain-driven - skinned), pushed out of the capsules.
 
     A vertex bound to segment s with weight w_s goes to  sum_s w_s (h_s + R_s (x - h_kin_s)),  x its
@@ -474,15 +421,42 @@ def drive_vertices(rig: Rig, skinned: np.ndarray, joints: np.ndarray, kin: np.nd
     out = skinned.copy()
     if len(b.vertex) == 0:
         return out
-    y = drive_region(rig, skinned[:, b.vertex], joints, kin, joint_pos, collide, chunk)
+    y = drive_region(rig, skinned[:, b.vertex], joints, kin, joint_pos, collide, chunk, joint_rot)
     out[:, b.vertex] = y.astype(out.dtype)
     return out
 
 
+def _blend(T: np.ndarray, seg: np.ndarray, w: np.ndarray, x: np.ndarray, chunk: int) -> np.ndarray:
+    """Chain displacements of vertices at x (F, r, 3) bound to segments seg (r, k) with weights w (r, k):
+    disp = (sum_s w_s M_s) x + sum_s w_s t_s, T (F, S, 12) the segments' [M (9) | t (3)] -> (F, r, 3) float32."""
+    F = x.shape[0]
+    w = w.astype(np.float32)
+    disp = np.empty((F, len(seg), 3), np.float32)
+    for f0 in range(0, F, chunk):  # (r, f, 12) row gathers in float32 chunks: memory-bound, keep it small
+        Tc = np.ascontiguousarray(T[f0:f0 + chunk].transpose(1, 0, 2))
+        blend = Tc[seg[:, 0]] * w[:, 0, None, None]
+        for j in range(1, seg.shape[1]):
+            blend += Tc[seg[:, j]] * w[:, j, None, None]
+        xc = x[f0:f0 + chunk].transpose(1, 0, 2).astype(np.float32)
+        Mb = blend[..., :9].reshape(blend.shape[:2] + (3, 3))
+        dc = Mb[..., 0] * xc[..., :1] + Mb[..., 1] * xc[..., 1:2] + Mb[..., 2] * xc[..., 2:] + blend[..., 9:]
+        disp[f0:f0 + chunk] = dc.transpose(1, 0, 2)
+    return disp
+
+
 def drive_region(rig: Rig, x: np.ndarray, joints: np.ndarray, kin: np.ndarray, joint_pos: np.ndarray,
-                 collide: bool, chunk: int = 16) -> np.ndarray:
+                 collide: bool, chunk: int = 16, joint_rot: np.ndarray | None = None) -> np.ndarray:
     """``drive_vertices`` for the bound vertices only (``rig.binding.vertex`` order): x (F, n, 3) their
-    skinned positions -> (F, n, 3) float64; frames are independent, so any frame chunk can be driven alone."""
+    skinned positions -> (F, n, 3) float64; frames are independent, so any frame chunk can be driven alone.
+
+    Hair vertices move by fade x their chain displacement. The cloth sheet (``rig.sheet``) is driven at its
+    lattice's nodes only: node positions = skinned + fade x chain displacement, stretch and collision
+    resolved on the lattice in one loop (``lattice.solve``; the cloth collides with CLOTH_BONES), and the
+    sheet's vertices move by the interpolated node displacements. Then every hair vertex is pushed out of the
+    capsules on its own, and the sheet's vertices FINE_ROUNDS times by at most about FINE_REACH (what the
+    interpolation between nodes left inside) with the dents that left strain-limited. joint_rot (F, J, 3, 3),
+    the joints' world rotations from rest, keeps the lattice's nodes on their rest side of each bone
+    (``colliders.push_out_frames``); None: pushed out along the nearest direction."""
     b = rig.binding
     F = x.shape[0]
     C, D1 = joints.shape[1:3]
@@ -493,57 +467,62 @@ def drive_region(rig: Rig, x: np.ndarray, joints: np.ndarray, kin: np.ndarray, j
                        _unit(np.diff(joints, axis=2)).reshape(F, n_seg, 3)) - np.eye(3)
     t = h_dyn - h_kin - np.einsum("fsab,fsb->fsa", M, h_kin)
     T = np.concatenate([M.reshape(F, n_seg, 9), t], -1).astype(np.float32)  # (F, S, 12)
-    w = b.w.astype(np.float32)
-    disp = np.empty((F, len(b.vertex), 3), np.float32)
-    for f0 in range(0, F, chunk):  # (n, f, 12) row gathers in float32 chunks: memory-bound, keep it small
-        Tc = np.ascontiguousarray(T[f0:f0 + chunk].transpose(1, 0, 2))
-        blend = Tc[b.seg[:, 0]] * w[:, 0, None, None]
-        for j in range(1, b.seg.shape[1]):
-            blend += Tc[b.seg[:, j]] * w[:, j, None, None]
-        xc = x[f0:f0 + chunk].transpose(1, 0, 2).astype(np.float32)
-        Mb = blend[..., :9].reshape(blend.shape[:2] + (3, 3))
-        dc = Mb[..., 0] * xc[..., :1] + Mb[..., 1] * xc[..., 1:2] + Mb[..., 2] * xc[..., 2:] + blend[..., 9:]
-        disp[f0:f0 + chunk] = dc.transpose(1, 0, 2)
-    d = b.fade[None, :, None] * disp.astype(np.float64)
     sh = rig.sheet
-    if sh is not None:  # cloth moves as one sheet: its displacement diffused over the mesh
-        d[:, sh.index] = sh.smooth(d[:, sh.index])
-    y = x.astype(np.float64) + d
-    if collide and len(rig.capsules.radius):
+    y = x.astype(np.float64)
+    free = np.ones(len(b.vertex), bool)
+    if sh is not None:
+        free[sh.index] = False
+    rows = np.nonzero(free & (b.fade > 0))[0]  # hair: driven one by one
+    if len(rows):
+        y[:, rows] += b.fade[None, rows, None] * _blend(T, b.seg[rows], b.w[rows], x[:, rows], chunk).astype(np.float64)
+    do_collide = collide and len(rig.capsules.radius) > 0
+    if do_collide:
+        A_all, B_all = rig.capsules.endpoints(joint_pos)
+        rot = None if joint_rot is None or rig.point_side is None else \
+            joint_rot[:, rig.capsules.joints[:, 0]].astype(np.float64)  # (F, K, 3, 3)
+        side = rig.point_side
+    if sh is not None:  # cloth: solved on the lattice, one sheet that clears the limbs
+        nd = sh.node
+        Xn = y[:, nd]
+        Pn = Xn + b.fade[None, nd, None] * _blend(T, b.seg[nd], b.w[nd], x[:, nd], chunk).astype(np.float64)
+        A, B = (A_all, B_all) if do_collide else (np.zeros((F, 0, 3)),) * 2
+        Pn = solve(Pn, sh.lattice, A, B, rig.point_radius[nd][:, :A.shape[1]], SHEET_STRETCH, SHEET_ROUNDS,
+                   SHEET_SWEEPS, SHEET_RELAX, side[nd] if do_collide and rot is not None else None,
+                   rot if do_collide else None)
+        y[:, sh.index] += sh.interpolate(Pn - Xn)
+    if do_collide:
         # every region vertex, moved by the dynamics or by skinning alone (a knee bending into a skirt),
         # is kept as far from each bone as at rest, up to the body radius (rig.point_radius)
-        A_all, B_all = rig.capsules.endpoints(joint_pos)
-        live = np.nonzero(b.fade > 0)[0]
+        live = np.nonzero(free & (b.fade > 0))[0]  # hair, pushed all the way out
         rad = rig.point_radius[live]
-        if sh is not None:  # the cloth's push-out spread over the sheet: a bulge, not a dent per vertex
-            y[:, sh.index] = _push_sheet(y[:, sh.index], A_all, B_all, rig.point_radius[sh.index], sh, chunk)
         for f0 in range(0, F, chunk):
             sl = slice(f0, f0 + chunk)
             y[sl, live] = push_out_frames(y[sl, live], A_all[sl], B_all[sl], rad)
-    if sh is not None:  # and does not tear: bounded edge stretch
-        y[:, sh.index] = sh.limit(y[:, sh.index], SHEET_STRETCH, SHEET_LIMIT_ITERATIONS, SHEET_RELAX)
+    if sh is not None:  # the sheet's own vertices: what the interpolation between nodes left inside, pushed out
+        ys = y[:, sh.index]  # by at most about FINE_REACH, and the dents that left strain-limited; twice
+        for _ in range(FINE_ROUNDS):
+            if do_collide:
+                ys = push_out_frames(ys, A_all, B_all, rig.point_radius[sh.index], rounds=1, reach=FINE_REACH)
+            ys = strain_limit(ys, sh.edges, sh.rest, FINE_STRETCH, FINE_ITER, SHEET_RELAX)
+        y[:, sh.index] = ys
     return y
 
 
-#: rounds of (push out, spread the correction over the sheet) before the final per-vertex push-out
-SHEET_PUSH_ROUNDS = 6
-#: strain limit of the cloth's edges (x rest length) and the iterations spent on it
-SHEET_STRETCH, SHEET_LIMIT_ITERATIONS, SHEET_RELAX = 1.4, 80, 1.8
-
-
-def _push_sheet(y: np.ndarray, A: np.ndarray, B: np.ndarray, radius: np.ndarray, sheet: Sheet,
-                chunk: int) -> np.ndarray:
-    """Cloth vertices y (F, m, 3) pushed out of the capsules A-B (F, K, 3) (radius (m, K)) by a smooth
-    correction c: each round adds what the per-vertex push-out still asks for and diffuses c over the
-    sheet (``sheet.smooth``), so the correction converges to a bulge that clears the limbs."""
-    c = np.zeros_like(y)
-    for _ in range(SHEET_PUSH_ROUNDS):
-        z = y + c
-        for f0 in range(0, len(y), chunk):
-            sl = slice(f0, f0 + chunk)
-            c[sl] += push_out_frames(z[sl], A[sl], B[sl], radius, rounds=1) - z[sl]
-        c = sheet.smooth(c)
-    return sheet.limit(y + c, SHEET_STRETCH, SHEET_LIMIT_ITERATIONS // 4, SHEET_RELAX)
+#: the bones (first joint) whose capsules the cloth's vertices collide with: the trunk and the legs. Arms drawn
+#: over a skirt or under a cape (crossed, hidden) get the torso's thickness as their body radius, and hands
+#: hanging beside a skirt push it around more than they hold it; tearing the sheet between them was worse
+CLOTH_BONES = ("hips", "spine", "chest", "right_up_leg", "right_leg", "left_up_leg", "left_leg")
+#: a region vertex has a side of a bone (colliders.rest_sides) when it lies within this many body radii of it at rest
+SIDE_REACH = 2.0
+#: the cloth lattice: node spacing (x DynamicsConfig.cloth_smooth_m, the interpolation radius), strain limit
+#: of its edges (x rest length), rounds of (strain-limiting sweeps, push-out) and over-relaxation of the sweeps
+SHEET_NODE_SPACING = 0.5
+#: after the lattice, on the sheet's own vertices, FINE_ROUNDS x: each vertex pushed out by its depth up to
+#: FINE_REACH metres (tapering to 0 at twice that: what the interpolation between nodes left inside, not a leg
+#: the lattice lost), then the sheet's edges limited to FINE_STRETCH x rest in up to FINE_ITER sweeps (the dents
+#: those pushes left; sparse: only violated edges)
+FINE_ROUNDS, FINE_REACH, FINE_STRETCH, FINE_ITER = 2, 0.015, 1.5, 20
+SHEET_STRETCH, SHEET_ROUNDS, SHEET_SWEEPS, SHEET_RELAX = 1.4, 6, 6, 1.5
 
 
 def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float,
@@ -562,7 +541,7 @@ def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarr
     S = skinning_transforms(character.skeleton, world).astype(np.float64)
     joint_pos = world[..., :3, 3].astype(np.float64)
     joints, kin = run_chains(rig, S, joint_pos, float(fps), cfg)
-    verts = drive_vertices(rig, skinned, joints, kin, joint_pos, cfg.collide)
+    verts = drive_vertices(rig, skinned, joints, kin, joint_pos, cfg.collide, joint_rot=world[..., :3, :3])
     report["seconds"] = round(time.perf_counter() - t0, 4)
     return DynamicsResult(verts, weight, joints, kin, report, rig)
 
@@ -597,7 +576,8 @@ class StreamedDynamics:
         b = self.rig.binding
         x = self._skin(b.vertex, world)  # (f, n, 3) plain skinning of the driven vertices, binding order
         joint_pos = world[..., :3, 3].astype(np.float64)
-        y = drive_region(self.rig, x, self.joints[frames], self.kin_joints[frames], joint_pos, self._collide)
+        y = drive_region(self.rig, x, self.joints[frames], self.kin_joints[frames], joint_pos, self._collide,
+                         joint_rot=world[..., :3, :3])
         return (y.astype(np.float32) - x.astype(np.float32))[:, self._order]
 
 
