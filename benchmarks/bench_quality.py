@@ -17,6 +17,9 @@ with dynamics, and reports (figures from rig2wave.evaluation.quality):
   frag                    line fragments of the rest render / of the drawing
   ssim                    rest-pose SSIM against the drawing
   hair_amp, hair_lag      hair secondary motion (p95 px at the render size, lag s) in jumping jacks
+  hair_fold               least distance between every other joint of a hair chain / its rest value over
+                          both clips (quality.strand_fold; a zigzag folds it towards 0)
+  frag_motion             line fragments of the most fragmented rendered clip frame / of the drawing
   tip_lag, swing_lag      per hair strand, the sub-frame delay (s) of the simulated tip behind its rigid
                           tip (quality.strand_lag; weighted median over strands) from the image-plane
                           velocity / from its sideways component alone, in jumping jacks
@@ -71,7 +74,7 @@ from rig2wave.style.stylize import STYLE_BUFFERS, StyleConfig, stylize
 REPO = Path(__file__).resolve().parents[1]
 AD = REPO.parent / "shared" / "data" / "animated_drawings" / "examples"
 COLUMNS = ("hair_back", "hair_front", "torso", "head", "arm", "shin", "white", "hair_body", "frag", "ssim",
-           "hair_amp", "hair_lag", "tip_lag", "swing_lag", "cloth_amp", "cloth_lag", "stretch", "pen_mm",
+           "hair_amp", "hair_lag", "tip_lag", "swing_lag", "hair_fold", "frag_motion", "cloth_amp", "cloth_lag", "stretch", "pen_mm",
            "torso_stretch", "arm_on_torso")
 #: The chest region of the arm figures: the shoulders-hips quadrilateral shrunk by this fraction about its centre.
 TORSO_SHRINK = 0.15
@@ -215,14 +218,14 @@ def hair_on_body(b: dict, hair_rgb, others, head: np.ndarray) -> float:
     return Q.colour_coverage(b["color"], body, hair_rgb, others)
 
 
-def hair_tips(res):
-    """(simulated, rigid) tips (F, C, 3) of the hair chains of a DynamicsResult, None without any."""
+def hair_chains(res):
+    """(simulated, rigid) joints (F, C, D+1, 3) of the hair chains of a DynamicsResult, None without any."""
     if res.rig is None:
         return None
     hair = np.array([res.rig.regions[int(r)].kind == "hair" for r in res.rig.chains.region], bool)
     if not hair.any():
         return None
-    return res.joints[:, hair, -1], res.kin_joints[:, hair, -1]
+    return res.joints[:, hair], res.kin_joints[:, hair]
 
 
 def label(img, text):
@@ -263,7 +266,7 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
         if hair_rgb is not None:
             row["hair_front"] = Q.colour_coverage(views[0][0], head_region(ch, cam, 0, views[0][1]), hair_rgb, others)
             row["hair_back"] = Q.colour_coverage(views[2][0], head_region(ch, cam, 2, views[2][1]), hair_rgb, others)
-        stretch, pen = 1.0, 0.0
+        stretch, pen, frag_m = 1.0, 0.0, 0
         for mname in ("jumping_jacks", "spin"):
             src = str(AD / "bvh" / "cmu1" / "jumping_jacks.bvh") if mname == "jumping_jacks" else "spin"
             if mname == "jumping_jacks" and not Path(src).is_file():
@@ -283,10 +286,14 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
                 for key, w in (("hair", hair_w), ("cloth", cloth_w)):
                     al = Q.amplitude_lag(dyn, kin, w, m.fps, px_per_m)
                     row[f"{key}_amp"], row[f"{key}_lag"] = al["amplitude_px"], al["lag_s"]
-                tips = hair_tips(res)
-                if tips is not None:
+                hc = hair_chains(res)
+                if hc is not None:
+                    tips = hc[0][:, :, -1], hc[1][:, :, -1]
                     row["tip_lag"] = Q.strand_lag(*tips, m.fps)["lag_s"]
                     row["swing_lag"] = Q.strand_lag(*tips, m.fps, axes=(0,))["lag_s"]
+            hc = hair_chains(res)
+            if hc is not None:
+                row["hair_fold"] = min(row.get("hair_fold", 1.0), Q.strand_fold(*hc))
             if (cloth_w >= 0.5).any():
                 stretch = max(stretch, Q.edge_stretch(rest, dyn, ch.mesh.faces, cloth_w))
                 c = cloth_w >= 0.5
@@ -300,6 +307,7 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
             check = sorted(set(range(0, F, max(1, F // 8))) | set(hard))
             worst = (-1.0, None)  # the frame whose body shows the most hair colour is a hard frame too
             for f, (img, alpha, b) in zip(check, render_views(raster, ch, dyn, mcam, check, style)):
+                frag_m = max(frag_m, Q.line_fragments(img, d.line_color, alpha))
                 if hair_rgb is not None:
                     hair_body.append(hair_on_body(b, hair_rgb, others, head_region(ch, mcam, f, alpha, world[f])))
                     if f not in hard and hair_body[-1] > worst[0]:
@@ -315,6 +323,7 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
     frag_r = Q.line_fragments(views[0][0], d.line_color, views[0][1])
     frag_d = Q.line_fragments(d.image, d.line_color, d.mask)
     row["frag"] = frag_r / max(frag_d, 1)
+    row["frag_motion"] = frag_m / max(frag_d, 1)
     sheet = np.concatenate([cv2.resize(t, (256, 256), interpolation=cv2.INTER_AREA) for t in tiles], axis=1)
     cv2.imwrite(str(sheets / f"{name}.png"), sheet[..., ::-1])
     return row

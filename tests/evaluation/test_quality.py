@@ -94,3 +94,14 @@ def test_strand_lag_finds_a_sub_frame_delay_per_strand():
     mixed[:, :2, 0] = dyn[:, :2, 0]
     assert Q.strand_lag(mixed, kin, fps, axes=(0,))["lag_s"] > Q.strand_lag(mixed, kin, fps)["lag_s"] + 0.02
     assert Q.strand_lag(np.zeros((90, 2, 3)), np.zeros((90, 2, 3)), fps)["lag_s"] == 0.0
+
+
+def test_strand_fold_is_one_for_a_rigid_chain_and_falls_for_a_zigzag():
+    rest = np.zeros((2, 4, 3))
+    rest[:, :, 1] = -np.arange(4) * 0.1
+    moving = np.repeat(rest[None], 5, axis=0) + np.arange(5)[:, None, None, None] * 0.01  # translation only
+    assert Q.strand_fold(moving, moving) == 1.0
+    assert np.isclose(Q.strand_fold(moving, rest), 1.0)
+    zig = moving.copy()
+    zig[3, 1, 2] = zig[3, 1, 0] + [0.0, -0.01, 0.0]  # joint 2 folded back next to joint 0
+    assert np.isclose(Q.strand_fold(zig, rest), 0.05)

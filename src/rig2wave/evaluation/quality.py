@@ -14,7 +14,8 @@ them on their own clips:
 * :func:`near_white_fraction` -- untextured (white) pixels inside the character;
 * :func:`amplitude_lag` -- secondary-motion amplitude (px) and lag (s) of a region against its
   plain-skinned motion;
-* :func:`strand_lag` -- per strand, the sub-frame delay of its simulated tip behind its rigid tip.
+* :func:`strand_lag` -- per strand, the sub-frame delay of its simulated tip behind its rigid tip;
+* :func:`strand_fold` -- how far a chain folds (zigzags) over a clip.
 """
 
 from __future__ import annotations
@@ -274,3 +275,17 @@ def strand_lag(dynamic_tips: np.ndarray, kinematic_tips: np.ndarray, fps: float,
     out.update(lag_s=med / float(fps), corr=float((w * corr).sum() / w.sum()),
                per_strand_s=[float(v) / float(fps) for v in lags])
     return out
+
+
+def strand_fold(joints: np.ndarray, rest_joints: np.ndarray) -> float:
+    """The least ratio, over frames, chains and joints k, of the distance between joints k-1 and k+1 to its value
+    in ``rest_joints``: joints, rest_joints (F, C, P, 3) (or (C, P, 3) for the rest) metres. 1: no joint is
+    ever bent more than drawn; a chain folding into a zigzag takes it towards 0. 1.0 without any such joint."""
+    J = np.asarray(joints, np.float64)
+    K = np.broadcast_to(np.asarray(rest_joints, np.float64), J.shape)
+    if J.shape[-2] < 3 or J.size == 0:
+        return 1.0
+    d = np.linalg.norm(J[..., 2:, :] - J[..., :-2, :], axis=-1)
+    d0 = np.linalg.norm(K[..., 2:, :] - K[..., :-2, :], axis=-1)
+    ok = d0 > 1e-9
+    return float(np.min(d[ok] / d0[ok])) if ok.any() else 1.0
