@@ -15,7 +15,9 @@ and its children, ffmpeg included: wall time is noisy on the shared machine) and
   Goal <= 70 CPU-s.
 * scaling: the equivalent job on the first 195 frames at 500x500 and 1024x1024; per-frame cost = the CPU
   of the per-frame stages (motion, skinning/dynamics, render) / frames. Goal: 1024 <= 1.5x 500, and the
-  per-frame cost of 195 frames within 10 % of 779 frames' (flat in clip length).
+  per-frame cost of 195 frames within 10 % of 779 frames' (flat in clip length). Also the marginal per-frame
+  cost, (whole-process CPU at 195 frames - at 65) / 130, at each size, with dynamics auto and off (the
+  fixed costs, the build included, cancel out).
 
 Per stage (the CLI's own Timings: drawing ... weights = the build, motion, skinning = skinning + dynamics,
 character, render = rasterize + lines + encoding, glb) the wall and CPU seconds are printed.
@@ -45,6 +47,8 @@ AD_REFERENCE = {"wall_s": 116.9, "cpu_s": 204.0, "frames_per_s": 6.7, "fixed_cpu
                 "scaling_1024_over_500": 1.39}
 CLIP_FRAMES = 779
 SHORT_FRAMES = 195
+#: The shorter clip of the marginal per-frame cost (SHORT_FRAMES - MARGINAL_FRAMES apart).
+MARGINAL_FRAMES = 65
 GOALS = {"equivalent": 20.0, "nodynamics": 20.0, "default": 70.0}
 PER_FRAME_STAGES = ("motion", "skinning", "render")
 
@@ -175,6 +179,20 @@ def main() -> None:
                       f"{1000 * pf[size]:.1f} CPU-ms; stages: {_stages(res)}")
             print(f"  1024/500 per-frame cost: {pf['1024x1024'] / pf['500x500']:.2f}x (goal <= 1.5; "
                   f"AnimatedDrawings {ref['scaling_1024_over_500']}x)")
+            marginal: dict = {}
+            for dyn in ("auto", "off"):
+                for size in ("500x500", "1024x1024"):
+                    cpu = {}
+                    for frames in (MARGINAL_FRAMES, SHORT_FRAMES):
+                        key = f"equivalent_{size}_{frames}" + ("" if dyn == "auto" else "_nodynamics")
+                        res = figures.get(key) or job(key, ["--size", size, "--end", str(frames), "--dynamics", dyn]
+                                                      + equiv, frames)
+                        cpu[frames] = res["cpu_s"]
+                    marginal[(dyn, size)] = (cpu[SHORT_FRAMES] - cpu[MARGINAL_FRAMES]) / (SHORT_FRAMES - MARGINAL_FRAMES)
+                m5, m10 = marginal[(dyn, "500x500")], marginal[(dyn, "1024x1024")]
+                print(f"  marginal per-frame cost, dynamics {dyn} (whole process, {SHORT_FRAMES} - {MARGINAL_FRAMES} "
+                      f"frames): 500x500 {1000 * m5:.1f}, 1024x1024 {1000 * m10:.1f} CPU-ms: {m10 / m5:.2f}x")
+            figures["marginal_per_frame_cpu_s"] = {f"{d}_{s}": v for (d, s), v in marginal.items()}
             if "equivalent" in figures:
                 long = per_frame_cpu(figures["equivalent"], CLIP_FRAMES)
                 print(f"  per-frame cost {SHORT_FRAMES} vs {CLIP_FRAMES} frames at 500x500: {1000 * pf['500x500']:.1f} "

@@ -18,7 +18,8 @@ T = TypeVar("T")
 
 #: distributions whose versions run.json and ``rig2wave env`` record (read from package metadata: nothing is imported)
 PACKAGES = ["numpy", "scipy", "opencv-python-headless", "scikit-image", "pillow", "trimesh", "pygltflib",
-            "fast-simplification", "moderngl", "imageio", "imageio-ffmpeg", "pyyaml", "tqdm", "torch", "safetensors"]
+            "fast-simplification", "isal", "moderngl", "imageio", "imageio-ffmpeg", "pyyaml", "tqdm", "torch",
+            "safetensors"]
 
 #: Set by the CLI's --quiet; library callers pass ``quiet=`` explicitly or use :func:`output`.
 QUIET = False

@@ -1,10 +1,12 @@
 """A fast PNG encoder for the frame and guidance sequences (many large, flat images per clip).
 
 Every row uses PNG's "Up" filter (row minus the row above: flat regions and the background become
-runs of zeros) and zlib level 1 with the run-length strategy. On this project's guidance images this
-is about 3x faster than Pillow at ``compress_level=1`` with files of about the same size or smaller
-(coarse 768x512: 5.5 ms / 71 kB vs 15 ms / 89 kB of CPU time on the 2-core machine).
-Lossless; any PNG reader decodes the result (tests compare with Pillow's decoder).
+runs of zeros), deflated by ISA-L (the ``isal`` package, level 1) where installed, else by zlib at level 1 with
+the run-length strategy. On this project's guidance images zlib is about 3x faster than Pillow at
+``compress_level=1`` with files of about the same size or smaller (coarse 768x512: 5.5 ms / 71 kB vs 15 ms /
+89 kB of CPU time on the 2-core machine); ISA-L is 5.7x faster again (char1 at 500x500, the 6 guidance images
+and the frame: 13.5 -> 2.4 CPU-ms, 275 -> 293 kB). Lossless; any PNG reader decodes the result (tests compare
+with Pillow's decoder); deterministic either way.
 
 Supported arrays: (H, W) uint8 (grey), (H, W) uint16 (16-bit grey), (H, W, 3) uint8 (RGB),
 (H, W, 4) uint8 (RGBA).
@@ -22,6 +24,11 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+
+try:  # ISA-L's deflate (a zlib stream, any inflater reads it); zlib when it is not installed
+    from isal import isal_zlib as _isal
+except ImportError:  # pragma: no cover - the fallback
+    _isal = None
 
 #: (ndim, channels, dtype) -> (bit depth, PNG colour type)
 _KINDS = {(2, 1, "uint8"): (8, 0), (2, 1, "uint16"): (16, 0), (3, 3, "uint8"): (8, 2), (3, 4, "uint8"): (8, 6)}
@@ -53,8 +60,11 @@ def encode_png(img: np.ndarray) -> bytes:
     data[:, 0] = _UP
     data[0, 1:] = rows[0]
     np.subtract(rows[1:], rows[:-1], out=data[1:, 1:])  # uint8 wrap-around = PNG's modulo-256 filter
-    z = zlib.compressobj(1, zlib.DEFLATED, 15, 8, zlib.Z_RLE)
-    idat = z.compress(data) + z.flush()
+    if _isal is not None:
+        idat = _isal.compress(data, 1)
+    else:
+        z = zlib.compressobj(1, zlib.DEFLATED, 15, 8, zlib.Z_RLE)
+        idat = z.compress(data) + z.flush()
     header = struct.pack(">IIBBBBB", w, h, bit_depth, colour_type, 0, 0, 0)
     return b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", header) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")
 
