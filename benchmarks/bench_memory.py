@@ -1,24 +1,30 @@
-"""Peak memory of ``animate`` against clip length, with secondary dynamics on (issue 14 item 6).
+"""Peak memory of ``animate`` against clip length, with secondary dynamics on and off (issue 14 item 6).
 
-Each clip length runs in a fresh process (ru_maxrss is a per-process high-water mark): the bundled
-example character, the built-in "dance" clip looped to F frames, dynamics on, a small frame size so that
-the frames themselves do not matter. With the displacement streamed in frame chunks
-(rig2wave.dynamics.simulate.Offsets) the peak is flat in F; before, two (F, V, 3) float32 arrays
-(plain and simulated vertices) were held, ~F x V x 24 bytes (V = 31k: 2.2 GB at 3,000 frames).
+Each run is a fresh process (ru_maxrss is a per-process high-water mark): the bundled example character,
+the built-in "dance" clip looped to F frames, a small frame size (``--size``, 64x64) so that the frames
+themselves do not matter (what is measured is what grows with F). Jobs:
 
-    python benchmarks/bench_memory.py [--frames 300,3000,10000] [--size 64x64] [--no-glb]
+* default: the default ``animate``, every output: png frames, mp4, gif, guidance sequences, the animated GLB
+  with its spring bones;
+* equivalent: the AnimatedDrawings-equivalent job of bench_animate.py: one mp4, no guidance, no GLB;
+* mp4glb: one mp4 and the animated GLB (the job this benchmark measured before session 4).
 
-Prints one row per F: peak RSS (MiB), CPU seconds (user + sys) of the child.
-Measured (2-core dev machine, shared), peak RSS at 300 / 3,000 / 10,000 frames:
+"Flat" is taken as: the peak at the longest clip within 10 % of the shortest's, with dynamics on and off.
 
-* now (main at ba30880, with the cloth sheet of issue 11): 369 MiB at 300 and 472 at 10,000 frames; at the
-  GLB-streaming commit 397 / 447 / 558 MiB at 300 / 3,000 / 10,000. What still grows is O(F x joints), about 16 KB a frame: the simulated and rigid
-  chain joints (F, C, D+1, 3) float64 x 2 (C = 38 chains on the example: 104 MB at 10,000 frames), the world
-  and skinning transforms (F, J, 4, 4) and the motion; no (F, V, ...) array is held any more.
-* before issue 14's last steps: 398 / 540 / 1009 MiB: the animated GLB's keyframes assembled in memory
-  (~570 joints: (F, J + B, 7) float32 several times over; now streamed into the file: 398 / 439 / 713), and
-  rig2wave.render.camera.extreme_points keeping a view of every 64-frame chunk of clip points (now copies).
-* before streaming the displacement: 589 / 4418 MiB at 300 / 3,000 (~14 GB at 10,000).
+    python benchmarks/bench_memory.py [--frames 300,3000,10000] [--jobs default,equivalent]
+                                      [--dynamics on,off] [--size 64x64] [--src DIR]
+
+Prints one row per (job, dynamics, F): peak RSS (MiB), RSS after the build, CPU seconds (user + sys) of the
+child, and the peak over the shortest clip's. ``--src``: measure another checkout's ``src`` (a before/after).
+Measured (2-core dev machine, shared, load 6-9), peak RSS MiB at 300 / 3,000 / 10,000 frames:
+
+* session 4 (chain joints spooled to unnamed temp files, drivers per frame window, world and skinning
+  transforms per frame chunk): see the table in the commit that last changed this file.
+* main 17a352b, mp4glb dynamics on: 363 / 402 / 475 (+31 %): the chain joints (F, C, D+1, 3) float64 x 2
+  (C = 38 chains on the example), the full-clip chain anchors, float64 skinning transforms, world and
+  skinning transforms (F, J, 4, 4), a 4M-sample secondary-motion figure.
+* before session 3's last steps: 398 / 540 / 1009 MiB (the GLB's keyframes in memory, a camera leak);
+  before streaming the displacement: 589 / 4418 MiB at 300 / 3,000 (~14 GB at 10,000).
 """
 
 from __future__ import annotations
@@ -38,12 +44,14 @@ from rig2wave.animate import AnimateConfig, load_motion
 from rig2wave.assets import example_paths
 from rig2wave.domain import Motion
 
-F, size, glb, out = int(sys.argv[1]), sys.argv[2], sys.argv[3] == "1", sys.argv[4]
+F, size, job, dynamics, out = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5]
 p = example_paths()
 ch = rig2wave.build(p["drawing"], joints=p["joints"], hair_front=p["hair_front"], sdi_front=p["sdi_front"],
                     sdi_back=p["sdi_back"])
-cfg = AnimateConfig(size=size, formats=("mp4",), write_guidance=False, glb=glb)
-cfg.dynamics.mode = "on"
+cfg = {"default": AnimateConfig(size=size),
+       "equivalent": AnimateConfig(size=size, formats=("mp4",), write_guidance=False, glb=False),
+       "mp4glb": AnimateConfig(size=size, formats=("mp4",), write_guidance=False)}[job]
+cfg.dynamics.mode = dynamics
 base = load_motion("dance", ch, cfg)
 reps = -(-F // base.num_frames)
 m = Motion(np.concatenate([base.rotations] * reps)[:F], np.concatenate([base.root_positions] * reps)[:F],
@@ -56,23 +64,38 @@ print(json.dumps({"frames": F, "peak_mib": r.ru_maxrss / 1024, "after_build_mib"
 """
 
 
+JOBS = ("default", "equivalent", "mp4glb")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", default="300,3000,10000")
+    ap.add_argument("--jobs", default="default,equivalent", help=f"comma-separated, of {', '.join(JOBS)}")
+    ap.add_argument("--dynamics", default="on,off", help="comma-separated dynamics modes")
     ap.add_argument("--size", default="64x64")
-    ap.add_argument("--no-glb", action="store_true", help="skip the animated GLB (its animation grows with F)")
+    ap.add_argument("--src", default=str(Path(__file__).resolve().parents[1] / "src"),
+                    help="the rig2wave sources to measure (default: this checkout's)")
     args = ap.parse_args()
-    src = str(Path(__file__).resolve().parents[1] / "src")
-    print(f"{'frames':>7} {'peak MiB':>9} {'after build':>12} {'CPU s':>8}")
+    jobs = [j for j in args.jobs.split(",") if j]
+    if any(j not in JOBS for j in jobs):
+        sys.exit(f"bench_memory: error: --jobs {args.jobs!r}; choose from {', '.join(JOBS)}")
+    frames = [int(f) for f in args.frames.split(",")]
+    print(f"{'job':>10} {'dynamics':>8} {'frames':>7} {'peak MiB':>9} {'after build':>12} {'CPU s':>8} "
+          f"{'vs first':>9}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
-        for F in (int(f) for f in args.frames.split(",")):
-            r = subprocess.run([sys.executable, "-c", CHILD, str(F), args.size, "0" if args.no_glb else "1",
-                                str(Path(tmp) / f"a{F}")], capture_output=True, text=True,
-                               env={"PYTHONPATH": src, "PATH": "/usr/bin:/bin", "HF_HUB_OFFLINE": "1"})
-            if r.returncode:
-                sys.exit(r.stderr)
-            row = json.loads(r.stdout.strip().splitlines()[-1])
-            print(f"{F:>7} {row['peak_mib']:>9.0f} {row['after_build_mib']:>12.0f} {row['cpu_s']:>8.1f}", flush=True)
+        for job in jobs:
+            for dyn in (d for d in args.dynamics.split(",") if d):
+                first = None
+                for F in frames:
+                    r = subprocess.run([sys.executable, "-c", CHILD, str(F), args.size, job, dyn,
+                                        str(Path(tmp) / f"{job}_{dyn}_{F}")], capture_output=True, text=True,
+                                       env={"PYTHONPATH": args.src, "PATH": "/usr/bin:/bin", "HF_HUB_OFFLINE": "1"})
+                    if r.returncode:
+                        sys.exit(r.stderr)
+                    row = json.loads(r.stdout.strip().splitlines()[-1])
+                    first = first or row["peak_mib"]
+                    print(f"{job:>10} {dyn:>8} {F:>7} {row['peak_mib']:>9.0f} {row['after_build_mib']:>12.0f} "
+                          f"{row['cpu_s']:>8.1f} {100 * (row['peak_mib'] / first - 1):>+8.1f}%", flush=True)
 
 
 if __name__ == "__main__":

@@ -37,7 +37,8 @@ class SpringBones:
     (V, 4) float32 (rows sum to 1) for every vertex of the mesh (unchanged outside the regions);
     chain, segment, joint: (B,) the baked chain, its segment and the carrying joint of each bone;
     sim_joints / kin_joints: (F, C, D+1, 3) simulated and rigid chain joints; skeleton_world: (F, J, 4, 4)
-    the skeleton's world transforms (references, not copies: :meth:`world` computes frame chunks)."""
+    the skeleton's world transforms (references, not copies: arrays, or FrameSpool / ClipTransforms read by
+    frame slices; :meth:`world` computes frame chunks)."""
 
     names: list[str]
     parent: np.ndarray
