@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from rig2wave.domain import Motion, forward_kinematics, skinning_transforms
 from rig2wave.evaluation.quality import edge_stretch, edges_of
 from rig2wave.rig import RigConfig, compute_skin_weights, lift_skeleton
-from rig2wave.rig.cloth import clamped_stiffness, cloth_sheet, trunk_of
+from rig2wave.rig.cloth import clamped_stiffness, cloth_sheet, skirt_mask, trunk_of
 
 H = 0.02
 
@@ -123,3 +123,13 @@ def test_trunk_of_moves_limbs_to_their_trunk_joint(skirt):
     assert name("left_leg") == name("right_foot") == "hips"
     assert name("left_hand") == name("right_shoulder") == "chest"
     assert name("spine") == "spine" and name("head") == "head"
+
+
+def test_skirt_suggestion_finds_the_skirt_and_not_a_pair_of_legs():
+    for skirt in (True, False):
+        mesh = dbl.make_mesh(H, skirt=skirt)
+        skel = lift_skeleton(dbl.joints2d(), mesh, dbl.FRAMING)
+        w = skirt_mask(mesh.vertices, mesh.part, skel, np.full(mesh.num_vertices, skel.index("hips")))
+        assert (w is not None) == skirt
+        if skirt:  # down to the hem, 1 there
+            assert w.max() == 1.0 and mesh.vertices[w > 0, 1].min() < 0.6

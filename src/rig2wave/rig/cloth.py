@@ -129,8 +129,9 @@ def smoothstep(x: np.ndarray) -> np.ndarray:
 
 def skirt_mask(vertices: np.ndarray, part: np.ndarray, skeleton: Skeleton, dominant: np.ndarray) -> np.ndarray | None:
     """Weights (V,) float32 of a suggested skirt: body mesh that fills the gap between the thighs well below
-    the hip joints (a plain pair of legs parts there); 0 at the hips, 1 at the hem; vertices whose dominant
-    skinning joint (``dominant`` (V,) joint indices) is not a trunk or leg joint (arms) are excluded.
+    the hip joints (a plain pair of legs parts there) in a narrow strip midway between them; 0 at the hips, 1 at
+    the hem; vertices whose dominant skinning joint (``dominant`` (V,) joint indices) is not a trunk or leg joint
+    (arms) are excluded.
     None when the legs part close below the hips (no skirt) or a leg joint is missing."""
     names = list(skeleton.names)
     need = ("hips", "left_up_leg", "right_up_leg", "left_leg", "right_leg")
@@ -147,7 +148,9 @@ def skirt_mask(vertices: np.ndarray, part: np.ndarray, skeleton: Skeleton, domin
     thigh = y_hip - y_knee
     if thigh <= 0 or half_gap <= 0:
         return None
-    centre = body & (np.abs(v[:, 0] - x_mid) < 0.35 * half_gap) & (v[:, 1] < y_hip) & (v[:, 1] > y_knee - thigh)
+    # a narrow strip: a wider one (0.35 x the hip gap) caught the inner sides of fat thighs (char1: a skirt on a
+    # pair of legs) and of shins close together below a knee-length skirt (char2: the shins were cloth)
+    centre = body & (np.abs(v[:, 0] - x_mid) < 0.15 * half_gap) & (v[:, 1] < y_hip) & (v[:, 1] > y_knee - thigh)
     if not centre.any():
         return None
     y_hem = float(v[centre, 1].min())
