@@ -6,7 +6,8 @@
 2. Cost: ``animate`` of a 200-frame clip at 512x512 (all outputs) with dynamics auto vs off:
    simulate()'s share of the animate wall time and the extra wall time (target: under 20 %).
 3. ``--fixed`` (issue 12): the CPU seconds (user + sys, median of ``--repeat``) of each piece of animate's
-   dynamics path on char1 of ../shared (its skirt: 12 chains, 3,233 driven vertices) and bench_animate's
+   dynamics path on char1 of ../shared (no dynamic region since 4feba90: the skirt suggestion had made 12
+   chains and 3,233 driven vertices of its thighs and belly; 0.35 CPU-s in all then, load 10) and bench_animate's
    779-frame clip: retargeting, the rig, the chains (pre-roll + 3,281 steps), one pass of the driven
    vertices' displacements (what the renderer reads) and the camera's clip points, next to the figures
    measured before issue 12's fixed-cost work (FIXED_BEFORE).
