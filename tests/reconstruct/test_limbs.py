@@ -109,6 +109,14 @@ def test_crossed_arms_are_their_own_closed_surfaces_in_front_of_the_torso(crosse
     assert near.sum() >= 3
 
 
+def test_separate_arms_off_keeps_one_body_surface(crossed):
+    d, drawing, rec, sk, sj, sw = crossed
+    off = reconstruct(drawing, ReconstructConfig(grid_resolution=72, separate_arms=False))
+    assert set(np.unique(off.mesh.part)) == {0} and off.arm_masks == {}
+    with pytest.raises(Exception, match="separate_arms"):
+        ReconstructConfig(separate_arms="yes").validate()
+
+
 def test_arm_and_torso_skin_apart(crossed):
     d, drawing, rec, sk, sj, sw = crossed
     m = rec.mesh

@@ -42,6 +42,9 @@ class ReconstructConfig:
     sdi_dilate_px: int = 4
     #: Voxels along each side of the multi-view reconstruction cube.
     multiview_resolution: int = 128
+    #: Arms drawn over the torso (crossed, a hand on it, hanging drawn against its sides) get their own surfaces
+    #: in front of a torso completed behind them (reconstruct.limbs); False inflates them with the torso.
+    separate_arms: bool = True
 
     def validate(self) -> "ReconstructConfig":
         w = "reconstruct"
@@ -58,4 +61,6 @@ class ReconstructConfig:
         check_range(w, "min_component_faces", self.min_component_faces, 0, 10**6)
         check_range(w, "texture_pad_px", self.texture_pad_px, 0, 64)
         check_range(w, "sdi_dilate_px", self.sdi_dilate_px, 0, 64)
+        if not isinstance(self.separate_arms, bool):
+            raise ConfigError(f"{w}.separate_arms must be true or false, not {self.separate_arms!r}")
         return self

@@ -148,7 +148,7 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
     body_mask = mask
     hair_back = None
     arms = limbs.arms_in_front(mask, drawing.joints2d, np.asarray(drawing.image)[..., :3], hair,
-                                drawing.contour_mask, float(drawing.line_width_px))
+                               drawing.contour_mask, float(drawing.line_width_px)) if cfg.separate_arms else {}
     off_torso = np.zeros_like(mask)
     if arms:  # the arms' parts off the torso belong to the arms' own surfaces, not to the body
         torso = limbs.torso_quad(mask, drawing.joints2d)
