@@ -18,9 +18,12 @@ Prints one row per (job, dynamics, F): peak RSS (MiB), RSS after the build, CPU 
 child, and the peak over the shortest clip's. ``--src``: measure another checkout's ``src`` (a before/after).
 Measured (2-core dev machine, shared, load 6-9), peak RSS MiB at 300 / 3,000 / 10,000 frames:
 
-* session 4 (chain joints spooled to unnamed temp files, drivers per frame window, world and skinning
-  transforms per frame chunk): see the table in the commit that last changed this file.
-* main 17a352b, mp4glb dynamics on: 363 / 402 / 475 (+31 %): the chain joints (F, C, D+1, 3) float64 x 2
+* session 4 (main 7544b2a: chain joints spooled to unnamed temp files, drivers per frame window, world
+  and skinning transforms per frame chunk), load 11-15: dynamics on, default 343 / 346 / 355 (+3.6 %),
+  equivalent 326 / 333 / 339 (+4.0 %); dynamics off, default 279 / 284 / 290 (+3.9 %), equivalent 266 / 266 /
+  273 (+2.9 %); mp4glb on 355 / 366 / 377 (+6.2 %, at d55eedd). What still grows is the motion (~0.9 KB a frame).
+* main 17a352b, equivalent off 262 / 301 at 300 / 10,000 (+15 %), equivalent on 364 at 300 frames;
+  mp4glb dynamics on: 363 / 402 / 475 (+31 %): the chain joints (F, C, D+1, 3) float64 x 2
   (C = 38 chains on the example), the full-clip chain anchors, float64 skinning transforms, world and
   skinning transforms (F, J, 4, 4), a 4M-sample secondary-motion figure.
 * before session 3's last steps: 398 / 540 / 1009 MiB (the GLB's keyframes in memory, a camera leak);
