@@ -22,7 +22,7 @@ Measured (2-core dev machine, shared, load 6-9), peak RSS MiB at 300 / 3,000 / 1
   and skinning transforms per frame chunk), load 11-15: dynamics on, default 343 / 346 / 355 (+3.6 %),
   equivalent 326 / 333 / 339 (+4.0 %); dynamics off, default 279 / 284 / 290 (+3.9 %), equivalent 266 / 266 /
   273 (+2.9 %); mp4glb on 355 / 366 / 377 (+6.2 %, at d55eedd). What still grows is the motion (~0.9 KB a frame).
-* main 17a352b, equivalent off 262 / 301 at 300 / 10,000 (+15 %), equivalent on 364 at 300 frames;
+* main 17a352b, equivalent on 364 / 477 and off 262 / 301 at 300 / 10,000 (+31 %, +15 %);
   mp4glb dynamics on: 363 / 402 / 475 (+31 %): the chain joints (F, C, D+1, 3) float64 x 2
   (C = 38 chains on the example), the full-clip chain anchors, float64 skinning transforms, world and
   skinning transforms (F, J, 4, 4), a 4M-sample secondary-motion figure.
