@@ -60,7 +60,7 @@ def test_push_out_frames_empty():
 
 def test_bone_capsules_are_the_body_capsules_of_the_legs_with_their_own_radii():
     from rig2wave.dynamics.colliders import LEG_BONES, body_capsules, bone_capsules
-    from tests.dynamics.synth import character
+    from synth import character
 
     ch = character()
     caps, legs = body_capsules(ch), bone_capsules(ch)
