@@ -19,6 +19,7 @@ import numpy as np
 from bvh_conventions import t_pose
 from rig2wave.motion import rotations as rot
 from rig2wave.motion.library import builtin_source
+from rig2wave.motion.mapping import _ancestors
 from rig2wave.motion.source import UP_BASIS, SourceMotion
 
 BASE = ["Hips", "Spine", "Spine1", "Neck", "Head", "Head_End", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand",
@@ -170,14 +171,6 @@ def write_exporter_bvh(path: Path, s: SourceMotion, ex: Exporter) -> Path:
     text = ex.newline.join(l + ex.trailing for l in lines) + ex.newline
     path.write_bytes(text.encode())
     return path
-
-
-def _chain(parents: np.ndarray, j: int) -> list[int]:
-    out = []
-    while j >= 0:
-        out.append(j)
-        j = int(parents[j])
-    return out
 
 
 def _renamed(s: SourceMotion, names: dict[str, str | None]) -> SourceMotion:
@@ -354,7 +347,7 @@ def build(kind: str, frames: int = 40, clip: str = "walk") -> tuple[SourceMotion
         return _renamed(s, {}), Exporter(order="ZXY", unit_per_m=100.0, frames=frames)
     if kind == "upper_body":  # a seated / webcam capture: no legs below the hips
         for leg in ("RightUpLeg", "LeftUpLeg"):
-            sub = [j for j in range(len(s.names)) if s.index(leg) in _chain(s.parents, j)]
+            sub = [j for j in range(len(s.names)) if s.index(leg) in _ancestors(s.parents, j)]
             keep = [k for k in range(len(s.names)) if k not in sub]
             par = [int(s.parents[k]) - sum(1 for d in sub if d < s.parents[k]) if s.parents[k] >= 0 else -1
                    for k in keep]

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import cv2
@@ -37,6 +37,10 @@ OUTFITS = ("dress", "skirt", "trousers", "cape", "stick")
 ARM_POSES = ("apose", "raised", "up", "both_raised", "crossed", "hidden")
 #: Hair styles whose hair covers the back of the head down to (at least) the neck.
 LONG_HAIR = ("long", "bob", "pigtails")
+
+
+#: the Spec fields that place the finished drawing on its page (``Spec.placed``: any differs from its default)
+PLACEMENT = ("page_w", "page_h", "sx", "sy", "lean_deg", "at_x", "at_y")
 
 
 @dataclass(frozen=True)
@@ -71,8 +75,7 @@ class Spec:
 
     @property
     def placed(self) -> bool:
-        return (self.page_w, self.page_h, self.sx, self.sy, self.lean_deg, self.at_x, self.at_y) != (
-            SIZE, SIZE, 1.0, 1.0, 0.0, 0.5, 0.9)
+        return any(getattr(self, f.name) != f.default for f in fields(self) if f.name in PLACEMENT)
 
     @property
     def human(self) -> bool:
