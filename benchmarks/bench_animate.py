@@ -67,6 +67,9 @@ def write_clip(src: Path, dst: Path, frames: int = CLIP_FRAMES) -> Path:
 
 def _child(argv: list[str]) -> None:
     """Run ``rig2wave`` in this process with CPU-timed stages; print them as one JSON line."""
+    from rig2wave.cli import thread_defaults
+
+    os.environ.update(thread_defaults(argv[0]))  # as the CLI does, before runtime loads numpy
     import rig2wave.runtime as rt
 
     cpu_of: dict[str, float] = {}
@@ -138,6 +141,11 @@ def main() -> None:
     ref = AD_REFERENCE
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.1f}; {time.strftime('%Y-%m-%d', time.gmtime())}")
+    from rig2wave.cli import THREAD_DEFAULTS, thread_defaults
+
+    threads = {**THREAD_DEFAULTS, **{k: os.environ[k] for k in THREAD_DEFAULTS if k in os.environ}}
+    print("threads: " + ", ".join(f"{k}={v}" for k, v in threads.items())
+          + ("" if not set(THREAD_DEFAULTS) - set(thread_defaults("animate")) else " (exported)"))
     print(f"input: char1 (built in every job) + {CLIP_FRAMES}-frame clip (dab.bvh forwards/backwards, 30 fps)")
     print(f"AnimatedDrawings (issue 12, same machine kind, quiet): {ref['wall_s']} s wall, {ref['cpu_s']} CPU-s, "
           f"{ref['frames_per_s']} frames/s; about {ref['fixed_cpu_s']} CPU-s fixed + {ref['cpu_per_frame_s']} per frame; "

@@ -1,3 +1,4 @@
+import os
 import subprocess
 import sys
 
@@ -79,3 +80,22 @@ def test_usage_errors_name_the_subcommand_once(capsys):
     assert main(["--no-such-option"]) == 2
     assert capsys.readouterr().err.strip() == ("rig2wave: error: unrecognized arguments: --no-such-option; "
                                                "see 'rig2wave --help'")
+
+
+def test_thread_defaults_fill_only_unset_variables_of_render_commands():
+    from rig2wave.cli import THREAD_DEFAULTS, thread_defaults
+
+    assert thread_defaults("animate", {}) == THREAD_DEFAULTS
+    got = thread_defaults("build", {"LP_NUM_THREADS": "2"})  # an exported value wins
+    assert "LP_NUM_THREADS" not in got and got["OPENBLAS_NUM_THREADS"] == "1"
+    assert thread_defaults("train", {}) == {} and thread_defaults(None, {}) == {}
+
+
+def test_cli_sets_thread_defaults_before_numpy_loads():
+    code = ("import os, sys\nfrom rig2wave.cli import main\nassert 'numpy' not in sys.modules\n"
+            "try:\n    main(['animate', '--help'])\nexcept SystemExit:\n    pass\n"
+            "print('ENV', os.environ.get('LP_NUM_THREADS'), os.environ.get('OPENBLAS_NUM_THREADS'))")
+    env = {k: v for k, v in os.environ.items() if k not in ("LP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    assert "ENV 0 1" in out.stdout

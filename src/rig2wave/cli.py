@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import errno
 import importlib
+import os
 import sys
 
 from rig2wave import __version__
@@ -30,6 +31,26 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "ui": ("ui", "the local web app: drawing -> fixes -> motion -> animation in one page ([ui] extra)"),
     "env": ("env", "print versions and available backends"),
 }
+
+
+#: Worker threads of the libraries under the commands that render, as environment defaults set before numpy,
+#: OpenCV and the GL context load (an exported value wins): llvmpipe rasterizes on the calling thread
+#: (``LP_NUM_THREADS=0``), OpenBLAS and OpenCV run single-threaded. ``animate`` already overlaps its stages on
+#: its own threads (render | lines | ffmpeg), and these libraries' extra workers spend CPU-s handing work over and
+#: spin-waiting on an idle core: the AnimatedDrawings-equivalent job (benchmarks/bench_animate.py) measured
+#: 18.0 -> 16.2 CPU-s under load, wall unchanged (README, Performance). Export e.g. ``LP_NUM_THREADS=2`` for the
+#: libraries' own defaults. The Python API leaves the environment alone.
+THREAD_DEFAULTS = {"LP_NUM_THREADS": "0", "OPENBLAS_NUM_THREADS": "1", "OPENCV_FOR_THREADS_NUM": "1"}
+
+#: The commands that get THREAD_DEFAULTS.
+RENDER_COMMANDS = frozenset({"build", "animate", "edit", "scene", "demo"})
+
+
+def thread_defaults(command: str | None, environ=os.environ) -> dict[str, str]:
+    """The THREAD_DEFAULTS of ``command`` that ``environ`` does not set already ({} for other commands)."""
+    if command not in RENDER_COMMANDS:
+        return {}
+    return {k: v for k, v in THREAD_DEFAULTS.items() if k not in environ}
 
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:
@@ -75,6 +96,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     chosen = next((a for a in argv if a in COMMANDS), None)
+    os.environ.update(thread_defaults(chosen))  # before any command module loads numpy, cv2 or GL
     try:
         parser = build_parser(only=chosen)
         args = parser.parse_args(argv)
