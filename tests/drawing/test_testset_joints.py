@@ -4,7 +4,9 @@ the head, not in the raised arm."""
 import numpy as np
 import pytest
 
-from rig2wave.assets.testset import SPECS, draw
+from rig2wave.assets.testset import EXTRA_SPECS, SPECS, draw
+from rig2wave.drawing.detect_joints import hair_by_colour
+from rig2wave.drawing.foreground import segment_paper
 from rig2wave.drawing.joints import ad_to_canonical, auto_joints, pck
 
 SPEC = {s.name: s for s in SPECS}
@@ -80,3 +82,48 @@ def test_without_the_image_crossed_arms_still_hang():
     d = draw(SPEC["short_cape_crossed"], seed=0)
     pred = auto_joints(d.mask)
     assert pred["right_hand"][0] < pred["left_hand"][0]
+
+
+def _plain_path(image):
+    """What ``rig2wave build drawing.png`` gives auto_joints: the segmented mask (segment_paper with the
+    drawing stage's defaults), the drawing with the paper outside it white, and no hair mask."""
+    m = segment_paper(image)
+    rgb = image.copy()
+    rgb[~m] = 255
+    return m, rgb
+
+
+PLAIN = {s.name: s for s in SPECS + EXTRA_SPECS}
+
+
+@pytest.mark.parametrize("name", ["long_arms_trousers", "chibi_bob_dress", "noisy_jpeg", "bob_skirt_raised",
+                                  "long_trousers_raised"])
+@pytest.mark.parametrize("seed,mirror", [(0, False), (1, True)])
+def test_plain_drawing_path_keeps_the_drawn_arms(name, seed, mirror, capsys):
+    """On the plain-drawing path (segmented mask, no hair mask) arms that are plainly drawn are found: the
+    hair is found by its colour (a raised arm merged with a bob is no head fork), long arms hanging into the
+    lower quarter are hands. PCK@0.1 0.76-0.92 with both or the raised arm 'placed hanging' before (QA F1)."""
+    d = draw(PLAIN[name], seed=seed)
+    image, mask, _, joints = _mirrored(d) if mirror else (d.image, d.mask, d.hair_front, d.joints)
+    truth = ad_to_canonical({k: np.asarray(v, np.float64) for k, v in joints.items()}, mask)
+    seg, rgb = _plain_path(image)
+    pred = auto_joints(seg, rgb, None)
+    rows = np.nonzero(mask.any(axis=1))[0]
+    h = float(rows.max() - rows.min() + 1)
+    for side in ("right", "left"):
+        for k in (f"{side}_arm", f"{side}_forearm", f"{side}_hand"):
+            assert np.linalg.norm(pred[k] - truth[k]) < 0.1 * h, k
+    assert pck(pred, truth, h) >= 0.95
+    assert "found no" not in capsys.readouterr().err
+
+
+def test_hair_by_colour_finds_a_bob_and_nothing_on_a_stick_figure():
+    """The hair found by its colour covers most of a bob's drawn hair and little else; a stick figure (its
+    head the paper's colour) has none."""
+    d = draw(SPEC["bob_skirt_raised"], seed=0)
+    hair = hair_by_colour(d.mask, d.image)
+    assert hair is not None
+    assert (hair & d.hair_front).sum() >= 0.7 * d.hair_front.sum()
+    assert (hair & ~d.hair_front).sum() <= 0.15 * hair.sum()
+    s = draw(SPEC["stick_arm_up"], seed=0)
+    assert hair_by_colour(s.mask, s.image) is None

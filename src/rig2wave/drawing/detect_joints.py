@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -20,6 +22,10 @@ SHOULDER_WIDENING = 1.5
 #: fraction of the silhouette's largest inscribed radius (measured: drawn arms 0.24-0.29; cloak
 #: corners, skirt hems and arms merged with the torso 0.5-0.8).
 ARM_MAX_RADIUS = 0.4
+#: A skeleton end in the lower quarter of the silhouette is a hand only when its path leaves the trunk
+#: (spine and legs) at least this fraction of the height above the crotch (long arms hang low; shoes, hems
+#: and skirt corners branch off the legs).
+LOW_HAND_BRANCH = 0.1
 #: Fallback arm hanging at the side (fractions of the shoulder-to-root drop): shoulder below the
 #: neck, elbow and hand below the shoulder; the shoulder inset from the torso's edge (fraction of
 #: its half-width), elbow and hand a little outward.
@@ -46,24 +52,108 @@ CROSS_HAND = 0.5
 #: hidden arms: under long hair the fallback shoulders can sit too low already.)
 CHEST_DROP = 0.28
 
+#: Hair found by its colour (no hair mask given, :func:`hair_by_colour`): the hair colour is the median of the
+#: head's cap (the silhouette's top HAIR_CAP_DEPTH x the head end's radius r, within HAIR_CAP_HALF r of the
+#: head end's column); it must differ from the face's colour (within HAIR_FACE r of the point HAIR_FACE_DROP r
+#: below the head end) by HAIR_MIN_CONTRAST (RGB distance 0..441). Hair is what lies within HAIR_TOL of that colour (at most half the contrast), opened by
+#: HAIR_OPEN_PX working px (outlines of the hair's colour go), in pieces touching the cap, grown by HAIR_OPEN_PX;
+#: it is kept when it covers at most HAIR_MAX_SHARE of the silhouette.
+HAIR_CAP_DEPTH, HAIR_CAP_HALF = 0.3, 0.3
+HAIR_FACE, HAIR_FACE_DROP = 0.35, 0.15
+HAIR_MIN_CONTRAST = 30.0
+HAIR_LINK, HAIR_LINK_STEPS = 0.6, 4
+HAIR_MIN_PIECE = 0.3
+HAIR_TOL = 40.0
+HAIR_OPEN_PX = 2
+HAIR_MAX_SHARE = 0.4
+
 
 def auto_joints(mask: np.ndarray, image: np.ndarray | None = None,
                 hair: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Canonical joints detected from a roughly frontal A/T-pose silhouette.
 
     mask: (H, W) bool; image: (H, W, 3) uint8 drawing, used to find drawn eyes (optional); hair: (H, W)
-    bool front hair mask, removed from the silhouette so hair is not taken for limbs. Returns canonical joint
+    bool front hair mask, removed from the silhouette so hair is not taken for limbs; without one, the hair
+    the drawing shows by its colour (:func:`hair_by_colour`) is removed instead. Returns canonical joint
     name -> (2,) float32 pixel (x, y). Raises InputError when the silhouette has no humanoid layout.
     """
-    body = mask
+    body, head, w = mask, None, None
+    if hair is None and image is not None:
+        hair, head, w = _hair_by_colour(mask, image)
     if hair is not None:
         from rig2wave.drawing.foreground import largest_component
 
         b = largest_component(mask & ~hair)
         if b.sum() > 0.5 * mask.sum():
             body = b
-    ad = auto_ad_joints(body, image)
+    try:
+        ad = _auto_ad_joints(body, image, head, w if hair is None else None)
+    except _HeadLost:  # the hair found by its colour took the top of the head with it: no hair then
+        body, hair = mask, None
+        ad = auto_ad_joints(body, image)
     return ad_to_canonical(ad, mask, hair, image)
+
+
+def hair_by_colour(mask: np.ndarray, image: np.ndarray) -> np.ndarray | None:
+    """(H, W) bool front hair of a drawing found by its colour, or None when the head shows none.
+
+    mask: (H, W) bool silhouette; image: (H, W, 3) uint8 drawing. On the working silhouette (:func:`_working`):
+    the hair colour is the median colour of the head's cap (HAIR_CAP), the face's that of its centre; with less
+    than HAIR_MIN_CONTRAST between them (a bald or uncoloured head, a stick figure, a face under the hair) there
+    is no hair. Hair: the silhouette's pixels within min(HAIR_TOL, contrast / 2) of the hair colour, opened by
+    HAIR_OPEN_PX (the outlines go when the hair is as dark as the lines), the pieces that touch the cap, grown by
+    HAIR_OPEN_PX over the hair's own outline; None when that is more than HAIR_MAX_SHARE of the silhouette.
+    """
+    return _hair_by_colour(mask, image)[0]
+
+
+def _hair_by_colour(mask: np.ndarray, image: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None,
+                                                                  _Working | None]:
+    """:func:`hair_by_colour`, and the head end it was found from with its inscribed radius ((3,): image x, y,
+    r px; None without hair): the silhouette without its hair must keep a head end there (a head whose top
+    hair is removed can lose its own skeleton end); and the silhouette's :class:`_Working` (None when it has
+    none), which auto_joints reuses when no hair is found."""
+    try:
+        w = _working(mask, image)
+    except InputError:
+        return None, None, None
+    if w.rgb is None:
+        return None, None, w
+    hh, ww = w.small.shape
+    yy, xx = np.mgrid[0:hh, 0:ww]
+    P, r_h = w.XY[w.HT], float(w.r[w.HT])  # the head end sits near the centre of the top of the head
+    cols = w.small & (np.abs(xx - P[0]) <= HAIR_CAP_HALF * r_h) & (yy < P[1])
+    top = np.where(cols.any(axis=0), np.argmax(cols, axis=0), hh)  # the silhouette's top in each column
+    cap = cols & (yy >= top[None]) & (yy <= top[None] + HAIR_CAP_DEPTH * r_h)
+    face = w.small & ((xx - P[0]) ** 2 + (yy - P[1] - HAIR_FACE_DROP * r_h) ** 2 <= (HAIR_FACE * r_h) ** 2)
+    if cap.sum() < 8 or face.sum() < 8:
+        return None, None, w
+    hair_rgb, face_rgb = np.median(w.rgb[cap], axis=0), np.median(w.rgb[face], axis=0)
+    contrast = float(np.linalg.norm(hair_rgb - face_rgb))
+    if contrast < HAIR_MIN_CONTRAST:
+        return None, None, w
+    near = w.small & (np.linalg.norm(w.rgb - hair_rgb, axis=-1) <= min(HAIR_TOL, 0.5 * contrast))
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * HAIR_OPEN_PX + 1, 2 * HAIR_OPEN_PX + 1))
+    near = cv2.morphologyEx(near.astype(np.uint8), cv2.MORPH_OPEN, disk)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(near, connectivity=8)
+    lab[np.isin(lab, np.nonzero(stats[:, cv2.CC_STAT_AREA] < (HAIR_MIN_PIECE * r_h) ** 2)[0])] = 0  # eyes, dots
+    hair = np.isin(lab, np.unique(lab[cap & (near > 0)])) & (lab > 0)
+    k_link = max(1, int(round(HAIR_LINK * r_h)))
+    link = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k_link + 1, 2 * k_link + 1))
+    for _ in range(HAIR_LINK_STEPS):  # pieces across an outline (hair behind the shoulders, pigtails)
+        reach = (cv2.dilate(hair.astype(np.uint8), link) > 0) & (lab > 0)
+        grown = np.isin(lab, np.unique(lab[reach])) & (lab > 0)
+        if grown.sum() == hair.sum():
+            break
+        hair = grown
+    hair = (cv2.dilate(hair.astype(np.uint8), disk) > 0) & w.small
+    if not hair.any() or hair.sum() > HAIR_MAX_SHARE * w.small.sum():
+        return None, None, w
+    y0, y1, x0, x1, pad = w.crop
+    full = cv2.resize(hair.astype(np.uint8), (x1 - x0 + 2 * pad, y1 - y0 + 2 * pad), interpolation=cv2.INTER_NEAREST)
+    out = np.zeros(mask.shape, bool)
+    out[y0:y1, x0:x1] = full[pad:-pad, pad:-pad] > 0
+    return out & mask, np.append(w.to_image(P), r_h / (w.small.shape[1] / (x1 - x0 + 2 * pad))), w
 
 
 def _skeleton_graph(small: np.ndarray):
@@ -125,57 +215,21 @@ def auto_ad_joints(mask: np.ndarray, image: np.ndarray | None = None) -> dict[st
     ((H, W, 3) uint8, the drawing) shows them crossed over the chest (:func:`_crossed_forearms`: a piece of
     the face's skin colour reaching across the spine), which places the elbows and hands on it.
     """
-    from scipy.sparse.csgraph import dijkstra
+    return _auto_ad_joints(mask, image)
 
-    ys0, xs0 = np.nonzero(mask)
-    if len(ys0) < 64:
-        raise InputError("the silhouette is empty; automatic joints need a character mask")
-    y0, y1, x0, x1 = ys0.min(), ys0.max() + 1, xs0.min(), xs0.max() + 1
-    f = AUTO_HEIGHT_PX / float(y1 - y0)
-    pad = 4
-    crop = np.pad(mask[y0:y1, x0:x1], pad).astype(np.float32)
-    size = (max(8, int(round(crop.shape[1] * f))), max(8, int(round(crop.shape[0] * f))))
-    small = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
-    small = cv2.GaussianBlur(small, (0, 0), 1.5) > 0.5
-    fx, fy = size[0] / crop.shape[1], size[1] / crop.shape[0]
-    rgb = None
-    if image is not None and np.shape(image)[:2] == mask.shape:
-        rgb = cv2.resize(np.pad(np.asarray(image)[y0:y1, x0:x1, :3], ((pad, pad), (pad, pad), (0, 0)), mode="edge"),
-                         size, interpolation=cv2.INTER_AREA).astype(np.float32)
 
-    def to_image(p):  # small (x, y) -> image (x, y)
-        return np.array([p[0] / fx - pad + x0, p[1] / fy - pad + y0], np.float64)
-
-    dt = cv2.distanceTransform(np.pad(small, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
-    ys, xs, A, degree = _skeleton_graph(small)
-    if len(ys) < 10:
-        raise InputError("the silhouette is too small or too thin for automatic joints; give --joints")
-    XY = np.stack([xs, ys], axis=1)
-    r = dt[ys.astype(int), xs.astype(int)]
-    sy, sx = np.nonzero(small)
-    cx, cy = sx.mean(), sy.mean()
-    c = int(np.argmin((xs - cx) ** 2 + (ys - cy) ** 2))
-    ends = np.nonzero(degree == 1)[0]
-    h = float(sy.max() - sy.min())
-    fail = ("automatic joints found no {} in the silhouette (they need a roughly frontal A/T pose with "
-            "arms and legs apart); give the joints with --joints char_cfg.yaml")
-    lhs, rhs = ends[xs[ends] < cx], ends[xs[ends] >= cx]
-    if not len(lhs) or not len(rhs):
-        raise InputError(fail.format("two separate legs"))
-    RF, LF = int(lhs[np.argmax(ys[lhs])]), int(rhs[np.argmax(ys[rhs])])
-    _, pred = dijkstra(A, directed=False, indices=[c, RF], return_predecessors=True)
+def _auto_ad_joints(mask: np.ndarray, image: np.ndarray | None = None, head: np.ndarray | None = None,
+                    w: "_Working | None" = None) -> dict[str, np.ndarray]:
+    """:func:`auto_ad_joints`, its head end near ``head`` (see :func:`_working`), on ``w`` when already built."""
+    w = w or _working(mask, image, head)
+    small, rgb, to_image, dt, r, XY, xs, ys = w.small, w.rgb, w.to_image, w.dt, w.r, w.XY, w.xs, w.ys
+    cx, cy, c, ends, h, lhs, rhs, RF, LF, pred = w.cx, w.cy, w.c, w.ends, w.h, w.lhs, w.rhs, w.RF, w.LF, w.pred
+    HT, head_path, k_head, k_neck = w.HT, w.head_path, w.k_head, w.k_neck
+    fail = _FAIL
     arm_zone = max(ys[RF], ys[LF]) - 0.25 * h
     r_max = float(dt.max())
-
-    above = [e for e in ends if e not in (RF, LF) and ys[e] < cy]
-    if not above:
-        raise InputError(fail.format("head"))
-    central = [e for e in above if abs(xs[e] - cx) <= r[c]]  # the head end is not lateral
-    HT = int(min(central or above, key=lambda e: ys[e] + 0.5 * abs(xs[e] - cx)))
-    head_path = _path(pred[0], c, HT)  # centre -> head end
     on_head = np.full(len(ys), -1.0)
     on_head[head_path] = _arclen(XY[head_path])
-    k_head, k_neck = _neck(XY, r, head_path[::-1])
     neck, s_neck = XY[k_neck], float(on_head[k_neck])
 
     def is_arm(e: int) -> bool:
@@ -192,13 +246,23 @@ def auto_ad_joints(mask: np.ndarray, image: np.ndarray | None = None) -> dict[st
         zone = (s > 0.15 * s[-1]) & (s <= 0.5 * s[-1])
         return bool(zone.any()) and float(np.median(r[path][zone])) <= ARM_MAX_RADIUS * r_max
 
-    cand_r = [e for e in lhs if e != RF and ys[e] < arm_zone and is_arm(e)]
-    cand_l = [e for e in rhs if e != LF and ys[e] < arm_zone and is_arm(e)]
+    legs = _path(pred[1], RF, LF)
+    crotch = int(legs[np.argmin(ys[legs])])
+    trunk = np.zeros(len(ys), bool)  # the skeleton's spine and legs: head end -> centre -> crotch, foot to foot
+    trunk[np.concatenate([head_path, _path(pred[0], c, crotch), legs])] = True
+
+    def low_hand(e: int) -> bool:
+        """An end in the lower quarter is a hand (long arms, a chibi's short body) when its path leaves the
+        trunk LOW_HAND_BRANCH x height or more above the crotch (a shoulder), not at the legs or a hem."""
+        path = _path(pred[0], c, e)
+        j = path[np.nonzero(trunk[path])[0][-1]]
+        return bool(ys[j] <= ys[crotch] - LOW_HAND_BRANCH * h)
+
+    cand_r = [e for e in lhs if e != RF and (ys[e] < arm_zone or low_hand(e)) and is_arm(e)]
+    cand_l = [e for e in rhs if e != LF and (ys[e] < arm_zone or low_hand(e)) and is_arm(e)]
     RH = int(cand_r[np.argmin(xs[cand_r])]) if cand_r else -1
     LH = int(cand_l[np.argmax(xs[cand_l])]) if cand_l else -1
 
-    legs = _path(pred[1], RF, LF)
-    crotch = int(legs[np.argmin(ys[legs])])
     root = XY[crotch].copy()
     # the top of the gap between the legs (scanning up from between the legs, halfway down from the
     # skeleton junction to the feet) is a better crotch than the junction, which sits high in a wide body
@@ -287,6 +351,114 @@ def auto_ad_joints(mask: np.ndarray, image: np.ndarray | None = None) -> dict[st
     k_hint = int(np.argmin(np.abs(s - 0.5 * (s[k_chest] + s[-1]))))
     ad["torso"], ad["neck"] = to_image(pts[k_chest]), to_image(pts[k_hint])
     return {n: ad[n] for n in AD_JOINTS}
+
+
+
+_FAIL = ("automatic joints found no {} in the silhouette (they need a roughly frontal A/T pose with "
+         "arms and legs apart); give the joints with --joints char_cfg.yaml")
+
+
+class _HeadLost(InputError):
+    """The silhouette without the hair found by its colour has no head end where the head was."""
+
+
+@dataclass
+class _Working:
+    """The silhouette at the working scale and its skeleton graph, with the feet and the head found.
+
+    small: (h, w) bool silhouette scaled to AUTO_HEIGHT_PX high (padded); rgb: (h, w, 3) float32 drawing at that
+    scale or None; to_image: working (x, y) -> image (x, y) px; dt: (h, w) float32 inscribed radius (working px);
+    ys, xs, A, degree: :func:`_skeleton_graph`; XY: (n, 2) skeleton nodes (x, y), r: (n,) their radius; (cx, cy):
+    the silhouette's centroid, c the node nearest it; ends: the degree-1 nodes, lhs / rhs those left / right of
+    cx; h: silhouette height (working px); RF, LF: the feet (lowest ends left and right); pred: dijkstra
+    predecessors from c (row 0) and RF (row 1); HT: the head end; head_path: nodes from c to HT; k_head, k_neck:
+    :func:`_neck`."""
+
+    small: np.ndarray
+    rgb: np.ndarray | None
+    to_image: object
+    dt: np.ndarray
+    ys: np.ndarray
+    xs: np.ndarray
+    A: object
+    XY: np.ndarray
+    r: np.ndarray
+    cx: float
+    cy: float
+    c: int
+    ends: np.ndarray
+    h: float
+    lhs: np.ndarray
+    rhs: np.ndarray
+    RF: int
+    LF: int
+    pred: np.ndarray
+    HT: int
+    head_path: np.ndarray
+    k_head: int
+    k_neck: int
+    crop: tuple[int, int, int, int, int]  # y0, y1, x0, x1, pad of the silhouette's box in the image
+
+
+def _working(mask: np.ndarray, image: np.ndarray | None, head: np.ndarray | None = None) -> _Working:
+    """:class:`_Working` of a (H, W) bool silhouette and its (H, W, 3) uint8 drawing (optional); the head end
+    is the skeleton end above the centroid nearest ``head`` ((3,): image (x, y) px and a reach, px) when given
+    (:class:`_HeadLost` when none lies within the reach), else the top end nearest the centre line. Raises
+    InputError when it has no two legs or no head."""
+    from scipy.sparse.csgraph import dijkstra
+
+    ys0, xs0 = np.nonzero(mask)
+    if len(ys0) < 64:
+        raise InputError("the silhouette is empty; automatic joints need a character mask")
+    y0, y1, x0, x1 = ys0.min(), ys0.max() + 1, xs0.min(), xs0.max() + 1
+    f = AUTO_HEIGHT_PX / float(y1 - y0)
+    pad = 4
+    crop = np.pad(mask[y0:y1, x0:x1], pad).astype(np.float32)
+    size = (max(8, int(round(crop.shape[1] * f))), max(8, int(round(crop.shape[0] * f))))
+    small = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
+    small = cv2.GaussianBlur(small, (0, 0), 1.5) > 0.5
+    fx, fy = size[0] / crop.shape[1], size[1] / crop.shape[0]
+    rgb = None
+    if image is not None and np.shape(image)[:2] == mask.shape:
+        rgb = cv2.resize(np.pad(np.asarray(image)[y0:y1, x0:x1, :3], ((pad, pad), (pad, pad), (0, 0)), mode="edge"),
+                         size, interpolation=cv2.INTER_AREA).astype(np.float32)
+
+    def to_image(p):  # small (x, y) -> image (x, y)
+        return np.array([p[0] / fx - pad + x0, p[1] / fy - pad + y0], np.float64)
+
+    dt = cv2.distanceTransform(np.pad(small, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    ys, xs, A, degree = _skeleton_graph(small)
+    if len(ys) < 10:
+        raise InputError("the silhouette is too small or too thin for automatic joints; give --joints")
+    XY = np.stack([xs, ys], axis=1)
+    r = dt[ys.astype(int), xs.astype(int)]
+    sy, sx = np.nonzero(small)
+    cx, cy = sx.mean(), sy.mean()
+    c = int(np.argmin((xs - cx) ** 2 + (ys - cy) ** 2))
+    ends = np.nonzero(degree == 1)[0]
+    h = float(sy.max() - sy.min())
+    fail = _FAIL
+    lhs, rhs = ends[xs[ends] < cx], ends[xs[ends] >= cx]
+    if not len(lhs) or not len(rhs):
+        raise InputError(fail.format("two separate legs"))
+    RF, LF = int(lhs[np.argmax(ys[lhs])]), int(rhs[np.argmax(ys[rhs])])
+    _, pred = dijkstra(A, directed=False, indices=[c, RF], return_predecessors=True)
+
+    above = [e for e in ends if e not in (RF, LF) and ys[e] < cy]
+    if not above:
+        raise InputError(fail.format("head"))
+    central = [e for e in above if abs(xs[e] - cx) <= r[c]]  # the head end is not lateral
+    if head is not None:
+        hx, hy = (head[0] - x0 + pad) * fx, (head[1] - y0 + pad) * fy
+        HT = int(min(above, key=lambda e: (xs[e] - hx) ** 2 + (ys[e] - hy) ** 2))
+        if np.hypot(xs[HT] - hx, ys[HT] - hy) > head[2] * fx:
+            raise _HeadLost
+    else:
+        HT = int(min(central or above, key=lambda e: ys[e] + 0.5 * abs(xs[e] - cx)))
+    head_path = _path(pred[0], c, HT)  # centre -> head end
+    k_head, k_neck = _neck(XY, r, head_path[::-1])
+    return _Working(small, rgb, to_image, dt, ys, xs, A, XY, r, float(cx), float(cy), c, ends, h, lhs, rhs, RF, LF,
+                    pred, HT, head_path, k_head, k_neck, (int(y0), int(y1), int(x0), int(x1), pad))
 
 
 
