@@ -141,14 +141,11 @@ def drop_short(edges: np.ndarray, min_px: int) -> np.ndarray:
 
     Edge pixels are sparse (a few hundred in a 500-px frame), so the pieces are found on the pixel list, not
     the image: each pixel is linked to its right and three lower 8-neighbours (found by binary search in the
-    sorted row-major keys, row stride W + 1 so that no key wraps to the next row) and the graph's connected
-    components are the pieces; the same pieces as a labelling of the image (cv2.connectedComponents), at a
-    fraction of its cost."""
+    sorted row-major keys, row stride W + 1 so that no key wraps to the next row) and the pieces are the graph's
+    connected components (:func:`_components`); the same pieces as a labelling of the image
+    (cv2.connectedComponents), at a fraction of its cost."""
     if min_px <= 1 or not edges.any():
         return edges
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import connected_components
-
     W = edges.shape[1]
     flat = np.flatnonzero(edges)  # row-major, ascending
     n = len(flat)
@@ -162,12 +159,30 @@ def drop_short(edges: np.ndarray, min_px: int) -> np.ndarray:
         hit[hit] = key[at[hit]] == key[hit] + step
         src.append(np.flatnonzero(hit))
         dst.append(at[hit])
-    src, dst = np.concatenate(src), np.concatenate(dst)
-    _, label = connected_components(csr_matrix((np.ones(len(src), np.int8), (src, dst)), shape=(n, n)),
-                                    directed=False)
+    label = _components(n, np.concatenate(src), np.concatenate(dst))
     out = np.zeros(edges.shape, bool)
     out.ravel()[flat[np.bincount(label)[label] >= min_px]] = True
     return out
+
+
+def _components(n: int, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """(n,) int64: each node's component of the undirected graph with edges src[k] -- dst[k] (src < dst), as the
+    smallest node of the component. Min-label propagation over the edges with pointer jumping (label = label[label]
+    until it stands): a few vectorised sweeps over the edge list, no sparse-matrix set-up."""
+    label = np.arange(n)
+    while True:
+        low = np.minimum(label[src], label[dst])
+        new = label.copy()
+        np.minimum.at(new, label[src], low)  # hook each edge's two roots to the smaller
+        np.minimum.at(new, label[dst], low)
+        while True:  # jump to the roots
+            up = new[new]
+            if np.array_equal(up, new):
+                break
+            new = up
+        if np.array_equal(new, label):
+            return label
+        label = new
 
 
 #: cv2.distanceTransform's mask: the 5x5 chamfer distance (Borgefors' weights 1, 1.4, 2.1969) is within
@@ -264,15 +279,18 @@ def _draw_lines(buffers: dict, cfg: StyleConfig, line_rgb: np.ndarray, width: fl
         np.maximum(coverage, drawn, out=coverage)
     np.maximum(coverage, np.float32(0.0), out=coverage)
     np.minimum(coverage, np.float32(1.0), out=coverage)
-    # colour * (1 - c) + line * c over the whole crop (where c = 0 it is the colour itself, exactly), one
-    # channel plane at a time (numpy broadcasting a (.., 1) factor over (.., 3) is 4x slower)
-    keep = np.float32(1.0) - coverage
-    planes = []
-    for k in range(3):
-        p = color[..., k].astype(np.float32)
-        p *= keep
-        p += line_rgb[k] * coverage
-        np.rint(p, out=p)
-        np.clip(p, 0, 255, out=p)
-        planes.append(p.astype(np.uint8))
-    return cv2.merge(planes)
+    # colour * (1 - c) + line * c where c > 0 (elsewhere it is the colour itself, exactly): the line's colour where
+    # c = 1, and on the antialiased fringe 0 < c < 1 gathered as (n, 3) rows (the same float32 operations per pixel
+    # as over the whole crop, where c = 1 gives rint(line) exactly)
+    out = color.copy()
+    out[coverage >= 1] = np.clip(np.rint(line_rgb), 0, 255).astype(np.uint8)
+    at = np.flatnonzero((coverage > 0) & (coverage < 1))
+    c = coverage.ravel()[at][:, None]
+    rows = out.reshape(-1, 3)
+    p = rows[at].astype(np.float32)
+    p *= np.float32(1.0) - c
+    p += line_rgb[None, :] * c
+    np.rint(p, out=p)
+    np.clip(p, 0, 255, out=p)
+    rows[at] = p.astype(np.uint8)
+    return out
