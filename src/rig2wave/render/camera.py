@@ -15,6 +15,7 @@ centre of pixel (row i, column j) at (x=j, y=i), so ``px = (ndc_x + 1) / 2 * W -
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -152,18 +153,9 @@ class Camera:
 
     def view_matrix(self, frame: int = 0) -> np.ndarray:
         """(4, 4) float64 world -> camera (camera looks along its -Z, +Y up)."""
-        a, e = math.radians(self.azimuth(frame)), math.radians(self.elevation_deg)
-        # eye direction from the centre: rotate +Z by the elevation about X, then the azimuth about Y
-        d = np.array([math.sin(a) * math.cos(e), math.sin(e), math.cos(a) * math.cos(e)])
-        eye = np.asarray(self.center, np.float64) + self.distance * d
-        z = d
-        x = np.cross([0.0, 1.0, 0.0], z)
-        x /= np.linalg.norm(x)
-        y = np.cross(z, x)
-        V = np.eye(4)
-        V[0, :3], V[1, :3], V[2, :3] = x, y, z
-        V[:3, 3] = -V[:3, :3] @ eye
-        return V
+        # one per distinct azimuth (a fixed camera: one for the clip; 0.15 ms each, np.cross)
+        return _view_matrix(tuple(float(c) for c in np.asarray(self.center).ravel()), float(self.distance),
+                            self.azimuth(frame), float(self.elevation_deg)).copy()
 
     def projection_matrix(self) -> np.ndarray:
         aspect = self.width / self.height
@@ -189,3 +181,22 @@ class Camera:
                 "elevation_deg": self.elevation_deg,
                 "azimuth_deg": [] if self.azimuth_deg is None else np.asarray(self.azimuth_deg).tolist(),
                 "pixel_convention": "pixel (x=j, y=i) is the centre of column j, row i; origin top-left"}
+
+
+@functools.lru_cache(maxsize=256)
+def _view_matrix(center: tuple[float, float, float], distance: float, azimuth_deg: float,
+                 elevation_deg: float) -> np.ndarray:
+    """Camera.view_matrix of a camera at ``distance`` metres from ``center``, looking at it."""
+    a, e = math.radians(azimuth_deg), math.radians(elevation_deg)
+    # eye direction from the centre: rotate +Z by the elevation about X, then the azimuth about Y
+    d = np.array([math.sin(a) * math.cos(e), math.sin(e), math.cos(a) * math.cos(e)])
+    eye = np.asarray(center, np.float64) + distance * d
+    z = d
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    V = np.eye(4)
+    V[0, :3], V[1, :3], V[2, :3] = x, y, z
+    V[:3, 3] = -V[:3, :3] @ eye
+    V.flags.writeable = False
+    return V

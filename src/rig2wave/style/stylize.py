@@ -283,10 +283,10 @@ def _draw_lines(buffers: dict, cfg: StyleConfig, line_rgb: np.ndarray, width: fl
     # c = 1, and on the antialiased fringe 0 < c < 1 gathered as (n, 3) rows (the same float32 operations per pixel
     # as over the whole crop, where c = 1 gives rint(line) exactly)
     out = color.copy()
-    out[coverage >= 1] = np.clip(np.rint(line_rgb), 0, 255).astype(np.uint8)
+    rows = out.reshape(-1, 3)
+    rows[np.flatnonzero(coverage >= 1)] = np.clip(np.rint(line_rgb), 0, 255).astype(np.uint8)
     at = np.flatnonzero((coverage > 0) & (coverage < 1))
     c = coverage.ravel()[at][:, None]
-    rows = out.reshape(-1, 3)
     p = rows[at].astype(np.float32)
     p *= np.float32(1.0) - c
     p += line_rgb[None, :] * c
