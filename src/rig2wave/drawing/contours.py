@@ -85,11 +85,73 @@ def estimate_line_width(rgb: np.ndarray, mask: np.ndarray, min_darkness: float =
 
 
 def _width(lines: np.ndarray) -> float:
+    """Binary stroke width (px): line pixels per medial-axis pixel (2.0 for fewer than 10 pixels, at least 1)."""
     from skimage.morphology import skeletonize
 
     if lines.sum() < 10:
         return 2.0
     return max(float(lines.sum()) / max(int(skeletonize(lines).sum()), 1), 1.0)
+
+
+#: Below this luminance step (0..255) between a stroke's surroundings and the line colour a pixel's coverage
+#: is not measurable; such pixels count as covered when they are line pixels, else not (see stroke_width).
+MIN_STROKE_CONTRAST = 20.0
+#: The soft edge of a stroke beside its line pixels reaches this fraction of its binary width (at least 1 px;
+#: strokes scaled up from a smaller drawing have wide soft edges).
+STROKE_EDGE = 0.25
+
+
+def _axis_length(axis: np.ndarray) -> float:
+    """Length (px) of a one-pixel-thin medial axis (H, W) bool: Kulpa's estimate 0.948 n_e + 1.343 n_o over its
+    n_e row/column steps and n_o diagonal steps (a diagonal pair joined through a shared 4-neighbour on the
+    axis is a corner of two row/column steps, not a step of its own); unbiased over directions, 1-2 %."""
+    a = np.pad(np.asarray(axis, bool), 1)
+    c, r, d = a[1:-1, 1:-1], a[1:-1, 2:], a[2:, 1:-1]  # the pixel, its right and lower neighbours
+    n_e = int((c & r).sum() + (c & d).sum())
+    dr, dl = a[2:, 2:], a[2:, :-2]  # lower-right and lower-left neighbours
+    n_o = int((c & dr & ~r & ~d).sum() + (c & dl & ~a[1:-1, :-2] & ~d).sum())
+    return 0.948 * n_e + 1.343 * n_o
+
+
+def stroke_width(rgb: np.ndarray, lines: np.ndarray, line_rgb: np.ndarray) -> float:
+    """Sub-pixel stroke width (px): the strokes' integrated coverage across them divided by their length.
+
+    rgb: (H, W, 3) uint8 drawing; lines: (H, W) bool line pixels; line_rgb: (3,) the line colour. Each pixel's
+    coverage alpha = (B - Y) / (B - Y_line) clipped to [0, 1], where Y is its luminance, Y_line the line
+    colour's and B the stroke's surroundings: on line pixels the luminance closed by the binary width + 1 px
+    (as the detector's black-hat does, so a fill beside the stroke, light or dark, is its own background), on
+    the ring beside them the lightest of the 3x3 neighbours. Summed
+    over the line pixels and a ring around them (the anti-aliased edge: STROKE_EDGE x the binary width, at least
+    1 px), divided by the length of
+    their medial axis (:func:`_axis_length`). Where B - Y_line < MIN_STROKE_CONTRAST a line pixel counts 1,
+    another 0. Exact for solid strokes on a flat fill; an 0.75-px anti-aliased stroke measures ~0.75, where
+    the pixel count (:func:`_width`) gives 2-3. 2.0 for fewer than 10 line pixels.
+    """
+    from skimage.morphology import skeletonize
+
+    lines = np.asarray(lines, bool)
+    n = int(lines.sum())
+    if n < 10:
+        return 2.0
+    ys, xs = np.nonzero(lines)
+    axis = skeletonize(lines[ys.min():ys.max() + 1, xs.min():xs.max() + 1])
+    w_bin = max(n / max(int(axis.sum()), 1), 1.0)  # _width
+    r, ring = int(np.ceil(w_bin)) + 1, max(1, int(round(STROKE_EDGE * w_bin)))
+    pad = 2 * r + 2
+    y0, y1 = max(0, ys.min() - pad), min(lines.shape[0], ys.max() + pad + 1)
+    x0, x1 = max(0, xs.min() - pad), min(lines.shape[1], xs.max() + pad + 1)
+    box, gray = lines[y0:y1, x0:x1], luminance(np.ascontiguousarray(rgb[y0:y1, x0:x1, :3]))
+    Y = gray.astype(np.float32)
+    # the surroundings: closed over the stroke on the line pixels, the lightest 3x3 neighbour on the ring
+    # beside them (a closing lets a fill one side of the stroke darken the other side's edge)
+    B = np.where(box, _close(gray, r), cv2.dilate(gray, _RECT3)).astype(np.float32)
+    y_line = float(np.asarray(line_rgb, np.float32)[:3] @ np.array([0.299, 0.587, 0.114], np.float32))
+    step = B - y_line
+    alpha = np.where(step >= MIN_STROKE_CONTRAST, np.clip((B - Y) / np.maximum(step, 1e-3), 0.0, 1.0),
+                     box.astype(np.float32))
+    near = _octagon(box.astype(np.uint8), cv2.dilate, ring).astype(bool)
+    length = _axis_length(axis)
+    return max(float(alpha[near].sum()) / max(length, 1.0), 0.25)
 
 
 def _thin_dark(rgb, mask, max_width_px, min_darkness, band_px) -> np.ndarray:
@@ -176,19 +238,58 @@ def remove_contours(rgb: np.ndarray, mask: np.ndarray, contour: np.ndarray, radi
     return out
 
 
-def line_style(rgb: np.ndarray, contour: np.ndarray, width: bool = True) -> tuple[np.ndarray, float]:
+#: A drawing whose longest side is below this (px) has its line style measured on a copy scaled up to it
+#: (see line_style): its strokes are thinner than the detector's smallest scale. One larger than 1.25 x
+#: MEASURE_LARGE_PX has its width measured on a copy scaled down to it (area averaging keeps each stroke's
+#: integrated darkness; wide strokes' junctions and skeleton spurs lengthen the medial axis: 10.2 px for the
+#: 11.2 px strokes of a 2000-px drawing measured at full size).
+MEASURE_SIDE_PX = 384
+MEASURE_LARGE_PX = 512
+
+
+def line_style(rgb: np.ndarray, contour: np.ndarray, width: bool = True,
+               mask: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """Measured line colour (3,) uint8 (median colour of the darker half of the line pixels) and line
-    width in px (2 * median distance-transform value on the lines' medial axis - 1; skipped, 2.0,
-    when ``width`` is False)."""
+    width in px, sub-pixel (:func:`stroke_width` against that colour; skipped, 2.0, when ``width`` is False).
+
+    mask: the (H, W) bool foreground. When given, a drawing larger than 1.25 x MEASURE_LARGE_PX has its width
+    measured on the strokes :func:`detect_contours` finds on a copy scaled down to it (area averaging), the
+    width scaled back; one whose longest side is below MEASURE_SIDE_PX has colour and width measured on a copy
+    scaled up (bilinear) to MEASURE_SIDE_PX, against the ink: the median of the darkest INK_SHARE of the line
+    pixels (a stroke thinner than a pixel never shows its own colour, the darker half is a mix with the fills;
+    at 512 px and more the darkest pixels are grain, JPEG or resampling overshoot instead). At 128 px a 0.75-px
+    outline is fainter than the detector's threshold and thin fills (hair beside the body) pass for lines:
+    2.53 px measured before, 0.86 now."""
+    side = max(rgb.shape[0], rgb.shape[1])
+    small, large = side < MEASURE_SIDE_PX, side > 1.25 * MEASURE_LARGE_PX
+    if width and mask is not None and (small or large):
+        f = (MEASURE_SIDE_PX if small else MEASURE_LARGE_PX) / side
+        size = (max(1, round(rgb.shape[1] * f)), max(1, round(rgb.shape[0] * f)))
+        copy = cv2.resize(np.ascontiguousarray(rgb[..., :3]), size,
+                          interpolation=cv2.INTER_LINEAR if small else cv2.INTER_AREA)
+        copy_mask = cv2.resize(np.asarray(mask, np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+        color, w = _line_style(copy, detect_contours(copy, copy_mask), True, INK_SHARE if small else 0.5)
+        if large:  # the colour from the drawing itself (a downscaled copy's is the same but for rounding)
+            color = _line_style(rgb, contour, False, 0.5)[0]
+        return color, w * rgb.shape[1] / size[0]
+    return _line_style(rgb, contour, width, 0.5)
+
+
+#: The ink's colour of a drawing smaller than MEASURE_SIDE_PX (see line_style): the median of this darkest share
+#: of its line pixels.
+INK_SHARE = 0.1
+
+
+def _line_style(rgb: np.ndarray, contour: np.ndarray, width: bool, share: float) -> tuple[np.ndarray, float]:
+    """line_style's colour (the median of the darkest ``share`` of the line pixels) and width against it."""
     if contour.sum() < 10:
         return np.zeros(3, np.uint8), 2.0
     px = rgb[contour]
     lum = px.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
-    dark = px[lum <= np.median(lum)]
-    color = np.median(dark, axis=0).round().astype(np.uint8)
+    color = np.median(px[lum <= np.quantile(lum, share)], axis=0).round().astype(np.uint8)
     if not width:
         return color, 2.0
-    return color, _width(contour)
+    return color, stroke_width(rgb, contour, color)
 
 
 #: Contour pixels nearer than this many line widths to the drawing's silhouette are its outline,

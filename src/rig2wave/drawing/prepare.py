@@ -171,7 +171,7 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
     with t("drawing.contours"):
         contour = detect_contours(paper, mask, cfg.line_max_width_px, cfg.line_min_darkness,
                                   color_tol=cfg.line_color_tol)
-        color, width = line_style(paper, contour)
+        color, width = line_style(paper, contour, mask=mask)
     with t("drawing.inpaint"):
         # wide strokes have wider soft edges: dilate the line mask by 1 px per 8 px of line width
         image_nc = remove_contours(rgb, mask, contour, cfg.inpaint_radius_px, dilate_px=1 + int(width // 8))
