@@ -39,7 +39,7 @@ of largest secondary motion and two frames of the turn) into OUT/sheets/, plus O
 OUT/quality.md.
 
     python benchmarks/bench_quality.py --out /tmp/quality [--size 384] [--frames 72] [--only NAME ...]
-                                       [--hair-model springs|strands]
+                                       [--hair-model hang|springs|strands]
 """
 
 from __future__ import annotations
@@ -352,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=72, help="frames of each clip (30 fps)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", nargs="*", default=None)
-    ap.add_argument("--hair-model", default="springs", choices=HAIR_MODELS, help="DynamicsConfig.hair_model")
+    ap.add_argument("--hair-model", default=DynamicsConfig.hair_model, choices=HAIR_MODELS, help="DynamicsConfig.hair_model")
     args = ap.parse_args(argv)
     out = Path(args.out)
     sheets = out / "sheets"

@@ -6,6 +6,7 @@ import pytest
 
 from rig2wave.config import from_dict
 from rig2wave.dynamics import DynamicsConfig, simulate, simulate_detailed
+from rig2wave.dynamics.config import HANG_PRESETS
 from rig2wave.dynamics.chains import point_segment_distance
 from rig2wave.dynamics.metrics import secondary_motion
 from rig2wave.errors import ConfigError, InputError
@@ -144,6 +145,8 @@ def test_config_validation():
     with pytest.raises(ConfigError, match="preset"):
         from_dict(DynamicsConfig, {"preset": "floppy"})
     cfg = from_dict(DynamicsConfig, {"preset": "bouncy", "hair": {"stiffness": 33.0}})
+    assert cfg.params("hair").stiffness == 33.0 and cfg.params("hair").drag == HANG_PRESETS["bouncy"].drag
+    cfg = from_dict(DynamicsConfig, {"preset": "bouncy", "hair_model": "springs", "hair": {"stiffness": 33.0}})
     assert cfg.params("hair").stiffness == 33.0 and cfg.params("hair").drag == 1.2
     assert cfg.params("skirt").stiffness == 25.0
 

@@ -1,6 +1,7 @@
 """Spring model: exact droop, lag and settling after a sudden stop, stability."""
 
 import numpy as np
+import pytest
 
 from rig2wave.dynamics.springbone import ChainParams, relax, step
 
@@ -132,14 +133,15 @@ def strand_after_stop(prm, L=0.4, D=5, fps=120.0, dt=1 / 120, speed=1.0, t_stop=
     return np.array(t), np.array(dev)
 
 
-def test_soft_hair_strand_follows_through_overshoots_and_settles():
+@pytest.mark.parametrize("model, seconds", [("springs", 4.0), ("hang", 9.0)])
+def test_soft_hair_strand_follows_through_overshoots_and_settles(model, seconds):
     """The soft hair preset: after the head stops, the strand keeps swinging forward, its tip later than its
     first joint (the motion runs down the strand), swings back past its rest position (damping below
-    critical), and settles."""
+    critical), and settles (the springs' within 3.5 s, the softer "hang" hair, drag 0.8/s, within 8.5 s)."""
     from rig2wave.dynamics.config import DynamicsConfig
 
-    prm = DynamicsConfig().params("hair")
-    t, dev = strand_after_stop(prm)
+    prm = DynamicsConfig(hair_model=model).params("hair")
+    t, dev = strand_after_stop(prm, seconds=seconds)
     after = t > 0.5
     ta, da = t[after], dev[after]
     peak = np.argmax(da, axis=0)  # forward swing of each particle after the stop (dev > 0: ahead)

@@ -38,9 +38,10 @@ REACH_MIN = {"hair": 0.8, "skirt": 0.0}
 #: The links' spring constant times the squared time step (dimensionless; stable below 0.5).
 LINK_STIFFNESS = 0.1
 REGION_SOURCES = ("auto", "sdi", "suggested")
-#: How hair chains move (DynamicsConfig.hair_model): "springs" (every joint pulled towards its rigid position,
-#: gravity cancelled at rest; springbone.step, as for cloth) or "strands" (springbone.strand_step).
-HAIR_MODELS = ("springs", "strands")
+#: How hair chains move (DynamicsConfig.hair_model): "hang" (the default: spring chains whose drawn shape is held
+#: partly by gravity, HANG_PRESETS), "springs" (the default before: every joint pulled towards its rigid position,
+#: gravity cancelled in the anchor's frame; springbone.step, as for cloth) or "strands" (springbone.strand_step).
+HAIR_MODELS = ("hang", "springs", "strands")
 
 
 @dataclass
@@ -95,6 +96,17 @@ PRESETS: dict[str, dict[str, ResolvedParams]] = {
               "skirt": ResolvedParams(80.0, 10.0, _G, 0.02, True)},
 }
 
+#: Hair presets of hair_model "hang" (PRESETS' hair entries serve "springs" and "strands", unchanged). Softer
+#: than the springs' hair, which they can afford: a joint's gravity is cancelled in the anchor's frame only by
+#: the share s_j / |g| its spring can carry (s_j = K_j R_j, the restoring acceleration, springbone.hang_share)
+#: and in the world frame for the rest, so a tilted head's hair swings back towards where gravity holds it
+#: and not past it (the springs' anchor-frame cancelling pushes soft hair past vertical).
+HANG_PRESETS: dict[str, ResolvedParams] = {
+    "soft": ResolvedParams(2.0, 0.8, _G, 0.015, True, 0.4),
+    "bouncy": ResolvedParams(3.0, 0.5, _G, 0.015, True, 0.5),
+    "stiff": ResolvedParams(20.0, 6.0, _G, 0.015, True),
+}
+
 
 @dataclass
 class DynamicsConfig:
@@ -116,8 +128,11 @@ class DynamicsConfig:
     smooth_binding: mesh-smoothing iterations of the vertex-to-chain weights (0: nearest segments only).
     cloth_smooth_m: radius (metres) over which a cloth region's displacement and its collision push-out are
     diffused along the mesh, so the sheet moves as one piece (0: per vertex).
-    hair_model: "springs" (default; every hair joint pulled towards its rigid position, gravity cancelled at
-    rest, as the cloth chains) or "strands" (full gravity with tension along each strand, bending springs in the
+    hair_model: "hang" (default; the spring chains of "springs" with the softer HANG_PRESETS, gravity cancelled
+    in the anchor's frame only by the share each joint's spring can carry and in the world frame for the rest,
+    so hair bounces, lags and swings back towards hanging without passing it), "springs" (the default before
+    session 5; every hair joint pulled towards its rigid position, gravity cancelled in the anchor's frame, as
+    the cloth chains) or "strands" (full gravity with tension along each strand, bending springs in the
     parent segment's frame falling off towards the tip by ``taper``, follow-the-leader inextensibility with
     DFTL's velocity correction; the drawn shape is the equilibrium under gravity; springbone.strand_step).
     """
@@ -140,7 +155,7 @@ class DynamicsConfig:
     links: bool = True
     smooth_binding: int = 4
     cloth_smooth_m: float = 0.05
-    hair_model: str = "springs"
+    hair_model: str = "hang"
 
     def validate(self) -> None:
         if self.mode not in MODES:
@@ -168,7 +183,7 @@ class DynamicsConfig:
 
     def params(self, kind: str) -> ResolvedParams:
         """The preset's parameters for a region kind ("hair" | "skirt") with this config's overrides."""
-        base = PRESETS[self.preset][kind]
+        base = HANG_PRESETS[self.preset] if kind == "hair" and self.hair_model == "hang" else PRESETS[self.preset][kind]
         over = getattr(self, kind)
         vals = {k: getattr(over, k) if getattr(over, k) is not None else getattr(base, k)
                 for k in ResolvedParams.__dataclass_fields__}

@@ -24,8 +24,8 @@ from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push
 from rig2wave.dynamics.lattice import Lattice, build_lattice, solve, strain_limit
 from rig2wave.dynamics.config import BEND_MIN, LINK_RANGE, REACH_MIN, LINK_STIFFNESS, DynamicsConfig
 from rig2wave.dynamics.regions import Region, find_regions
-from rig2wave.dynamics.springbone import (ChainParams, StrandParams, relax, rest_bias, rest_correction, step,
-                                          strand_relax, strand_step)
+from rig2wave.dynamics.springbone import (ChainParams, StrandParams, hang_share, relax, rest_bias, rest_correction,
+                                          step, strand_relax, strand_step)
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.spool import FrameSpool
 from rig2wave import runtime
@@ -215,8 +215,12 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
     skip = np.linalg.norm(chains.rest[:, 2:] - chains.rest[:, :-2], axis=-1)  # (C, D-1) joints k-1 .. k+1
     bend_frac = np.array([BEND_MIN[regions[int(i)].kind] for i in chains.region], np.float64).reshape(-1, 1)
     reach_frac = np.array([REACH_MIN[regions[int(i)].kind] for i in chains.region], np.float64).reshape(-1, 1)
+    hang = np.zeros((0, 0))
+    if cfg.hair_model == "hang":  # hair holds its shape against gravity by its springs' share only
+        hair = np.array([regions[int(i)].kind == "hair" for i in chains.region], bool).reshape(-1, 1)
+        hang = np.where(hair, hang_share(K, np.maximum(reach, 1e-3), grav), 0.0)
     params = ChainParams(K, grav, hold, drag, chains.lengths, collide, links, link_rest, link_range,
-                         LINK_STIFFNESS / cfg.time_step ** 2, bend_frac * skip, reach_frac * reach)
+                         LINK_STIFFNESS / cfg.time_step ** 2, bend_frac * skip, reach_frac * reach, hang)
     sheet = _sheet(regions, binding, mesh.vertices.astype(np.float64), mesh.faces, mesh.part, cfg.cloth_smooth_m)
     strands = _strand_params(chains, strand, params, cfg) if strand.any() else None
     side = rest_sides(mesh.vertices[binding.vertex].astype(np.float64), A0, B0, SIDE_REACH * capsules.radius)
@@ -270,6 +274,9 @@ def _chain_drivers(rig: Rig, S: np.ndarray, joint_pos: np.ndarray):
 
 #: the pre-roll goes on past preroll_s until no chain particle moves more than this per step (metres)
 PREROLL_STILL_M = 1e-8
+#: the pre-roll may go on for this many time constants 1 / sqrt(K) of the softest chain spring (near-critically
+#: damped: its slowest mode has decayed by e^-16), when that is longer than 4 x preroll_s
+PREROLL_SETTLE = 16.0
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -286,7 +293,8 @@ def _take(p: ChainParams, idx: np.ndarray) -> ChainParams:
                                links=local[p.links[keep]].reshape(-1, 2), link_rest=p.link_rest[keep],
                                link_range=p.link_range[keep],
                                bend_min=p.bend_min[idx] if p.bend_min.size else p.bend_min,
-                               reach_min=p.reach_min[idx] if p.reach_min.size else p.reach_min)
+                               reach_min=p.reach_min[idx] if p.reach_min.size else p.reach_min,
+                               hang=p.hang[idx] if p.hang.size else p.hang)
 
 
 #: frames of body drivers (and of chain outputs) the chain simulation holds at a time
@@ -356,7 +364,10 @@ def chain_frames(rig: Rig, drivers, F: int, fps: float, cfg: DynamicsConfig, chu
     ps_pre = (dataclasses.replace(ps, drag=np.maximum(ps.drag, 2.0 * np.sqrt(ps.kappa.min(axis=1, initial=np.inf))))
               if len(si) else None)
     n_min = int(round(cfg.preroll_s / dt))
-    for n_pre in range(4 * n_min):  # at least preroll_s; then on until still (slow modes), at most 4x
+    # at most 4x preroll_s, or PREROLL_SETTLE time constants 1 / sqrt(K) of the softest spring when longer (soft hair)
+    k_min = min(p.K.min(initial=np.inf), ps.kappa.min(initial=np.inf) if len(si) else np.inf)
+    n_cap = max(4 * n_min, int(math.ceil(PREROLL_SETTLE / math.sqrt(k_min) / dt)) if np.isfinite(k_min) and k_min > 0 else 0)
+    for n_pre in range(n_cap):  # at least preroll_s; then on until still (slow modes), at most n_cap
         state, moved = advance(state, d0, p_pre, ps_pre, still=n_pre >= n_min)
         if n_pre >= n_min and moved < PREROLL_STILL_M:
             break

@@ -50,7 +50,9 @@ class ChainParams:
     outside its range pulls its two joints back with; bend_min: (C, D-1) least distance (m) between
     joints k-1 and k+1 (0: free), so that a strand bends but does not fold into a zigzag (empty: none);
     reach_min: (C, D) least distance (m) of joints 1..D from the root (0: free), so that a strand pushed
-    towards its root (the head accelerating downwards) swings away instead of crumpling (empty: none)."""
+    towards its root (the head accelerating downwards) swings away instead of crumpling (empty: none);
+    hang: (C, D) the share of particle j's ``hold`` applied in the world frame instead of the anchor's
+    (``hang_share``; empty: all in the anchor's frame)."""
 
     K: np.ndarray
     gravity: np.ndarray
@@ -64,6 +66,21 @@ class ChainParams:
     link_k: float = 0.0
     bend_min: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     reach_min: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    hang: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+
+def hang_share(K: np.ndarray, reach: np.ndarray, gravity: np.ndarray) -> np.ndarray:
+    """(C, D) world-frame share w_j = 1 - min(1, s_j / |g|) of the gravity cancelled at particles 1..D, where
+    s_j = K_j R_j (K (C, D) 1/s^2, reach R (C, D) m) is the restoring acceleration of particle j's spring
+    (m/s^2) and gravity (C, 3) m/s^2. The anchor-frame share 1 - w_j = s_j / |g| is as much as the spring
+    can hold: with the anchor turned by R about the root, a particle at rest distance R_j from the root feels
+    its spring K_j (x^_j - x_j) and the uncancelled (s_j / |g|)(g - R g), whose equilibrium moves it by
+    R_j (g - R g) / |g|: a strand drawn hanging straight down hangs straight down again, exactly, and never
+    swings past it (the springs' anchor-frame cancelling pushes hair softer than |g| past vertical).
+    w = 0 (s_j >= |g|) is the anchor-frame cancelling of ``hold_shape``."""
+    s = K * reach
+    gn = np.linalg.norm(gravity, axis=-1, keepdims=True)
+    return 1.0 - np.minimum(s / np.maximum(gn, 1e-12), 1.0)
 
 
 def _norm(v: np.ndarray) -> np.ndarray:
@@ -99,8 +116,13 @@ def link_force(X: np.ndarray, p: ChainParams) -> np.ndarray:
 
 
 def external(X: np.ndarray, xhat: np.ndarray, R: np.ndarray, p: ChainParams) -> np.ndarray:
-    """(C, D, 3) acceleration of particles 1..D: spring to x^, gravity, shape holding, lateral links."""
+    """(C, D, 3) acceleration of particles 1..D: spring to x^, gravity, shape holding (in the anchor's frame,
+    or the ``hang`` share of it in the world frame), lateral links."""
     hold = np.einsum("cab,cb->ca", R, p.hold)
+    if p.hang.size:  # g + (1 - w) R hold + w hold
+        w = p.hang[..., None]
+        free = (p.gravity + hold)[:, None, :] + w * (p.hold - hold)[:, None, :]
+        return p.K[..., None] * (xhat[:, 1:] - X[:, 1:]) + free + link_force(X, p)
     return p.K[..., None] * (xhat[:, 1:] - X[:, 1:]) + (p.gravity + hold)[:, None, :] + link_force(X, p)
 
 
