@@ -127,3 +127,15 @@ def test_closing_joins_broken_strokes_but_not_two_strokes_side_by_side():
     box[90:94, 38:43] = 255  # a broken stroke: a 4-px gap in the outline
     fg = segment_paper(box, grow_px=0)
     assert fg[100, 100] and fg[92, 40]  # the interior behind the gap, and the gap itself closed
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_character_touching_the_page_edge_keeps_the_paper_model(seed):
+    """A character cut by the top and bottom edges puts its hair and shoes into the border strip the paper is
+    fitted from: the fit starts from the strip's pixels near its median colour. Seeds 1 and 2 segmented to
+    nothing before (sigma 123, 'the automatic foreground is empty'), IoU 0.92 now."""
+    from rig2wave.assets.testset import EXTRA_SPECS, draw
+
+    d = draw({s.name: s for s in EXTRA_SPECS}["touching_border"], seed)
+    m = segment_paper(d.image)
+    assert (m & d.mask).sum() / (m | d.mask).sum() >= 0.88

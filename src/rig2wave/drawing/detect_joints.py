@@ -52,17 +52,20 @@ CROSS_HAND = 0.5
 #: hidden arms: under long hair the fallback shoulders can sit too low already.)
 CHEST_DROP = 0.28
 
-#: Hair found by its colour (no hair mask given, :func:`hair_by_colour`): the hair colour is the median of the
+#: Hair found by its colour (no hair mask given, :func:`hair_by_colour`): the hair colour is the dominant colour of the
 #: head's cap (the silhouette's top HAIR_CAP_DEPTH x the head end's radius r, within HAIR_CAP_HALF r of the
 #: head end's column); it must differ from the face's colour (within HAIR_FACE r of the point HAIR_FACE_DROP r
 #: below the head end) by HAIR_MIN_CONTRAST (RGB distance 0..441). Hair is what lies within HAIR_TOL of that colour (at most half the contrast), opened by
-#: HAIR_OPEN_PX working px (outlines of the hair's colour go), in pieces touching the cap, grown by HAIR_OPEN_PX;
+#: HAIR_OPEN_PX working px (outlines of the hair's colour go), in pieces of at least (HAIR_MIN_PIECE r)^2 px touching
+#: the cap or the head (within HAIR_HEAD_REACH r of the head end) or within HAIR_LINK r of such a piece (across an
+#: outline, HAIR_LINK_STEPS times), grown by HAIR_OPEN_PX;
 #: it is kept when it covers at most HAIR_MAX_SHARE of the silhouette.
 HAIR_CAP_DEPTH, HAIR_CAP_HALF = 0.3, 0.3
 HAIR_FACE, HAIR_FACE_DROP = 0.35, 0.15
 HAIR_MIN_CONTRAST = 30.0
 HAIR_LINK, HAIR_LINK_STEPS = 0.6, 4
 HAIR_MIN_PIECE = 0.3
+HAIR_HEAD_REACH = 1.3
 HAIR_TOL = 40.0
 HAIR_OPEN_PX = 2
 HAIR_MAX_SHARE = 0.4
@@ -98,7 +101,8 @@ def hair_by_colour(mask: np.ndarray, image: np.ndarray) -> np.ndarray | None:
     """(H, W) bool front hair of a drawing found by its colour, or None when the head shows none.
 
     mask: (H, W) bool silhouette; image: (H, W, 3) uint8 drawing. On the working silhouette (:func:`_working`):
-    the hair colour is the median colour of the head's cap (HAIR_CAP), the face's that of its centre; with less
+    the hair colour is the dominant colour of the head's cap (HAIR_CAP_*), the face's that of its centre
+    (:func:`_dominant`); with less
     than HAIR_MIN_CONTRAST between them (a bald or uncoloured head, a stick figure, a face under the hair) there
     is no hair. Hair: the silhouette's pixels within min(HAIR_TOL, contrast / 2) of the hair colour, opened by
     HAIR_OPEN_PX (the outlines go when the hair is as dark as the lines), the pieces that touch the cap, grown by
@@ -128,7 +132,7 @@ def _hair_by_colour(mask: np.ndarray, image: np.ndarray) -> tuple[np.ndarray | N
     face = w.small & ((xx - P[0]) ** 2 + (yy - P[1] - HAIR_FACE_DROP * r_h) ** 2 <= (HAIR_FACE * r_h) ** 2)
     if cap.sum() < 8 or face.sum() < 8:
         return None, None, w
-    hair_rgb, face_rgb = np.median(w.rgb[cap], axis=0), np.median(w.rgb[face], axis=0)
+    hair_rgb, face_rgb = _dominant(w.rgb[cap]), _dominant(w.rgb[face])
     contrast = float(np.linalg.norm(hair_rgb - face_rgb))
     if contrast < HAIR_MIN_CONTRAST:
         return None, None, w
@@ -137,7 +141,8 @@ def _hair_by_colour(mask: np.ndarray, image: np.ndarray) -> tuple[np.ndarray | N
     near = cv2.morphologyEx(near.astype(np.uint8), cv2.MORPH_OPEN, disk)
     n, lab, stats, _ = cv2.connectedComponentsWithStats(near, connectivity=8)
     lab[np.isin(lab, np.nonzero(stats[:, cv2.CC_STAT_AREA] < (HAIR_MIN_PIECE * r_h) ** 2)[0])] = 0  # eyes, dots
-    hair = np.isin(lab, np.unique(lab[cap & (near > 0)])) & (lab > 0)
+    head = (xx - P[0]) ** 2 + (yy - P[1]) ** 2 <= (HAIR_HEAD_REACH * r_h) ** 2  # pigtails start beside it
+    hair = np.isin(lab, np.unique(lab[(cap | head) & (near > 0)])) & (lab > 0)
     k_link = max(1, int(round(HAIR_LINK * r_h)))
     link = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k_link + 1, 2 * k_link + 1))
     for _ in range(HAIR_LINK_STEPS):  # pieces across an outline (hair behind the shoulders, pigtails)
@@ -154,6 +159,15 @@ def _hair_by_colour(mask: np.ndarray, image: np.ndarray) -> tuple[np.ndarray | N
     out = np.zeros(mask.shape, bool)
     out[y0:y1, x0:x1] = full[pad:-pad, pad:-pad] > 0
     return out & mask, np.append(w.to_image(P), r_h / (w.small.shape[1] / (x1 - x0 + 2 * pad))), w
+
+
+def _dominant(rgb: np.ndarray, step: float = 24.0) -> np.ndarray:
+    """The dominant colour of (n, 3) float colours: the median of those in the most common cube of ``step``
+    (a per-channel median of a cap half hair, half outline or skin mixes the channels)."""
+    q = np.floor(rgb / step).astype(np.int64)
+    code = (q[:, 0] * 64 + q[:, 1]) * 64 + q[:, 2]
+    vals, counts = np.unique(code, return_counts=True)
+    return np.median(rgb[code == vals[np.argmax(counts)]], axis=0)
 
 
 def _skeleton_graph(small: np.ndarray):

@@ -63,6 +63,11 @@ def background_model(rgb: np.ndarray, iters: int = 4, step: int = 4) -> tuple[np
     return _ramp_rows(coef, H, W, 0, H), sigma
 
 
+#: The background fit starts from the border strip's pixels within BORDER_START_K robust deviations (at least
+#: BORDER_START_MIN, RGB distance) of the strip's median colour (see _background_fit).
+BORDER_START_K, BORDER_START_MIN = 4.0, 24.0
+
+
 def _background_fit(rgb: np.ndarray, iters: int = 4, step: int = 4) -> tuple[np.ndarray, float]:
     """(6, 3) float64 coefficients of the ramp on the quadratic basis, and sigma (background_model)."""
     H, W = rgb.shape[:2]
@@ -75,6 +80,11 @@ def _background_fit(rgb: np.ndarray, iters: int = 4, step: int = 4) -> tuple[np.
     sel = np.zeros((h, w), bool)
     sel[:b], sel[-b:], sel[:, :b], sel[:, -b:] = True, True, True, True
     sel = sel.ravel()
+    # the border strip is mostly paper, but a character touching the page's edge puts its colours in it: start
+    # from the strip's pixels near its median colour (within BORDER_START_K robust deviations, at least
+    # BORDER_START_MIN), or the first fit bends through the character and sigma takes in everything
+    dev = np.linalg.norm(X - np.median(X[sel], axis=0), axis=1)
+    sel &= dev <= max(BORDER_START_K * 1.4826 * float(np.median(dev[sel])), BORDER_START_MIN)
     sigma = 1.0
     for _ in range(iters):
         As = A[sel]  # normal equations of the 6-term least-squares fit
