@@ -1,4 +1,4 @@
-"""Hair model "hang" (the default): spring chains whose drawn shape is held against gravity only by the share
+"""Hair model "hang" (opt-in, DynamicsConfig.hair_model): spring chains whose drawn shape is held against gravity only by the share
 their springs can carry (springbone.hang_share), with the softer HANG_PRESETS."""
 
 import numpy as np
@@ -61,13 +61,13 @@ def test_stiff_hair_is_the_springs_anchor_frame_holding_exactly():
     np.testing.assert_array_equal(a, b)
 
 
-def test_default_is_hang_and_the_springs_stay_selectable():
+def test_hang_takes_its_own_hair_presets_and_the_springs_stay_the_default():
     from rig2wave.dynamics.config import HANG_PRESETS, PRESETS, DynamicsConfig
 
-    assert DynamicsConfig().hair_model == "hang"
-    assert DynamicsConfig().params("hair") == HANG_PRESETS["soft"]
-    assert DynamicsConfig(hair_model="springs").params("hair") == PRESETS["soft"]["hair"]
-    assert DynamicsConfig().params("skirt") == PRESETS["soft"]["skirt"]  # cloth unchanged
+    assert DynamicsConfig().hair_model == "springs"
+    assert DynamicsConfig().params("hair") == PRESETS["soft"]["hair"]
+    assert DynamicsConfig(hair_model="hang").params("hair") == HANG_PRESETS["soft"]
+    assert DynamicsConfig(hair_model="hang").params("skirt") == PRESETS["soft"]["skirt"]  # cloth unchanged
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +109,7 @@ def hair_figures(ch, world, kin, fps, model):
 
 
 def test_hair_bounces_and_lags_more_than_the_springs_and_stays_whole(bob_jumping_jacks):
-    """Floors from bench_quality (jumping jacks, 384 px): the default hair moves more and trails its root
+    """Floors from bench_quality (jumping jacks, 384 px): "hang" hair moves more and trails its root
     longer than the springs did (hair_amp 11.4 px, tip_lag 0.054 s; 11.7 / 0.043 when issue 11 was filed),
     without folding (the zigzags of then took hair_fold to 0.05-0.46)."""
     amp, lag, fold = hair_figures(*bob_jumping_jacks, "hang")

@@ -145,9 +145,9 @@ def test_config_validation():
     with pytest.raises(ConfigError, match="preset"):
         from_dict(DynamicsConfig, {"preset": "floppy"})
     cfg = from_dict(DynamicsConfig, {"preset": "bouncy", "hair": {"stiffness": 33.0}})
-    assert cfg.params("hair").stiffness == 33.0 and cfg.params("hair").drag == HANG_PRESETS["bouncy"].drag
-    cfg = from_dict(DynamicsConfig, {"preset": "bouncy", "hair_model": "springs", "hair": {"stiffness": 33.0}})
     assert cfg.params("hair").stiffness == 33.0 and cfg.params("hair").drag == 1.2
+    cfg = from_dict(DynamicsConfig, {"preset": "bouncy", "hair_model": "hang", "hair": {"stiffness": 33.0}})
+    assert cfg.params("hair").stiffness == 33.0 and cfg.params("hair").drag == HANG_PRESETS["bouncy"].drag
     assert cfg.params("skirt").stiffness == 25.0
 
 

@@ -35,7 +35,7 @@ def test_streamed_displacements_match_the_whole_clip(chunk):
     assert np.array_equal(res.joints, whole.joints) and res.report["chains"] == whole.report["chains"]
 
 
-@pytest.mark.parametrize("hair_model", ["springs", "strands"])
+@pytest.mark.parametrize("hair_model", ["hang", "springs", "strands"])
 def test_chain_frames_are_the_whole_clip_loop_for_any_chunk(hair_model):
     """run_chains (one window over the whole clip) = chain_frames in chunks of 1 or 7 frames = the spools."""
     from rig2wave.dynamics.simulate import _chain_drivers, build_rig, chain_frames, run_chains, spool_chains

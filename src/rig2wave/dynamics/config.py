@@ -38,10 +38,10 @@ REACH_MIN = {"hair": 0.8, "skirt": 0.0}
 #: The links' spring constant times the squared time step (dimensionless; stable below 0.5).
 LINK_STIFFNESS = 0.1
 REGION_SOURCES = ("auto", "sdi", "suggested")
-#: How hair chains move (DynamicsConfig.hair_model): "hang" (the default: spring chains whose drawn shape is held
-#: partly by gravity, HANG_PRESETS), "springs" (the default before: every joint pulled towards its rigid position,
-#: gravity cancelled in the anchor's frame; springbone.step, as for cloth) or "strands" (springbone.strand_step).
-HAIR_MODELS = ("hang", "springs", "strands")
+#: How hair chains move (DynamicsConfig.hair_model): "springs" (the default: every joint pulled towards its rigid
+#: position, gravity cancelled in the anchor's frame; springbone.step, as for cloth), "hang" (opt-in: spring chains
+#: whose drawn shape is held partly by gravity, HANG_PRESETS) or "strands" (springbone.strand_step).
+HAIR_MODELS = ("springs", "hang", "strands")
 
 
 @dataclass
@@ -128,11 +128,11 @@ class DynamicsConfig:
     smooth_binding: mesh-smoothing iterations of the vertex-to-chain weights (0: nearest segments only).
     cloth_smooth_m: radius (metres) over which a cloth region's displacement and its collision push-out are
     diffused along the mesh, so the sheet moves as one piece (0: per vertex).
-    hair_model: "hang" (default; the spring chains of "springs" with the softer HANG_PRESETS, gravity cancelled
-    in the anchor's frame only by the share each joint's spring can carry and in the world frame for the rest,
-    so hair bounces, lags and swings back towards hanging without passing it), "springs" (the default before
-    session 5; every hair joint pulled towards its rigid position, gravity cancelled in the anchor's frame, as
-    the cloth chains) or "strands" (full gravity with tension along each strand, bending springs in the
+    hair_model: "springs" (default; every hair joint pulled towards its rigid position, gravity cancelled in the
+    anchor's frame, as the cloth chains), "hang" (opt-in; the same spring chains with the softer HANG_PRESETS,
+    gravity cancelled in the anchor's frame only by the share each joint's spring can carry and in the world
+    frame for the rest, so hair bounces, lags and swings back towards hanging without passing it; on the bundled
+    example its long locks swing behind the body in jumping jacks, which is why it is not the default) or "strands" (full gravity with tension along each strand, bending springs in the
     parent segment's frame falling off towards the tip by ``taper``, follow-the-leader inextensibility with
     DFTL's velocity correction; the drawn shape is the equilibrium under gravity; springbone.strand_step).
     """
@@ -155,7 +155,7 @@ class DynamicsConfig:
     links: bool = True
     smooth_binding: int = 4
     cloth_smooth_m: float = 0.05
-    hair_model: str = "hang"
+    hair_model: str = "springs"
 
     def validate(self) -> None:
         if self.mode not in MODES:
