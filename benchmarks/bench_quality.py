@@ -38,8 +38,15 @@ and writes a contact sheet per drawing (front, side, back, and hard frames: the 
 of largest secondary motion and two frames of the turn) into OUT/sheets/, plus OUT/quality.json and
 OUT/quality.md.
 
+With ``--motions`` (names of built-in clips or BVH paths; ``all``: every built-in clip and the shared BVH
+files) it measures the cloth only, without rendering: for every drawing with cloth (``--extra`` adds the
+extra test set) and every motion, the largest cloth edge stretch and the deepest leg penetration (mm) as
+above, into OUT/cloth.json and OUT/cloth.md (drawing x motion: "stretch / pen_mm"), with the cloth
+simulation's CPU-s.
+
     python benchmarks/bench_quality.py --out /tmp/quality [--size 384] [--frames 72] [--only NAME ...]
-                                       [--hair-model hang|springs|strands]
+                                       [--hair-model hang|springs|strands] [--extra]
+    python benchmarks/bench_quality.py --out /tmp/cloth --motions all --frames 90 [--extra]
 """
 
 from __future__ import annotations
@@ -56,7 +63,7 @@ import cv2
 import numpy as np
 
 from rig2wave.animate import AnimateConfig, load_motion
-from rig2wave.assets.testset import SPECS, write_character
+from rig2wave.assets.testset import EXTRA_SPECS, SPECS, write_character
 from rig2wave.build import BuildConfig, build_character
 from rig2wave.domain import forward_kinematics, skinning_transforms
 from rig2wave.drawing import DrawingConfig
@@ -81,11 +88,11 @@ TORSO_SHRINK = 0.15
 TORSO_CORNERS = ("right_arm", "left_arm", "left_up_leg", "right_up_leg")
 
 
-def cases(data: Path, seed: int, only: list[str] | None):
-    """(name, DrawingConfig, meta) of every drawing."""
+def cases(data: Path, seed: int, only: list[str] | None, extra: bool = False):
+    """(name, DrawingConfig, meta) of every drawing (``extra``: and of EXTRA_SPECS)."""
     from rig2wave.assets import example_paths
 
-    for spec in SPECS:
+    for spec in SPECS + (EXTRA_SPECS if extra else ()):
         if only and spec.name not in only:
             continue
         files = write_character(spec, data / spec.name, seed)
@@ -329,6 +336,78 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
     return row
 
 
+#: the shared BVH files of ``--motions all`` (under AD / "bvh"), when present
+SHARED_BVH = ("cmu1/jumping_jacks.bvh", "fair1/dab.bvh", "fair1/jumping.bvh")
+
+
+def motion_list(names: list[str]) -> list[tuple[str, str]]:
+    """(label, source) of the ``--motions`` names: built-in clip names and BVH paths; ``all``: every built-in
+    clip and the SHARED_BVH files that exist."""
+    from rig2wave.motion.library import BUILTIN
+
+    out = []
+    for n in names:
+        if n == "all":
+            out += [(k, k) for k in BUILTIN]
+            out += [(Path(b).stem, str(AD / "bvh" / b)) for b in SHARED_BVH if (AD / "bvh" / b).is_file()]
+        else:
+            out.append((Path(n).stem if n.endswith(".bvh") else n, n))
+    return list(dict(out).items())
+
+
+def cloth_figures(ch, motion: str, frames: int) -> dict | None:
+    """stretch and pen_mm (module doc) of the cloth of ``ch`` in one motion (``frames`` frames at 30 fps),
+    with the dynamics' CPU-s; None when the character simulates no cloth."""
+    acfg = AnimateConfig(motion=MotionConfig(end=frames, fps=30.0))
+    m = load_motion(motion, ch, acfg)
+    world = forward_kinematics(ch.skeleton, m)
+    rest = ch.mesh.vertices
+    kin = SKINNING["lbs"](rest, ch.skin_joints, ch.skin_weights, skinning_transforms(ch.skeleton, world))
+    t0 = resource.getrusage(resource.RUSAGE_SELF)
+    res = simulate_detailed(ch, world, kin, m.fps, DynamicsConfig())
+    t1 = resource.getrusage(resource.RUSAGE_SELF)
+    cloth_w = np.where(ch.mesh.part == 0, res.weight, 0.0)
+    c = cloth_w >= 0.5
+    if not c.any():
+        return None
+    return {"stretch": Q.edge_stretch(rest, res.vertices, ch.mesh.faces, cloth_w),
+            "pen_mm": 1000.0 * Q.penetration(rest[c], res.vertices[:, c], *leg_capsules(ch, world)),
+            "cpu_s": (t1.ru_utime - t0.ru_utime) + (t1.ru_stime - t0.ru_stime)}
+
+
+def cloth_table(rows: list[dict], motions: list[str]) -> str:
+    lines = ["| drawing | " + " | ".join(motions) + " | worst | CPU-s |", "|" + "---|" * (len(motions) + 3)]
+    for r in rows:
+        cells = [f"{r[m]['stretch']:.2f} / {r[m]['pen_mm']:.1f}" for m in motions]
+        worst = f"{max(r[m]['stretch'] for m in motions):.2f} / {max(r[m]['pen_mm'] for m in motions):.1f}"
+        lines.append(f"| {r['name']} | " + " | ".join(cells) + f" | {worst} | {sum(r[m]['cpu_s'] for m in motions):.1f} |")
+    return "\n".join(lines)
+
+
+def cloth_main(args, out: Path) -> int:
+    """``--motions``: the cloth table (module doc)."""
+    motions = motion_list(args.motions)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, dc, meta in cases(Path(tmp), args.seed, args.only, args.extra):
+            ch = build_character(BuildConfig(drawing=dc))
+            row: dict = {"name": name}
+            for label_, src in motions:
+                fig = cloth_figures(ch, src, args.frames)
+                if fig is None:
+                    break
+                row[label_] = fig
+                print(f"{name} {label_}: stretch {fig['stretch']:.2f} pen {fig['pen_mm']:.1f} mm "
+                      f"({fig['cpu_s']:.1f} CPU-s)", file=sys.stderr)
+            else:
+                rows.append(row)
+    (out / "cloth.json").write_text(json.dumps(rows, indent=1, default=float) + "\n")
+    md = cloth_table(rows, [m for m, _ in motions])
+    (out / "cloth.md").write_text(md + "\n")
+    print(md)
+    return 0
+
+
 def fmt(v, digits: int = 2) -> str:
     if v is None:
         return "-"
@@ -353,13 +432,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", nargs="*", default=None)
     ap.add_argument("--hair-model", default=DynamicsConfig.hair_model, choices=HAIR_MODELS, help="DynamicsConfig.hair_model")
+    ap.add_argument("--extra", action="store_true", help="also the extra test set (testset --extra)")
+    ap.add_argument("--motions", nargs="+", default=None,
+                    help="cloth only, no rendering: these motions (built-in names, BVH paths, or all)")
     args = ap.parse_args(argv)
     out = Path(args.out)
+    if args.motions:
+        out.mkdir(parents=True, exist_ok=True)
+        return cloth_main(args, out)
     sheets = out / "sheets"
     sheets.mkdir(parents=True, exist_ok=True)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for name, dc, meta in cases(Path(tmp), args.seed, args.only):
+        for name, dc, meta in cases(Path(tmp), args.seed, args.only, args.extra):
             t0 = resource.getrusage(resource.RUSAGE_SELF)
             row = evaluate(name, dc, meta, args, sheets)
             t1 = resource.getrusage(resource.RUSAGE_SELF)

@@ -99,3 +99,23 @@ def test_reach_tapers_the_push_of_deep_points():
     np.testing.assert_allclose(mid[0, 0, 2], 0.08, atol=1e-12)
     inf = push_out_frames(p, A, B, np.full((4, 1), 0.1), reach=np.full(4, np.inf))
     np.testing.assert_allclose(inf[0, :, 2], 0.1, atol=1e-12)
+
+
+def test_an_arm_with_its_own_mesh_part_is_sized_from_it():
+    from rig2wave.dynamics.colliders import body_capsules
+    from synth import character
+
+    ch = character()
+    names = ch.skeleton.names
+    sw = ch.skin_weights
+    dom = ch.skin_joints[np.arange(len(sw)), np.argmax(sw, axis=1)]
+    ia, ib = names.index("right_arm"), names.index("right_forearm")
+    P = ch.skeleton.rest_positions.astype(np.float64)
+    arm = (ch.mesh.part == 0) & (dom == ia)
+    assert arm.sum() >= 4
+    d, _ = point_segment_distance(ch.mesh.vertices[arm].astype(np.float64), P[ia], P[ib])
+    k = body_capsules(ch).joints.tolist().index([ia, ib])
+    ch.mesh.part[arm] = 2  # the right arm drawn over the body: its own part (domain.LIMB_PARTS)
+    caps = body_capsules(ch)
+    assert caps.joints.tolist()[k] == [ia, ib]
+    assert caps.radius[k] == float(np.percentile(d, 30.0))  # from the arm's own vertices

@@ -5,8 +5,8 @@ import numpy as np
 
 from rig2wave.dynamics.chains import point_segment_distance
 from rig2wave.dynamics.colliders import push_out_frames
-from rig2wave.dynamics.lattice import (Lattice, build_lattice, cells, interpolation, lattice_edges, sample_nodes,
-                                       solve)
+from rig2wave.dynamics.lattice import (Lattice, build_lattice, cells, interpolation, lattice_edges, node_rotations,
+                                       over_frames, sample_nodes, solve)
 
 
 def grid(n=10, h=0.01):
@@ -77,3 +77,34 @@ def test_solve_clears_the_capsule_and_keeps_the_sheet_within_its_stretch():
 
 def test_lattice_dataclass_counts_nodes():
     assert Lattice(np.arange(3), None, np.zeros((0, 2), np.int64), np.zeros(0)).num_nodes == 3
+
+
+def test_node_rotations_recover_a_rigid_motion_and_its_handedness():
+    P, e = grid(8)
+    P = P + np.array([0.0, 0.0, 0.002]) * (np.arange(len(P)) % 3)[:, None]  # not quite flat
+    lat = build_lattice(P, e, np.zeros((0, 3)), 0.02, 0.04)
+    n0 = P[lat.node]
+    c, s = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]) @ np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    p = np.stack([n0, n0 @ R.T + [0.3, -0.1, 2.0]])  # rest, then rotated and moved
+    got = node_rotations(p, lat, n0)
+    np.testing.assert_allclose(got[0], np.broadcast_to(np.eye(3), got[0].shape), atol=1e-9)
+    np.testing.assert_allclose(got[1], np.broadcast_to(R, got[1].shape), atol=1e-9)
+    mirrored = node_rotations(n0[None] * [1, 1, -1], lat, n0)  # a reflection: still a rotation, det +1
+    np.testing.assert_allclose(np.linalg.det(mirrored), 1.0, atol=1e-9)
+
+
+def test_solve_gives_the_frames_still_stretched_more_rounds_and_leaves_the_others():
+    P, e = grid(12)
+    lat = build_lattice(P, e, np.zeros((0, 3)), 0.02, 0.04)
+    n0 = P[lat.node]
+    far = n0 * [6.0, 1.0, 1.0]  # frame 1 stretched 6 x along x: two rounds of two sweeps do not undo it
+    p = np.stack([n0, far])
+    none = np.zeros((2, 0, 3))
+    short = solve(p, lat, none, none, np.zeros((lat.num_nodes, 0)), 1.4, 2, 2, 1.5)
+    assert over_frames(short, lat.edges, lat.rest, 1.05 * 1.4).tolist() == [False, True]
+    more = solve(p, lat, none, none, np.zeros((lat.num_nodes, 0)), 1.4, 2, 2, 1.5, more=60)
+    assert not over_frames(more, lat.edges, lat.rest, 1.05 * 1.4).any()
+    np.testing.assert_array_equal(more[0], short[0])  # the frame within its stretch is left as it was
+    alone = solve(p[1:], lat, none, none, np.zeros((lat.num_nodes, 0)), 1.4, 2, 2, 1.5, more=60)
+    np.testing.assert_array_equal(alone[0], more[1])  # frames are independent

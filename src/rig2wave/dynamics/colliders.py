@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig2wave.domain import Character
+from rig2wave.domain import LIMB_PARTS, Character
 
 #: (joint a, joint b) of the capsules, canonical names; missing joints are skipped.
 CAPSULE_BONES = (
@@ -25,6 +25,12 @@ CAPSULE_BONES = (
     ("left_up_leg", "left_leg"), ("left_leg", "left_foot"),
 )
 
+
+#: the arm bones (upper arm and forearm of each side): where hands meet a skirt or a cape
+ARM_BONES = (("right_arm", "right_forearm"), ("right_forearm", "right_hand"),
+             ("left_arm", "left_forearm"), ("left_forearm", "left_hand"))
+#: the arm joints (without their side prefix) whose capsules an arm's own mesh part sizes (LIMB_PARTS)
+ARM_JOINTS = ("shoulder", "arm", "forearm", "hand")
 
 #: the leg bones (thigh and shin of each side): where cloth meets the body most
 LEG_BONES = (("right_up_leg", "right_leg"), ("right_leg", "right_foot"),
@@ -44,6 +50,9 @@ class Capsules:
 
 
 def body_capsules(character: Character, percentile: float = 30.0) -> Capsules:
+    """The capsules of CAPSULE_BONES (module doc). An arm drawn over the body has its own mesh part
+    (``domain.LIMB_PARTS``): its bones are sized from that part's vertices, not from the body layer's
+    (there, the vertices skinned to the arm are the torso completed behind it, as thick as the torso)."""
     from rig2wave.dynamics.chains import point_segment_distance
 
     sk, mesh = character.skeleton, character.mesh
@@ -56,6 +65,13 @@ def body_capsules(character: Character, percentile: float = 30.0) -> Capsules:
     bones = [(names[a], names[b]) for a, b in CAPSULE_BONES if a in names and b in names]
     nearest = None
     for ia, ib in bones:
+        side, _, base = sk.names[ia].partition("_")
+        limb = (mesh.part == LIMB_PARTS[side]) & (dom == ia) if side in LIMB_PARTS and base in ARM_JOINTS else None
+        if limb is not None and limb.sum() >= 4:  # an arm with its own surface
+            d, _ = point_segment_distance(mesh.vertices[limb].astype(np.float64), P[ia], P[ib])
+            joints.append((ia, ib))
+            radius.append(float(np.percentile(d, percentile)))
+            continue
         sel = body & (dom == ia)
         if sel.sum() < 4:  # covered by cloth skinned to the trunk (a thigh inside a long dress):
             if nearest is None:  # the body vertices nearest to the bone instead

@@ -23,6 +23,9 @@ On the lattice, stretch and collision are one loop (position-based, Mueller et a
 limiting sweeps (Provot 1995: every edge longer than ``stretch`` x its rest length pulled back, both ends
 halfway, Jacobi-averaged), then every node pushed out of the body capsules, repeated, so the collision is
 projected last and the strain limit never pulls cloth back into a leg without the next push seeing it.
+The frames still stretched after that get more rounds, alone. The sheet's vertices then follow the nodes as an
+embedded deformation (each node's rotation from rest, ``node_rotations``, carries its nearby vertices; the
+interpolation weights above blend them, the missing weight near the border going to the skinned vertex).
 """
 
 from __future__ import annotations
@@ -203,13 +206,61 @@ def strain_limit(y: np.ndarray, edges: np.ndarray, rest: np.ndarray, stretch: fl
     return Y.transpose(1, 0, 2)
 
 
+def node_rotations(p: np.ndarray, lattice: Lattice, rest: np.ndarray) -> np.ndarray:
+    """(F, N, 3, 3) each node's rotation from rest: the rotation R_n nearest (polar factor, det +1) the
+    covariance sum_j (p_j - p_n)(r_j - r_n)^T over its lattice edges (Sorkine & Alexa 2007), nodes p (F, N, 3),
+    rest (N, 3) their rest positions; the identity for a node without edges."""
+    import scipy.sparse as sp
+
+    F, N, _ = p.shape
+    e = lattice.edges
+    if len(e) == 0:
+        return np.broadcast_to(np.eye(3), (F, N, 3, 3)).copy()
+    dp = p[:, e[:, 1]] - p[:, e[:, 0]]  # (F, E, 3)
+    dr = rest[e[:, 1]] - rest[e[:, 0]]  # (E, 3)
+    outer = dp.transpose(1, 0, 2)[..., :, None] * dr[:, None, None, :]  # (E, F, 3, 3): both ends see it alike
+    E = len(e)
+    inc = sp.coo_matrix((np.ones(2 * E), (np.r_[e[:, 0], e[:, 1]], np.r_[np.arange(E), np.arange(E)])),
+                        shape=(N, E)).tocsr()
+    C = (inc @ outer.reshape(E, F * 9)).reshape(N, F, 3, 3).transpose(1, 0, 2, 3)
+    U, _, Vt = np.linalg.svd(C)
+    d = np.sign(np.linalg.det(U @ Vt))
+    U[..., :, 2] *= d[..., None]
+    return U @ Vt
+
+
+def over_frames(p: np.ndarray, edges: np.ndarray, rest: np.ndarray, stretch: float) -> np.ndarray:
+    """(F,) bool: the frames of p (F, N, 3) with an edge (E, 2) longer than ``stretch`` x its rest length (E,)."""
+    if len(edges) == 0:
+        return np.zeros(len(p), bool)
+    v = p[:, edges[:, 0]] - p[:, edges[:, 1]]
+    return (np.add.reduce(v * v, -1) > (stretch * rest) ** 2).any(axis=1)
+
+
 def solve(p: np.ndarray, lattice: Lattice, A: np.ndarray, B: np.ndarray, radius: np.ndarray, stretch: float,
           rounds: int, sweeps: int, relax: float, side: np.ndarray | None = None,
-          rot: np.ndarray | None = None) -> np.ndarray:
+          rot: np.ndarray | None = None, more: int = 0, slack: float = 1.05) -> np.ndarray:
     """The lattice's nodes p (F, N, 3) (metres) with stretch and collision resolved in one loop (module doc):
     ``rounds`` x (``sweeps`` strain-limiting sweeps, then the push out of the capsules A-B (F, K, 3) of
     radius (N, K)), so the result is collision-free and its edges are within ``stretch`` x rest up to what
-    the last push re-stretched; side / rot: as ``colliders.push_out_frames``. -> (F, N, 3)."""
+    the last push re-stretched; side / rot: as ``colliders.push_out_frames``. The frames whose edges are
+    still longer than ``slack`` x ``stretch`` x rest after that (a fast or deep motion: the sheet started far
+    from its rest shape) get up to ``more`` rounds further, alone (the others cost nothing). -> (F, N, 3)."""
+    p = _rounds(p, lattice, A, B, radius, stretch, rounds, sweeps, relax, side, rot)
+    done = 0
+    while done < more:
+        f = np.nonzero(over_frames(p, lattice.edges, lattice.rest, slack * stretch))[0]
+        if len(f) == 0:
+            break
+        n = min(rounds, more - done)
+        p[f] = _rounds(p[f], lattice, A[f], B[f], radius, stretch, n, sweeps, relax, side,
+                       None if rot is None else rot[f])
+        done += n
+    return p
+
+
+def _rounds(p, lattice, A, B, radius, stretch, rounds, sweeps, relax, side, rot):
+    """``rounds`` rounds of ``solve`` on every frame of p (F, N, 3)."""
     from rig2wave.dynamics.colliders import push_out_frames
 
     collide = A.shape[1] > 0 and bool((radius > 0).any())

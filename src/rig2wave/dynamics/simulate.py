@@ -21,7 +21,7 @@ from rig2wave.domain import Character, skinning_transforms
 from rig2wave.dynamics.chains import (Binding, Chains, bind_vertices, build_chains, lateral_links,
                                       point_segment_distance, smooth_binding)
 from rig2wave.dynamics.colliders import Capsules, body_capsules, fit_radii, push_out_frames, rest_sides
-from rig2wave.dynamics.lattice import Lattice, build_lattice, solve, strain_limit
+from rig2wave.dynamics.lattice import Lattice, build_lattice, node_rotations, solve, strain_limit
 from rig2wave.dynamics.config import BEND_MIN, LINK_RANGE, REACH_MIN, LINK_STIFFNESS, DynamicsConfig
 from rig2wave.dynamics.regions import Region, find_regions
 from rig2wave.dynamics.springbone import (ChainParams, StrandParams, hang_share, relax, rest_bias, rest_correction,
@@ -74,18 +74,32 @@ class Sheet:
     lattice: Lattice
     edges: np.ndarray  # (E, 2) local indices of the mesh edges inside the sheet
     rest: np.ndarray  # (E,) their rest lengths (m), slivers floored at a quarter of the median edge
+    rest_pos: np.ndarray  # (m, 3) the sheet's rest vertices (m)
 
     @property
     def node(self) -> np.ndarray:
         """(N,) the nodes' positions in the binding's order."""
         return self.index[self.lattice.node]
 
-    def interpolate(self, D: np.ndarray) -> np.ndarray:
-        """Node displacements D (F, N, 3) -> the sheet's vertex displacements (F, m, 3) (lattice.interp)."""
-        F, N, _ = D.shape
+    def follow(self, Pn: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """The sheet's vertices (F, m, 3) following its nodes Pn (F, N, 3) as an embedded deformation
+        (Sumner et al. 2007): vertex v goes to sum_n W_vn (P_n + R_n (v0 - n0)) + (1 - sum_n W_vn) x_v, with W
+        the interpolation weights (lattice.interp), R_n each node's rotation from rest (lattice.node_rotations),
+        v0 / n0 rest positions and x (F, m, 3) the skinned vertices (the border, where the weights sum to less
+        than 1, blends into them). Inside, the sheet takes the lattice's shape, not the skinning's (whose weights
+        change between the legs: seams where the legs part)."""
+        F, N, _ = Pn.shape
         m = len(self.index)
-        X = np.ascontiguousarray(D.transpose(1, 0, 2).reshape(N, F * 3))
-        return (self.lattice.interp @ X).reshape(m, F, 3).transpose(1, 0, 2)
+        W = self.lattice.interp
+        n0 = self.rest_pos[self.lattice.node]
+        R = node_rotations(Pn, self.lattice, n0)  # (F, N, 3, 3)
+        t = Pn - np.einsum("fnab,nb->fna", R, n0)  # P_n - R_n n0
+        X = np.concatenate([R.reshape(F, N, 9), t], -1).transpose(1, 0, 2).reshape(N, F * 12)
+        Q = (W @ X).reshape(m, F, 12).transpose(1, 0, 2)  # (F, m, 12): sum_n W_vn [R_n | t_n]
+        v0 = self.rest_pos
+        s = np.asarray(W.sum(axis=1)).ravel()
+        y = np.einsum("fmab,mb->fma", Q[..., :9].reshape(F, m, 3, 3), v0) + Q[..., 9:]
+        return y + (1.0 - s)[None, :, None] * x
 
 
 def _sheet(regions: list[Region], binding: Binding, vertices: np.ndarray, faces: np.ndarray, part: np.ndarray,
@@ -106,7 +120,7 @@ def _sheet(regions: list[Region], binding: Binding, vertices: np.ndarray, faces:
     outside = vertices[(part == 0) & (local < 0)]
     L0 = np.linalg.norm(P[e[:, 0]] - P[e[:, 1]], axis=1)
     L0 = np.maximum(L0, 0.25 * float(np.median(L0))) if len(L0) else L0
-    return Sheet(idx, build_lattice(P, e, outside, SHEET_NODE_SPACING * radius_m, radius_m), e, L0)
+    return Sheet(idx, build_lattice(P, e, outside, SHEET_NODE_SPACING * radius_m, radius_m), e, L0, P)
 
 
 def _check_inputs(character: Character, world: np.ndarray, skinned: np.ndarray | None, fps: float) -> None:
@@ -223,7 +237,8 @@ def build_rig(character: Character, cfg: DynamicsConfig) -> Rig:
                          LINK_STIFFNESS / cfg.time_step ** 2, bend_frac * skip, reach_frac * reach, hang)
     sheet = _sheet(regions, binding, mesh.vertices.astype(np.float64), mesh.faces, mesh.part, cfg.cloth_smooth_m)
     strands = _strand_params(chains, strand, params, cfg) if strand.any() else None
-    side = rest_sides(mesh.vertices[binding.vertex].astype(np.float64), A0, B0, SIDE_REACH * capsules.radius)
+    side = rest_sides(mesh.vertices[binding.vertex].astype(np.float64), A0, B0,
+                      np.where(capsules.radius > 0, SIDE_REACH, 0.0) * np.maximum(capsules.radius, 1e-12))
     return Rig(regions, notes, chains, binding, capsules, params, vertex_radius, point_radius, sheet, strand, strands,
                side)
 
@@ -463,7 +478,8 @@ def drive_region(rig: Rig, x: np.ndarray, joints: np.ndarray, kin: np.ndarray, j
     Hair vertices move by fade x their chain displacement. The cloth sheet (``rig.sheet``) is driven at its
     lattice's nodes only: node positions = skinned + fade x chain displacement, stretch and collision
     resolved on the lattice in one loop (``lattice.solve``; the cloth collides with CLOTH_BONES), and the
-    sheet's vertices move by the interpolated node displacements. Then every hair vertex is pushed out of the
+    sheet's vertices follow the nodes (``Sheet.follow``: the lattice's shape, blended into the skinning at the
+    sheet's border). Then every hair vertex is pushed out of the
     capsules on its own, and the sheet's vertices FINE_ROUNDS times by at most about FINE_REACH (what the
     interpolation between nodes left inside) with the dents that left strain-limited. joint_rot (F, J, 3, 3),
     the joints' world rotations from rest, keeps the lattice's nodes on their rest side of each bone
@@ -499,8 +515,8 @@ def drive_region(rig: Rig, x: np.ndarray, joints: np.ndarray, kin: np.ndarray, j
         A, B = (A_all, B_all) if do_collide else (np.zeros((F, 0, 3)),) * 2
         Pn = solve(Pn, sh.lattice, A, B, rig.point_radius[nd][:, :A.shape[1]], SHEET_STRETCH, SHEET_ROUNDS,
                    SHEET_SWEEPS, SHEET_RELAX, side[nd] if do_collide and rot is not None else None,
-                   rot if do_collide else None)
-        y[:, sh.index] += sh.interpolate(Pn - Xn)
+                   rot if do_collide else None, more=SHEET_MORE)
+        y[:, sh.index] = sh.follow(Pn, y[:, sh.index])
     if do_collide:
         # every region vertex, moved by the dynamics or by skinning alone (a knee bending into a skirt),
         # is kept as far from each bone as at rest, up to the body radius (rig.point_radius)
@@ -520,11 +536,14 @@ def drive_region(rig: Rig, x: np.ndarray, joints: np.ndarray, kin: np.ndarray, j
 
 
 #: the bones (first joint) whose capsules the cloth's vertices collide with: the trunk and the legs. Arms drawn
-#: over a skirt or under a cape (crossed, hidden) get the torso's thickness as their body radius, and hands
-#: hanging beside a skirt push it around more than they hold it; tearing the sheet between them was worse
+#: over a skirt or under a cape (crossed, hidden) are now sized from their own mesh part (colliders.body_capsules), but
+#: colliding with them still tore capes: short_cape_crossed in the built-in bow 1.50 -> 2.96 x stretch (the arms
+#: hanging through the cape), against arm-through-cloth 36-48 mm without (bench_quality --motions all)
 CLOTH_BONES = ("hips", "spine", "chest", "right_up_leg", "right_leg", "left_up_leg", "left_leg")
-#: a region vertex has a side of a bone (colliders.rest_sides) when it lies within this many body radii of it at rest
-SIDE_REACH = 2.0
+#: a region vertex has a side of a bone (colliders.rest_sides) when it lies within this many body radii of it at rest:
+#: every distance (a skirt's hem far from the thigh at rest is still in front of it; with 2 radii the lattice's nodes
+#: around a running thigh had no side, were pushed out either way and the thigh came 36 mm through between them)
+SIDE_REACH = np.inf
 #: the cloth lattice: node spacing (x DynamicsConfig.cloth_smooth_m, the interpolation radius), strain limit
 #: of its edges (x rest length), rounds of (strain-limiting sweeps, push-out) and over-relaxation of the sweeps
 SHEET_NODE_SPACING = 0.5
@@ -534,6 +553,10 @@ SHEET_NODE_SPACING = 0.5
 #: those pushes left; sparse: only violated edges)
 FINE_ROUNDS, FINE_REACH, FINE_STRETCH, FINE_ITER = 2, 0.015, 1.5, 20
 SHEET_STRETCH, SHEET_ROUNDS, SHEET_SWEEPS, SHEET_RELAX = 1.4, 6, 6, 1.5
+#: the frames whose lattice is still stretched past 1.05 x SHEET_STRETCH after SHEET_ROUNDS get up to this many
+#: rounds more, alone (lattice.solve): a crouch or a run starts the sheet far from its rest shape (6-7 x stretched
+#: on long_cape_hidden in the jump), which six rounds of Jacobi sweeps did not undo
+SHEET_MORE = 30
 
 
 def simulate_detailed(character: Character, world: np.ndarray, skinned: np.ndarray, fps: float,
