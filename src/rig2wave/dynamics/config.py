@@ -96,11 +96,14 @@ PRESETS: dict[str, dict[str, ResolvedParams]] = {
               "skirt": ResolvedParams(80.0, 10.0, _G, 0.02, True)},
 }
 
-#: Hair presets of hair_model "hang" (PRESETS' hair entries serve "springs" and "strands", unchanged). Softer
-#: than the springs' hair, which they can afford: a joint's gravity is cancelled in the anchor's frame only by
-#: the share s_j / |g| its spring can carry (s_j = K_j R_j, the restoring acceleration, springbone.hang_share)
-#: and in the world frame for the rest, so a tilted head's hair swings back towards where gravity holds it
-#: and not past it (the springs' anchor-frame cancelling pushes soft hair past vertical).
+#: Hair presets of hair_model "hang" (PRESETS' hair entries serve "springs" and "strands", unchanged), softer than
+#: the springs' hair: a joint's gravity is cancelled in the anchor's frame only by the share s_j / |g| its spring
+#: can carry (s_j = K_j R_j, the restoring acceleration, springbone.hang_share) and in the world frame for the
+#: rest, so a tilted head's hair hangs straight down again in a held pose instead of being pushed past vertical.
+#: Known limit (why it is opt-in): the world-frame share takes gravity's pendulum restoring away from a moving
+#: strand as well, so a swinging strand is pulled back by s_j (2 m/s^2) instead of ~|g|: in jumping jacks the
+#: bundled example's side locks fly 14-24 cm up and 15-21 cm back, out of sight behind the body. Real gravity
+#: on the hanging part (tension) instead keeps hanging hair taut: less amplitude and lag than "springs".
 HANG_PRESETS: dict[str, ResolvedParams] = {
     "soft": ResolvedParams(2.0, 0.8, _G, 0.015, True, 0.4),
     "bouncy": ResolvedParams(3.0, 0.5, _G, 0.015, True, 0.5),
@@ -131,10 +134,12 @@ class DynamicsConfig:
     hair_model: "springs" (default; every hair joint pulled towards its rigid position, gravity cancelled in the
     anchor's frame, as the cloth chains), "hang" (opt-in; the same spring chains with the softer HANG_PRESETS,
     gravity cancelled in the anchor's frame only by the share each joint's spring can carry and in the world
-    frame for the rest, so hair bounces, lags and swings back towards hanging without passing it; on the bundled
-    example its long locks swing behind the body in jumping jacks, which is why it is not the default) or "strands" (full gravity with tension along each strand, bending springs in the
-    parent segment's frame falling off towards the tip by ``taper``, follow-the-leader inextensibility with
-    DFTL's velocity correction; the drawn shape is the equilibrium under gravity; springbone.strand_step).
+    frame for the rest, so held tilted hair hangs straight down again; moving strands are floaty, pulled back by
+    2 m/s^2 instead of ~|g|: on the bundled example its long locks fly up and back behind the body in jumping
+    jacks, which is why it is not the default) or "strands" (full gravity with tension along each strand,
+    bending springs in the parent segment's frame falling off towards the tip by ``taper``, follow-the-leader
+    inextensibility with DFTL's velocity correction; the drawn shape is the equilibrium under gravity;
+    springbone.strand_step).
     """
 
     mode: str = "auto"
