@@ -17,7 +17,8 @@ and its children, ffmpeg included: wall time is noisy on the shared machine) and
   of the per-frame stages (motion, skinning/dynamics, render) / frames. Goal: 1024 <= 1.5x 500, and the
   per-frame cost of 195 frames within 10 % of 779 frames' (flat in clip length). Also the marginal per-frame
   cost, (whole-process CPU at 195 frames - at 65) / 130, at each size, with dynamics auto and off (the
-  fixed costs, the build included, cancel out).
+  fixed costs, the build included, cancel out), and (with the equivalent job) the marginal cost of frames
+  195-779 beside that of frames 65-195 (flat in clip length without the fixed costs).
 
 Per stage (the CLI's own Timings: drawing ... weights = the build, motion, skinning = skinning + dynamics,
 character, render = rasterize + lines + encoding, glb) the wall and CPU seconds are printed.
@@ -204,7 +205,15 @@ def main() -> None:
             if "equivalent" in figures:
                 long = per_frame_cpu(figures["equivalent"], CLIP_FRAMES)
                 print(f"  per-frame cost {SHORT_FRAMES} vs {CLIP_FRAMES} frames at 500x500: {1000 * pf['500x500']:.1f} "
-                      f"vs {1000 * long:.1f} CPU-ms ({pf['500x500'] / long:.2f}x; flat = 1)")
+                      f"vs {1000 * long:.1f} CPU-ms ({pf['500x500'] / long:.2f}x; flat = 1; includes the render "
+                      f"stage's set-up, spread over fewer frames in the short clip)")
+                tail = (figures["equivalent"]["cpu_s"] - figures[f"equivalent_500x500_{SHORT_FRAMES}"]["cpu_s"]) / (
+                    CLIP_FRAMES - SHORT_FRAMES)
+                head = marginal[("auto", "500x500")]
+                figures["marginal_per_frame_cpu_s"][f"auto_500x500_{SHORT_FRAMES}_{CLIP_FRAMES}"] = tail
+                print(f"  marginal per-frame cost vs clip length (whole process, fixed costs cancel), 500x500: frames "
+                      f"{MARGINAL_FRAMES}-{SHORT_FRAMES} {1000 * head:.1f}, {SHORT_FRAMES}-{CLIP_FRAMES} {1000 * tail:.1f} "
+                      f"CPU-ms ({tail / head:.2f}x; flat = 1)")
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
     if a.json:
         Path(a.json).write_text(json.dumps(figures, indent=1))
