@@ -19,6 +19,9 @@ with dynamics, and reports (figures from rig2wave.evaluation.quality):
   hair_amp, hair_lag      hair secondary motion (p95 px at the render size, lag s) in jumping jacks
   hair_fold               least distance between every other joint of a hair chain / its rest value over
                           both clips (quality.strand_fold; a zigzag folds it towards 0)
+  hair_kept               least ratio, over the checked jumping-jacks frames, of the front view's visible hair
+                          pixels (part 1) with dynamics to those with plain skinning: hair that swings behind the
+                          body or folds up (amplitude that is not secondary motion of whole strands) lowers it
   frag_motion             line fragments of the most fragmented rendered clip frame / of the drawing
   tip_lag, swing_lag      per hair strand, the sub-frame delay (s) of the simulated tip behind its rigid
                           tip (quality.strand_lag; weighted median over strands) from the image-plane
@@ -81,7 +84,7 @@ from rig2wave.style.stylize import STYLE_BUFFERS, StyleConfig, stylize
 REPO = Path(__file__).resolve().parents[1]
 AD = REPO.parent / "shared" / "data" / "animated_drawings" / "examples"
 COLUMNS = ("hair_back", "hair_front", "torso", "head", "arm", "shin", "white", "hair_body", "frag", "ssim",
-           "hair_amp", "hair_lag", "tip_lag", "swing_lag", "hair_fold", "frag_motion", "cloth_amp", "cloth_lag", "stretch", "pen_mm",
+           "hair_amp", "hair_lag", "tip_lag", "swing_lag", "hair_fold", "hair_kept", "frag_motion", "cloth_amp", "cloth_lag", "stretch", "pen_mm",
            "torso_stretch", "arm_on_torso")
 #: The chest region of the arm figures: the shoulders-hips quadrilateral shrunk by this fraction about its centre.
 TORSO_SHRINK = 0.15
@@ -313,7 +316,11 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
                 hard = [F // 4, F // 2]
             check = sorted(set(range(0, F, max(1, F // 8))) | set(hard))
             worst = (-1.0, None)  # the frame whose body shows the most hair colour is a hard frame too
-            for f, (img, alpha, b) in zip(check, render_views(raster, ch, dyn, mcam, check, style)):
+            if mname == "jumping_jacks" and (ch.mesh.part == 1).any():
+                rigid_hair = [max(int((raster.render(kin[f], mcam, f, ("part",))["part"] == 1).sum()), 1) for f in check]
+            for i, (f, (img, alpha, b)) in enumerate(zip(check, render_views(raster, ch, dyn, mcam, check, style))):
+                if mname == "jumping_jacks" and (ch.mesh.part == 1).any():
+                    row["hair_kept"] = min(row.get("hair_kept", np.inf), float((b["part"] == 1).sum()) / rigid_hair[i])
                 frag_m = max(frag_m, Q.line_fragments(img, d.line_color, alpha))
                 if hair_rgb is not None:
                     hair_body.append(hair_on_body(b, hair_rgb, others, head_region(ch, mcam, f, alpha, world[f])))
