@@ -127,3 +127,24 @@ def test_hair_by_colour_finds_a_bob_and_nothing_on_a_stick_figure():
     assert (hair & ~d.hair_front).sum() <= 0.15 * hair.sum()
     s = draw(SPEC["stick_arm_up"], seed=0)
     assert hair_by_colour(s.mask, s.image) is None
+
+
+@pytest.mark.parametrize("seed", [0, 2, 3])
+def test_raised_stick_arm_beside_the_head_on_a_grown_mask(seed, capsys):
+    """QA F4: the true mask grown by 2 px (as segment_paper grows it) closes the gap between a raised stick arm
+    and the head: the head lost its own skeleton end and the arm read as a fork of the head ('found no right
+    arm', PCK 0.76 / 0.76 / 0.80 for seeds 0, 2, 3). Now the head is the widest node on the centre line, the arm
+    keeps off the head: the raised hand within 0.1 x height, no warning (PCK 0.80 / 0.80 / 1.00: the stick
+    figure's shoulder on the bar is still placed near the neck)."""
+    import cv2
+
+    d = draw(SPEC["stick_arm_up"], seed=seed)
+    grown = cv2.dilate(d.mask.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))) > 0
+    truth = ad_to_canonical({k: np.asarray(v, np.float64) for k, v in d.joints.items()}, d.mask)
+    pred = auto_joints(grown, d.image, None)
+    rows = np.nonzero(d.mask.any(axis=1))[0]
+    h = float(rows.max() - rows.min() + 1)
+    for k in ("right_hand", "head", "head_top"):
+        assert np.linalg.norm(pred[k] - truth[k]) < 0.1 * h, k
+    assert pck(pred, truth, h) >= 0.8
+    assert "found no" not in capsys.readouterr().err

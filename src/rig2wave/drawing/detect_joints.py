@@ -26,6 +26,11 @@ ARM_MAX_RADIUS = 0.4
 #: (spine and legs) at least this fraction of the height above the crotch (long arms hang low; shoes, hems
 #: and skirt corners branch off the legs).
 LOW_HAND_BRANCH = 0.1
+#: With no skeleton end above the centre near the centre line, an end thinner than this fraction of the
+#: widest node whose inscribed disc lies above the centroid is a raised hand, not the head: the head (a stick
+#: figure's head merged with the raised arm beside it loses its own end) is that widest node when it lies on the
+#: centre line with the silhouette's top within 1.5 x its radius above it (the top of the figure, not a chest).
+HEAD_END_THIN = 0.25
 #: Fallback arm hanging at the side (fractions of the shoulder-to-root drop): shoulder below the
 #: neck, elbow and hand below the shoulder; the shoulder inset from the torso's edge (fraction of
 #: its half-width), elbow and hand a little outward.
@@ -91,7 +96,10 @@ def auto_joints(mask: np.ndarray, image: np.ndarray | None = None,
             body = b
     try:
         ad = _auto_ad_joints(body, image, head, w if hair is None else None)
-    except _HeadLost:  # the hair found by its colour took the top of the head with it: no hair then
+    except InputError:
+        if head is None:
+            raise
+        # the hair found by its colour took the top of the head with it: no hair then
         body, hair = mask, None
         ad = auto_ad_joints(body, image)
     return ad_to_canonical(ad, mask, hair, image)
@@ -246,12 +254,26 @@ def _auto_ad_joints(mask: np.ndarray, image: np.ndarray | None = None, head: np.
     on_head[head_path] = _arclen(XY[head_path])
     neck, s_neck = XY[k_neck], float(on_head[k_neck])
 
+    # paths that keep off the head: an arm raised beside the head can touch its outline (a grown mask closes
+    # the gap), and its shortest path from the centre then runs through the head and reads as a fork of it
+    from scipy.sparse import diags
+    from scipy.sparse.csgraph import dijkstra
+
+    off = np.ones(len(ys))
+    off[head_path[on_head[head_path] > s_neck]] = 0.0
+    D = diags(off)
+    dist_off, pred_off = dijkstra(D @ w.A @ D, directed=False, indices=c, return_predecessors=True)
+
+    def limb_path(e: int) -> np.ndarray:
+        """Nodes from the centre to end ``e``: off the head above the neck where the skeleton allows."""
+        return _path(pred_off, c, e) if np.isfinite(dist_off[e]) else _path(pred[0], c, e)
+
     def is_arm(e: int) -> bool:
         """A hand end: lateral beyond the torso's half-width at the centre, on a thin limb, not a fork of
         the head's skeleton (branching off above the neck and ending within the head)."""
         if e == HT or abs(xs[e] - cx) <= r[c]:
             return False
-        path = _path(pred[0], c, e)
+        path = limb_path(e)
         if float(on_head[path].max()) > s_neck and \
                 np.linalg.norm(XY[e] - XY[k_head]) <= HEAD_FORK_REACH * r[k_head]:
             return False
@@ -316,7 +338,7 @@ def _auto_ad_joints(mask: np.ndarray, image: np.ndarray | None = None, head: np.
     for side, end in (("right", RH), ("left", LH)):
         if end < 0:
             continue
-        path = _path(pred[0], c, end)[::-1]  # hand -> centre
+        path = limb_path(end)[::-1]  # hand -> centre
         pts, rad = XY[path], r[path]
         s = _arclen(pts)
         if s[-1] <= 0:
@@ -469,6 +491,12 @@ def _working(mask: np.ndarray, image: np.ndarray | None, head: np.ndarray | None
             raise _HeadLost
     else:
         HT = int(min(central or above, key=lambda e: ys[e] + 0.5 * abs(xs[e] - cx)))
+        up = np.nonzero(ys < cy - r)[0]  # nodes whose inscribed disc lies above the centroid
+        k_wide = int(up[np.argmax(r[up])]) if len(up) else HT
+        top = int(np.argmax(small[:, int(xs[k_wide])]))  # the silhouette's top above it
+        if not central and r[HT] < HEAD_END_THIN * r[k_wide] and abs(xs[k_wide] - cx) <= r[k_wide] and \
+                ys[k_wide] - top <= 1.5 * r[k_wide]:
+            HT = k_wide  # a head merged with a raised arm has no end of its own: its widest node
     head_path = _path(pred[0], c, HT)  # centre -> head end
     k_head, k_neck = _neck(XY, r, head_path[::-1])
     return _Working(small, rgb, to_image, dt, ys, xs, A, XY, r, float(cx), float(cy), c, ends, h, lhs, rhs, RF, LF,
