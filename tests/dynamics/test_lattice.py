@@ -6,7 +6,8 @@ import numpy as np
 from rig2wave.dynamics.chains import point_segment_distance
 from rig2wave.dynamics.colliders import push_out_frames
 from rig2wave.dynamics.lattice import (Lattice, build_lattice, cells, interpolation, lattice_edges, node_rotations,
-                                       over_frames, sample_nodes, solve)
+                                       frame_stretch, sample_nodes, solve, strain_limit,
+                                       strain_limit_dense)
 
 
 def grid(n=10, h=0.01):
@@ -102,9 +103,19 @@ def test_solve_gives_the_frames_still_stretched_more_rounds_and_leaves_the_other
     p = np.stack([n0, far])
     none = np.zeros((2, 0, 3))
     short = solve(p, lat, none, none, np.zeros((lat.num_nodes, 0)), 1.4, 2, 2, 1.5)
-    assert over_frames(short, lat.edges, lat.rest, 1.05 * 1.4).tolist() == [False, True]
+    assert (frame_stretch(short, lat.edges, lat.rest) > 1.05 * 1.4).tolist() == [False, True]
     more = solve(p, lat, none, none, np.zeros((lat.num_nodes, 0)), 1.4, 2, 2, 1.5, more=60)
-    assert not over_frames(more, lat.edges, lat.rest, 1.05 * 1.4).any()
+    assert (frame_stretch(more, lat.edges, lat.rest) <= 1.05 * 1.4).all()
     np.testing.assert_array_equal(more[0], short[0])  # the frame within its stretch is left as it was
     alone = solve(p[1:], lat, none, none, np.zeros((lat.num_nodes, 0)), 1.4, 2, 2, 1.5, more=60)
     np.testing.assert_array_equal(alone[0], more[1])  # frames are independent
+
+
+def test_the_dense_strain_limit_is_the_sparse_iteration():
+    P, e = grid(6)
+    rng = np.random.default_rng(0)
+    y = P[None] + rng.normal(0.0, 0.01, (3, len(P), 3))  # three frames, many edges stretched past 1.2
+    rest = np.linalg.norm(P[e[:, 0]] - P[e[:, 1]], axis=1)
+    for it in (1, 5):
+        np.testing.assert_allclose(strain_limit_dense(y, e, rest, 1.2, it, 1.5), strain_limit(y, e, rest, 1.2, it, 1.5),
+                                   rtol=0, atol=1e-12)

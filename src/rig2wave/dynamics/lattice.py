@@ -229,43 +229,83 @@ def node_rotations(p: np.ndarray, lattice: Lattice, rest: np.ndarray) -> np.ndar
     return U @ Vt
 
 
-def over_frames(p: np.ndarray, edges: np.ndarray, rest: np.ndarray, stretch: float) -> np.ndarray:
-    """(F,) bool: the frames of p (F, N, 3) with an edge (E, 2) longer than ``stretch`` x its rest length (E,)."""
+def frame_stretch(p: np.ndarray, edges: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """(F,) the largest edge length / rest length of each frame of p (F, N, 3) (edges (E, 2), rest (E,)); 1 without edges."""
     if len(edges) == 0:
-        return np.zeros(len(p), bool)
+        return np.ones(len(p))
     v = p[:, edges[:, 0]] - p[:, edges[:, 1]]
-    return (np.add.reduce(v * v, -1) > (stretch * rest) ** 2).any(axis=1)
+    return np.sqrt((np.add.reduce(v * v, -1) / np.maximum(rest, 1e-12) ** 2).max(axis=1))
+
+
+def strain_limit_dense(y: np.ndarray, edges: np.ndarray, rest: np.ndarray, stretch: float, iterations: int,
+                       relax: float = 1.0) -> np.ndarray:
+    """``strain_limit`` measuring every edge in every iteration (the pulls summed by an incidence product):
+    cheaper than the sparse variant when most (edge, frame) pairs are violated, the same iteration up to the
+    order of the sums. y (F, m, 3) -> (F, m, 3), a new array."""
+    import scipy.sparse as sp
+
+    F, m, _ = y.shape
+    Y = np.ascontiguousarray(y.transpose(1, 0, 2)).reshape(m, F * 3).copy()
+    if len(edges) == 0 or F == 0:
+        return Y.reshape(m, F, 3).transpose(1, 0, 2)
+    a, b = edges[:, 0], edges[:, 1]
+    E = len(a)
+    col = np.r_[np.arange(E), np.arange(E)]
+    D = sp.coo_matrix((np.r_[np.ones(E), -np.ones(E)], (np.r_[b, a], col)), shape=(m, E)).tocsr()  # +k at b, -k at a
+    Inc = abs(D)
+    cap = (stretch * rest)[:, None]
+    for _ in range(iterations):
+        Y3 = Y.reshape(m, F, 3)
+        v = Y3[a] - Y3[b]  # (E, F, 3)
+        L = np.sqrt(np.add.reduce(v * v, -1))
+        over = L > cap
+        if not over.any():
+            break
+        k = np.where(over, 0.5 * (L - cap) / np.maximum(L, 1e-12), 0.0)[..., None] * v
+        cnt = Inc @ over.astype(np.float64)  # (m, F) violated edges per vertex
+        Y += (D @ k.reshape(E, F * 3)) * np.repeat(relax / np.maximum(cnt, 1.0), 3, axis=1)
+    return Y.reshape(m, F, 3).transpose(1, 0, 2)
 
 
 def solve(p: np.ndarray, lattice: Lattice, A: np.ndarray, B: np.ndarray, radius: np.ndarray, stretch: float,
           rounds: int, sweeps: int, relax: float, side: np.ndarray | None = None,
-          rot: np.ndarray | None = None, more: int = 0, slack: float = 1.05) -> np.ndarray:
+          rot: np.ndarray | None = None, more: int = 0, slack: float = 1.05, gain: float = 0.98) -> np.ndarray:
     """The lattice's nodes p (F, N, 3) (metres) with stretch and collision resolved in one loop (module doc):
     ``rounds`` x (``sweeps`` strain-limiting sweeps, then the push out of the capsules A-B (F, K, 3) of
     radius (N, K)), so the result is collision-free and its edges are within ``stretch`` x rest up to what
     the last push re-stretched; side / rot: as ``colliders.push_out_frames``. The frames whose edges are
     still longer than ``slack`` x ``stretch`` x rest after that (a fast or deep motion: the sheet started far
-    from its rest shape) get up to ``more`` rounds further, alone (the others cost nothing). -> (F, N, 3)."""
+    from its rest shape) get up to ``more`` rounds further, alone, ``rounds`` at a time, as long as each
+    batch brings their largest stretch down to ``gain`` x what it was (a sheet caught between the body's
+    capsules stops improving; the others cost nothing). -> (F, N, 3)."""
     p = _rounds(p, lattice, A, B, radius, stretch, rounds, sweeps, relax, side, rot)
     done = 0
+    todo = np.arange(len(p))
+    worst = frame_stretch(p, lattice.edges, lattice.rest)
     while done < more:
-        f = np.nonzero(over_frames(p, lattice.edges, lattice.rest, slack * stretch))[0]
-        if len(f) == 0:
+        todo = todo[worst[todo] > slack * stretch]
+        if len(todo) == 0:
             break
         n = min(rounds, more - done)
-        p[f] = _rounds(p[f], lattice, A[f], B[f], radius, stretch, n, sweeps, relax, side,
-                       None if rot is None else rot[f])
+        p[todo] = _rounds(p[todo], lattice, A[todo], B[todo], radius, stretch, n, sweeps, relax, side,
+                          None if rot is None else rot[todo], dense=True)
         done += n
+        now = frame_stretch(p[todo], lattice.edges, lattice.rest)
+        better = now < gain * worst[todo]
+        worst[todo] = now
+        todo = todo[better]
     return p
 
 
-def _rounds(p, lattice, A, B, radius, stretch, rounds, sweeps, relax, side, rot):
-    """``rounds`` rounds of ``solve`` on every frame of p (F, N, 3)."""
+def _rounds(p, lattice, A, B, radius, stretch, rounds, sweeps, relax, side, rot, dense: bool = False):
+    """``rounds`` rounds of ``solve`` on every frame of p (F, N, 3) (dense: with ``strain_limit_dense``, for frames
+    whose edges are mostly violated)."""
+    limit = strain_limit_dense if dense else strain_limit
     from rig2wave.dynamics.colliders import push_out_frames
 
     collide = A.shape[1] > 0 and bool((radius > 0).any())
     for n in range(rounds):
-        p = strain_limit(p, lattice.edges, lattice.rest, stretch, sweeps, relax)
+        p = limit(p, lattice.edges, lattice.rest, stretch, sweeps, relax)
         if collide:  # the last push settles points between two capsules (a knee) with more rounds
             p = push_out_frames(p, A, B, radius, rounds=2 if n < rounds - 1 else 6, side=side, rot=rot)
     return p
