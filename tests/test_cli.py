@@ -91,11 +91,11 @@ def test_thread_defaults_fill_only_unset_variables_of_render_commands():
     assert thread_defaults("train", {}) == {} and thread_defaults(None, {}) == {}
 
 
-def test_cli_sets_thread_defaults_before_numpy_loads():
-    code = ("import os, sys\nfrom rig2wave.cli import main\nassert 'numpy' not in sys.modules\n"
-            "try:\n    main(['animate', '--help'])\nexcept SystemExit:\n    pass\n"
-            "print('ENV', os.environ.get('LP_NUM_THREADS'), os.environ.get('OPENBLAS_NUM_THREADS'))")
+def test_cli_sets_thread_defaults_before_numpy_loads_and_restores_them():
+    code = ("import os, sys\nimport rig2wave.cli as c\nassert 'numpy' not in sys.modules\nseen = {}\n"
+            "c._run = lambda argv, chosen: seen.update(os.environ) or 0\nc.main(['animate'])\n"
+            "print('ENV', seen.get('LP_NUM_THREADS'), seen.get('OPENBLAS_NUM_THREADS'), os.environ.get('LP_NUM_THREADS'))")
     env = {k: v for k, v in os.environ.items() if k not in ("LP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr
-    assert "ENV 0 1" in out.stdout
+    assert "ENV 0 1 None" in out.stdout  # set for the command (and its child processes), gone after it

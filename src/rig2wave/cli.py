@@ -96,7 +96,16 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     chosen = next((a for a in argv if a in COMMANDS), None)
-    os.environ.update(thread_defaults(chosen))  # before any command module loads numpy, cv2 or GL
+    added = thread_defaults(chosen)
+    os.environ.update(added)  # before any command module loads numpy, cv2 or GL; its child processes inherit them
+    try:
+        return _run(argv, chosen)
+    finally:  # an in-process caller (the API, a test) gets its environment back: later child processes see no change
+        for k in added:
+            os.environ.pop(k, None)
+
+
+def _run(argv: list[str], chosen: str | None) -> int:
     try:
         parser = build_parser(only=chosen)
         args = parser.parse_args(argv)

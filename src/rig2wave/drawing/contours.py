@@ -22,6 +22,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from rig2wave.imaging import precise_distance
+
 
 def _disk(d: int) -> np.ndarray:
     d = max(1, int(d))
@@ -302,6 +304,6 @@ def interior_lines(drawing) -> np.ndarray:
     OUTLINE_BAND_WIDTHS line widths inside the silhouette of ``drawing.mask`` (the outline is left
     to the geometric silhouette line), in the drawing's framing."""
     mask = np.asarray(drawing.mask, bool)
-    inside = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    inside = precise_distance(np.pad(mask, 1).astype(np.uint8))[1:-1, 1:-1]
     band = OUTLINE_BAND_WIDTHS * max(float(drawing.line_width_px), 1.0)
     return (np.asarray(drawing.contour_mask, bool) & (inside > band)).astype(np.float32)

@@ -13,6 +13,8 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from rig2wave.imaging import precise_distance
+
 
 def signed_distance(mask: np.ndarray) -> np.ndarray:
     """(H, W) bool -> (H, W) float32 signed Euclidean distance in px (positive outside).
@@ -21,8 +23,8 @@ def signed_distance(mask: np.ndarray) -> np.ndarray:
     The image is padded so that a region touching the border is closed there.
     """
     m = np.pad(np.asarray(mask, bool), 1).astype(np.uint8)
-    d_in = cv2.distanceTransform(m, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    d_out = cv2.distanceTransform(1 - m, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    d_in = precise_distance(m)
+    d_out = precise_distance(1 - m)
     sd = np.where(m > 0, 0.5 - d_in, d_out - 0.5)
     return sd[1:-1, 1:-1].astype(np.float32)
 

@@ -19,6 +19,7 @@ import numpy as np
 from scipy import ndimage
 
 from rig2wave.domain import LIMB_PARTS  # noqa: F401  (re-exported: the arms' mesh parts)
+from rig2wave.imaging import precise_distance
 
 ARM_CHAINS = {"right": ("right_arm", "right_forearm", "right_hand"), "left": ("left_arm", "left_forearm", "left_hand")}
 TORSO_CORNERS = ("right_arm", "left_arm", "left_up_leg", "right_up_leg")
@@ -58,7 +59,7 @@ def arm_radius(mask: np.ndarray, joints2d: dict[str, np.ndarray], side: str, tor
     a, b = (np.asarray(joints2d[k], np.float64) for k in ARM_CHAINS[side][:2])
     mid = np.round(0.5 * (a + b)).astype(int)
     y, x = int(np.clip(mid[1], 0, m.shape[0] - 1)), int(np.clip(mid[0], 0, m.shape[1] - 1))
-    D = cv2.distanceTransform(np.pad(m, 1).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    D = precise_distance(np.pad(m, 1).astype(np.uint8))[1:-1, 1:-1]
     r = float(D[y, x]) if m[y, x] and not torso[y, x] else h / 40.0
     return float(np.clip(r, ARM_RADIUS_RANGE[0] * h, ARM_RADIUS_RANGE[1] * h))
 

@@ -7,6 +7,7 @@ import numpy as np
 from scipy import ndimage
 
 from rig2wave.domain import Framing
+from rig2wave.imaging import precise_distance
 from rig2wave.reconstruct.fields import disk
 from rig2wave.reconstruct.limbs import segment_distance
 
@@ -146,7 +147,7 @@ def complete_rim(image: np.ndarray, mask: np.ndarray, band_px: float) -> np.ndar
     m = np.asarray(mask, bool)
     if band_px <= 0 or not m.any():
         return out
-    inside = cv2.distanceTransform(np.pad(m, 1).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    inside = precise_distance(np.pad(m, 1).astype(np.uint8))[1:-1, 1:-1]
     core = inside > band_px
     if core.sum() < 16:
         return out
@@ -176,7 +177,7 @@ def arms_over_torso(mask: np.ndarray, joints2d: dict[str, np.ndarray]) -> tuple[
     quad = np.zeros(m.shape, np.uint8)
     cv2.fillPoly(quad, [np.round(np.stack([joints2d[k] for k in _TORSO_CORNERS])).astype(np.int32)], 1)
     torso = (quad > 0) & m
-    D = cv2.distanceTransform(np.pad(m, 1).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    D = precise_distance(np.pad(m, 1).astype(np.uint8))[1:-1, 1:-1]
     rows = np.nonzero(m.any(axis=1))[0]
     arms = np.zeros(m.shape, bool)
     for chain in _ARM_CHAINS:
