@@ -49,7 +49,8 @@ def test_prepare_paper_drawing_auto_everything(tmp_path):
     img[~ex.mask] = (236, 230, 214)  # cream paper, no alpha
     write_image(tmp_path / "d.png", img)
     d = prepare_drawing(DrawingConfig(image=str(tmp_path / "d.png"), seg_grow_px=0))
-    assert d.meta == {"mask_source": "segmentation", "joints_source": "auto", "image_size": [512, 512]}
+    assert d.meta == {"mask_source": "segmentation", "joints_source": "auto", "hair_source": "colour",
+                      "image_size": [512, 512]}
     assert (d.mask & ex.mask).sum() / (d.mask | ex.mask).sum() > 0.99
     assert np.all(d.image[~d.mask] == 255)
 
@@ -165,3 +166,37 @@ def test_an_opaque_page_with_an_alpha_channel_is_segmented(tmp_path, capsys):
     cut = write_image(tmp_path / "cut.png", np.dstack([d.image, d.mask.astype(np.uint8) * 255]))
     got = prepare_drawing(DrawingConfig(image=str(cut)))
     assert got.meta["mask_source"] == "alpha" and np.array_equal(got.mask, d.mask)
+
+
+def test_plain_drawing_gets_the_hair_found_by_colour(tmp_path, capsys):
+    """Without a hair mask the drawing stage layers the character with the hair its automatic joints found by
+    colour (hair_source "auto", said in a message and in the meta); "given" keeps the plain drawing without a
+    hair layer; a drawing whose head shows no hair colour (a stick figure, AnimatedDrawings' char1) gets none."""
+    from pathlib import Path
+
+    from rig2wave.assets.testset import SPECS, draw
+
+    spec = {s.name: s for s in SPECS}
+    d = draw(spec["bob_skirt_raised"], seed=0)
+    write_image(tmp_path / "bob.png", d.image)
+    got = prepare_drawing(DrawingConfig(image=str(tmp_path / "bob.png")))
+    assert got.meta["hair_source"] == "colour" and got.hair_front is not None
+    assert not (got.hair_front & ~got.mask).any()
+    assert (got.hair_front & d.hair_front).sum() >= 0.7 * d.hair_front.sum()
+    assert "found by its colour" in capsys.readouterr().err
+    plain = prepare_drawing(DrawingConfig(image=str(tmp_path / "bob.png"), hair_source="given"))
+    assert plain.hair_front is None and plain.meta["hair_source"] == "none"
+    assert np.array_equal(plain.joints2d["head"], got.joints2d["head"])
+    write_image(tmp_path / "hair.png", d.hair_front.astype(np.uint8) * 255)
+    given = prepare_drawing(DrawingConfig(image=str(tmp_path / "bob.png"), hair_front=str(tmp_path / "hair.png")))
+    assert given.meta["hair_source"] == "mask file"
+    s = draw(spec["stick_arm_up"], seed=0)
+    write_image(tmp_path / "stick.png", s.image)
+    stick = prepare_drawing(DrawingConfig(image=str(tmp_path / "stick.png")))
+    assert stick.hair_front is None and stick.meta["hair_source"] == "none"
+    with pytest.raises(ConfigError, match="hair_source"):
+        DrawingConfig(image="x.png", hair_source="colour!").validate()
+    char1 = Path(__file__).parents[2] / ".." / "shared" / "data" / "animated_drawings" / "examples" / "characters"
+    if (char1 / "char1" / "texture.png").is_file():
+        c = prepare_drawing(DrawingConfig(image=str(char1 / "char1" / "texture.png")))
+        assert c.hair_front is None and c.meta["hair_source"] == "none"

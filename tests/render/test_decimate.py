@@ -88,3 +88,31 @@ def test_carry_subset_equals_carry_of_the_full_array():
     for budget in (len(f), 1000):  # the mesh itself, simplified
         rm = simplify(v, f, n, part, attr, j, w, 2, max_faces=budget)
         np.testing.assert_allclose(rm.carry_subset(idx)(x), rm.carry(full), atol=1e-6)
+
+
+#: A thin hair tip (2 x 20 cm, 28 vertices, 0.1 mm units) of a plain build of the test set's chibi_bob_dress:
+#: replaying the collapses of its mesh dropped all of them (group -1) and bincount refused the render mesh.
+SLIVER_V = [[-929, 19, 0], [-1005, 0, 0], [-929, 0, -18], [-929, 0, 18], [-796, 20, 0], [-796, 0, -13], [-796, 0, 13], [-663,
+    24, 0], [-663, 0, -13], [-663, 0, 13], [-614, 0, 0], [665, 20, 0], [616, 0, 0], [665, 0, -13], [665, 0, 13],
+    [798, 20, 0], [798, 0, -13], [798, 0, 13], [931, 14, 0], [931, 0, -14], [931, 0, 14], [975, 0, 0], [-929, -25,
+    0], [-796, -15, 0], [-663, -14, 0], [665, -14, 0], [798, -16, 0], [931, -27, 0]]
+SLIVER_F = [[2, 1, 0], [3, 0, 1], [2, 0, 4], [2, 4, 5], [0, 3, 6], [0, 6, 4], [5, 4, 7], [5, 7, 8], [4, 6, 9], [4, 9, 7], [10,
+    8, 7], [10, 7, 9], [13, 12, 11], [14, 11, 12], [13, 11, 15], [13, 15, 16], [11, 14, 17], [11, 17, 15], [16, 15,
+    18], [16, 18, 19], [15, 17, 20], [15, 20, 18], [21, 19, 18], [21, 18, 20], [2, 22, 1], [22, 3, 1], [5, 23, 22],
+    [5, 22, 2], [23, 6, 3], [23, 3, 22], [8, 24, 23], [8, 23, 5], [24, 9, 6], [24, 6, 23], [10, 24, 8], [24, 10,
+    9], [13, 25, 12], [25, 14, 12], [16, 26, 25], [16, 25, 13], [26, 17, 14], [26, 14, 25], [19, 27, 26], [19, 26,
+    16], [27, 20, 17], [27, 17, 26], [21, 27, 19], [27, 21, 20]]
+
+
+def test_vertices_the_replay_drops_join_their_nearest_kept_vertex():
+    s = trimesh.creation.icosphere(subdivisions=2)
+    v = np.concatenate([np.float32(SLIVER_V) * 1e-4 + [0.3, 0, 0], 0.1 * s.vertices]).astype(np.float32)
+    f = np.concatenate([SLIVER_F, s.faces + len(SLIVER_V)]).astype(np.int32)
+    n = np.tile(np.float32([0, 0, 1]), (len(v), 1))
+    z = np.zeros(len(v), np.float32)
+    j, w = np.zeros((len(v), 1), np.int32), np.ones((len(v), 1), np.float32)
+    rm = simplify(v, f, n, z, z, j, w, 1, max_faces=100)
+    assert rm.simplified and len(rm.groups) == len(v) and rm.groups.min() >= 0
+    near = np.linalg.norm(rm.vertices[rm.groups[:len(SLIVER_V)]] - v[:len(SLIVER_V)], axis=1)
+    assert near.max() < 0.3  # the nearest kept vertex (the sphere's side facing the tip)
+    assert rm.carry(v).shape == (rm.num_vertices, 3)

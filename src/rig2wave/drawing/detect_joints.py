@@ -85,6 +85,13 @@ def auto_joints(mask: np.ndarray, image: np.ndarray | None = None,
     the drawing shows by its colour (:func:`hair_by_colour`) is removed instead. Returns canonical joint
     name -> (2,) float32 pixel (x, y). Raises InputError when the silhouette has no humanoid layout.
     """
+    return auto_joints_and_hair(mask, image, hair)[0]
+
+
+def auto_joints_and_hair(mask: np.ndarray, image: np.ndarray | None = None,
+                         hair: np.ndarray | None = None) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+    """:func:`auto_joints`, and the (H, W) bool front hair the joints were found without: the given ``hair``,
+    else the hair found by its colour (None when there is none, or when removing it lost the head end)."""
     body, head, w = mask, None, None
     if hair is None and image is not None:
         hair, head, w = _hair_by_colour(mask, image)
@@ -102,7 +109,7 @@ def auto_joints(mask: np.ndarray, image: np.ndarray | None = None,
         # the hair found by its colour took the top of the head with it: no hair then
         body, hair = mask, None
         ad = auto_ad_joints(body, image)
-    return ad_to_canonical(ad, mask, hair, image)
+    return ad_to_canonical(ad, mask, hair, image), hair
 
 
 def hair_by_colour(mask: np.ndarray, image: np.ndarray) -> np.ndarray | None:

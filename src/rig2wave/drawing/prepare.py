@@ -14,13 +14,16 @@ from rig2wave.drawing.foreground import (canvas_colour, check_mask, composite_on
                                          separate_figures)
 from rig2wave.drawing.body_plan import BODY_PLANS, silhouette_plan
 from rig2wave.drawing.char_cfg import EXTRA_JOINTS_MODES, SNAP_PX, read_char_cfg_joints
-from rig2wave.drawing.detect_joints import auto_joints
+from rig2wave.drawing.detect_joints import auto_joints_and_hair
 from rig2wave.errors import ConfigError, InputError
 from rig2wave.io.files import MAX_DRAWING_PIXELS, read_image, read_mask
 from rig2wave.runtime import Timings, info
 
 #: A hair or SDI mask with more than this fraction of its pixels off the silhouette is refused.
 MAX_OFF_SILHOUETTE = 0.2
+
+#: DrawingConfig.hair_source values.
+HAIR_SOURCES = ("auto", "given")
 
 
 @dataclass
@@ -31,6 +34,10 @@ class DrawingConfig:
     mask: foreground mask file (255 = character), else alpha, else segmentation of the paper;
     joints: AnimatedDrawings char_cfg.yaml, else automatic joints; hair_front / hair_right: hair masks
     S_front_hair / S_right_hair; sdi_front / sdi_back: SDI masks (255 = regenerate).
+    hair_source: where the front hair the character is layered with comes from without a hair_front file:
+    "auto" (default) the hair the automatic joints found by its colour (``detect_joints.hair_by_colour``; a
+    message says so; a drawing whose head shows no hair colour gets none), "given" only a hair_front file
+    (no hair layer without one). With joints from a char_cfg or a four-legged body plan, only a given file.
     """
 
     image: str = ""
@@ -40,6 +47,7 @@ class DrawingConfig:
     hair_right: str | None = None
     sdi_front: str | None = None
     sdi_back: str | None = None
+    hair_source: str = "auto"  # without hair_front: "auto" (found by colour), "given" (none)
     # segmentation of drawings on paper (foreground.segment_paper)
     seg_k_sigma: float = 4.0
     seg_min_contrast: float = 12.0
@@ -70,6 +78,9 @@ class DrawingConfig:
             check_range(w, "line_color_tol", self.line_color_tol, 0.0, 442.0)
         check_range(w, "inpaint_radius_px", self.inpaint_radius_px, 1, 32)
         check_range(w, "snap_px", self.snap_px, 0.0, 100.0)
+        if self.hair_source not in HAIR_SOURCES:
+            raise ConfigError(f"drawing.hair_source = {self.hair_source!r}; use one of "
+                              f"{', '.join(repr(m) for m in HAIR_SOURCES)}")
         if self.body_plan not in BODY_PLANS:
             raise ConfigError(f"drawing.body_plan = {self.body_plan!r}; use one of "
                               f"{', '.join(repr(m) for m in BODY_PLANS)}")
@@ -147,6 +158,7 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
         hair_right = _optional_mask(cfg.hair_right, "hair_right mask", shape, cfg.image)
         sdi_front = _optional_mask(cfg.sdi_front, "sdi_front mask", shape, cfg.image, mask)
         sdi_back = _optional_mask(cfg.sdi_back, "sdi_back mask", shape, cfg.image, mask)
+        hair_source = "mask file" if hair_front is not None else "none"
     with t("drawing.joints"):
         if cfg.joints:
             layout = read_char_cfg_joints(cfg.joints, shape, mask=mask, hair=hair_front, snap_px=cfg.snap_px,
@@ -164,10 +176,15 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
                 joints, joints_meta = layout.joints, layout.meta()
             else:
                 try:
-                    joints = auto_joints(mask, rgb, hair=hair_front)
+                    joints, found = auto_joints_and_hair(mask, rgb, hair=hair_front)
                     joints_meta = {}
                 except InputError as exc:
                     raise InputError(f"drawing '{cfg.image}': {exc}") from None
+                if hair_front is None and found is not None and cfg.hair_source == "auto":
+                    hair_front, hair_source = found & mask, "colour"
+                    info(f"note: no hair mask given for drawing '{cfg.image}'; the hair found by its colour "
+                         f"({100 * hair_front.sum() / mask.sum():.0f}% of the character) is its hair layer. Give "
+                         f"--hair-front (255 = hair) to choose it, or drawing.hair_source: given for none")
     with t("drawing.contours"):
         contour = detect_contours(paper, mask, cfg.line_max_width_px, cfg.line_min_darkness,
                                   color_tol=cfg.line_color_tol)
@@ -175,7 +192,7 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
     with t("drawing.inpaint"):
         # wide strokes have wider soft edges: dilate the line mask by 1 px per 8 px of line width
         image_nc = remove_contours(rgb, mask, contour, cfg.inpaint_radius_px, dilate_px=1 + int(width // 8))
-    meta = {"mask_source": source, "joints_source": "char_cfg" if cfg.joints else "auto",
+    meta = {"mask_source": source, "joints_source": "char_cfg" if cfg.joints else "auto", "hair_source": hair_source,
             "image_size": [int(shape[1]), int(shape[0])], **joints_meta}
     return Drawing(image=rgb, mask=mask, image_nc=image_nc, contour_mask=contour, joints2d=joints,
                    hair_front=hair_front, hair_right=hair_right, sdi_front=sdi_front, sdi_back=sdi_back,

@@ -141,6 +141,11 @@ def simplify(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, part:
     pts, tri, groups = fast_simplification.replay_simplification(v32, f32, collapses)
     groups = np.asarray(groups, np.int64)
     n = len(pts)
+    lost = groups < 0  # vertices the replay drops (a component collapsed away): the nearest kept vertex's group
+    if lost.any():
+        from scipy.spatial import cKDTree
+
+        groups[lost] = cKDTree(np.asarray(pts, np.float32)).query(v32[lost])[1]
     rn = _group_mean(np.asarray(normals, np.float32), groups, n)
     rn /= np.maximum(np.linalg.norm(rn, axis=1, keepdims=True), 1e-12)
     scalars = _group_mean(np.stack([np.asarray(part, np.float32), np.asarray(attr, np.float32)], 1), groups, n)
