@@ -171,7 +171,8 @@ def test_an_opaque_page_with_an_alpha_channel_is_segmented(tmp_path, capsys):
 def test_plain_drawing_gets_the_hair_found_by_colour(tmp_path, capsys):
     """Without a hair mask the drawing stage layers the character with the hair its automatic joints found by
     colour (hair_source "auto", said in a message and in the meta); "given" keeps the plain drawing without a
-    hair layer; a drawing whose head shows no hair colour (a stick figure, AnimatedDrawings' char1) gets none."""
+    hair layer; a drawing whose head shows no hair colour (a stick figure, AnimatedDrawings' char1) or too little
+    of it (HAIR_LAYER_MIN_SHARE) gets none."""
     from pathlib import Path
 
     from rig2wave.assets.testset import SPECS, draw
@@ -190,6 +191,9 @@ def test_plain_drawing_gets_the_hair_found_by_colour(tmp_path, capsys):
     write_image(tmp_path / "hair.png", d.hair_front.astype(np.uint8) * 255)
     given = prepare_drawing(DrawingConfig(image=str(tmp_path / "bob.png"), hair_front=str(tmp_path / "hair.png")))
     assert given.meta["hair_source"] == "mask file"
+    p = draw(spec["ponytail_skirt"], seed=0)  # only a fringe's 1.3 % is found: no layer
+    write_image(tmp_path / "pony.png", p.image)
+    assert prepare_drawing(DrawingConfig(image=str(tmp_path / "pony.png"))).meta["hair_source"] == "none"
     s = draw(spec["stick_arm_up"], seed=0)
     write_image(tmp_path / "stick.png", s.image)
     stick = prepare_drawing(DrawingConfig(image=str(tmp_path / "stick.png")))

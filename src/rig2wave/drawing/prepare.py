@@ -25,6 +25,11 @@ MAX_OFF_SILHOUETTE = 0.2
 #: DrawingConfig.hair_source values.
 HAIR_SOURCES = ("auto", "given")
 
+#: hair_source "auto": hair found by its colour covering less than this fraction of the silhouette is no layer (on
+#: the test set such finds are a fringe or a parting: 11-44 % of the drawn hair, whose derived back hair then
+#: covers the whole back of the head); the joints are still found with it removed from the silhouette.
+HAIR_LAYER_MIN_SHARE = 0.05
+
 
 @dataclass
 class DrawingConfig:
@@ -35,7 +40,8 @@ class DrawingConfig:
     joints: AnimatedDrawings char_cfg.yaml, else automatic joints; hair_front / hair_right: hair masks
     S_front_hair / S_right_hair; sdi_front / sdi_back: SDI masks (255 = regenerate).
     hair_source: where the front hair the character is layered with comes from without a hair_front file:
-    "auto" (default) the hair the automatic joints found by its colour (``detect_joints.hair_by_colour``; a
+    "auto" (default) the hair the automatic joints found by its colour (``detect_joints.hair_by_colour``, when
+    it covers HAIR_LAYER_MIN_SHARE of the silhouette or more; a
     message says so; a drawing whose head shows no hair colour gets none), "given" only a hair_front file
     (no hair layer without one). With joints from a char_cfg or a four-legged body plan, only a given file.
     """
@@ -180,7 +186,8 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
                     joints_meta = {}
                 except InputError as exc:
                     raise InputError(f"drawing '{cfg.image}': {exc}") from None
-                if hair_front is None and found is not None and cfg.hair_source == "auto":
+                if (hair_front is None and found is not None and cfg.hair_source == "auto"
+                        and (found & mask).sum() >= HAIR_LAYER_MIN_SHARE * mask.sum()):
                     hair_front, hair_source = found & mask, "colour"
                     info(f"note: no hair mask given for drawing '{cfg.image}'; the hair found by its colour "
                          f"({100 * hair_front.sum() / mask.sum():.0f}% of the character) is its hair layer. Give "
