@@ -49,7 +49,7 @@ def test_prepare_paper_drawing_auto_everything(tmp_path):
     img[~ex.mask] = (236, 230, 214)  # cream paper, no alpha
     write_image(tmp_path / "d.png", img)
     d = prepare_drawing(DrawingConfig(image=str(tmp_path / "d.png"), seg_grow_px=0))
-    assert d.meta == {"mask_source": "segmentation", "joints_source": "auto", "hair_source": "colour",
+    assert d.meta == {"mask_source": "segmentation", "joints_source": "auto", "hair_source": "none",
                       "image_size": [512, 512]}
     assert (d.mask & ex.mask).sum() / (d.mask | ex.mask).sum() > 0.99
     assert np.all(d.image[~d.mask] == 255)
@@ -169,9 +169,9 @@ def test_an_opaque_page_with_an_alpha_channel_is_segmented(tmp_path, capsys):
 
 
 def test_plain_drawing_gets_the_hair_found_by_colour(tmp_path, capsys):
-    """Without a hair mask the drawing stage layers the character with the hair its automatic joints found by
-    colour (hair_source "auto", said in a message and in the meta); "given" keeps the plain drawing without a
-    hair layer; a drawing whose head shows no hair colour (a stick figure, AnimatedDrawings' char1) or too little
+    """Without a hair mask, hair_source "colour" layers the character with the hair its automatic joints found
+    by colour (said in a message and in the meta); the default "given" keeps the plain drawing without a hair
+    layer (a note names the hair found); a drawing whose head shows no hair colour (a stick figure, AnimatedDrawings' char1) or too little
     of it (HAIR_LAYER_MIN_SHARE) gets none."""
     from pathlib import Path
 
@@ -180,27 +180,29 @@ def test_plain_drawing_gets_the_hair_found_by_colour(tmp_path, capsys):
     spec = {s.name: s for s in SPECS}
     d = draw(spec["bob_skirt_raised"], seed=0)
     write_image(tmp_path / "bob.png", d.image)
-    got = prepare_drawing(DrawingConfig(image=str(tmp_path / "bob.png")))
+    got = prepare_drawing(DrawingConfig(image=str(tmp_path / "bob.png"), hair_source="colour"))
     assert got.meta["hair_source"] == "colour" and got.hair_front is not None
     assert not (got.hair_front & ~got.mask).any()
     assert (got.hair_front & d.hair_front).sum() >= 0.7 * d.hair_front.sum()
     assert "found by its colour" in capsys.readouterr().err
-    plain = prepare_drawing(DrawingConfig(image=str(tmp_path / "bob.png"), hair_source="given"))
+    plain = prepare_drawing(DrawingConfig(image=str(tmp_path / "bob.png")))
     assert plain.hair_front is None and plain.meta["hair_source"] == "none"
+    assert "drawing.hair_source: colour" in capsys.readouterr().err
     assert np.array_equal(plain.joints2d["head"], got.joints2d["head"])
     write_image(tmp_path / "hair.png", d.hair_front.astype(np.uint8) * 255)
     given = prepare_drawing(DrawingConfig(image=str(tmp_path / "bob.png"), hair_front=str(tmp_path / "hair.png")))
     assert given.meta["hair_source"] == "mask file"
     p = draw(spec["ponytail_skirt"], seed=0)  # only a fringe's 1.3 % is found: no layer
     write_image(tmp_path / "pony.png", p.image)
-    assert prepare_drawing(DrawingConfig(image=str(tmp_path / "pony.png"))).meta["hair_source"] == "none"
+    pony = prepare_drawing(DrawingConfig(image=str(tmp_path / "pony.png"), hair_source="colour"))
+    assert pony.meta["hair_source"] == "none"
     s = draw(spec["stick_arm_up"], seed=0)
     write_image(tmp_path / "stick.png", s.image)
-    stick = prepare_drawing(DrawingConfig(image=str(tmp_path / "stick.png")))
+    stick = prepare_drawing(DrawingConfig(image=str(tmp_path / "stick.png"), hair_source="colour"))
     assert stick.hair_front is None and stick.meta["hair_source"] == "none"
     with pytest.raises(ConfigError, match="hair_source"):
         DrawingConfig(image="x.png", hair_source="colour!").validate()
     char1 = Path(__file__).parents[2] / ".." / "shared" / "data" / "animated_drawings" / "examples" / "characters"
     if (char1 / "char1" / "texture.png").is_file():
-        c = prepare_drawing(DrawingConfig(image=str(char1 / "char1" / "texture.png")))
+        c = prepare_drawing(DrawingConfig(image=str(char1 / "char1" / "texture.png"), hair_source="colour"))
         assert c.hair_front is None and c.meta["hair_source"] == "none"

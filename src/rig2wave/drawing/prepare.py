@@ -23,9 +23,9 @@ from rig2wave.runtime import Timings, info
 MAX_OFF_SILHOUETTE = 0.2
 
 #: DrawingConfig.hair_source values.
-HAIR_SOURCES = ("auto", "given")
+HAIR_SOURCES = ("given", "colour")
 
-#: hair_source "auto": hair found by its colour covering less than this fraction of the silhouette is no layer (on
+#: hair_source "colour": hair found by its colour covering less than this fraction of the silhouette is no layer (on
 #: the test set such finds are a fringe or a parting: 11-44 % of the drawn hair, whose derived back hair then
 #: covers the whole back of the head); the joints are still found with it removed from the silhouette.
 HAIR_LAYER_MIN_SHARE = 0.05
@@ -39,11 +39,13 @@ class DrawingConfig:
     mask: foreground mask file (255 = character), else alpha, else segmentation of the paper;
     joints: AnimatedDrawings char_cfg.yaml, else automatic joints; hair_front / hair_right: hair masks
     S_front_hair / S_right_hair; sdi_front / sdi_back: SDI masks (255 = regenerate).
-    hair_source: where the front hair the character is layered with comes from without a hair_front file:
-    "auto" (default) the hair the automatic joints found by its colour (``detect_joints.hair_by_colour``, when
-    it covers HAIR_LAYER_MIN_SHARE of the silhouette or more; a
-    message says so; a drawing whose head shows no hair colour gets none), "given" only a hair_front file
-    (no hair layer without one). With joints from a char_cfg or a four-legged body plan, only a given file.
+    hair_source: where the front hair the character is layered with comes from: "given" (default) only a
+    hair_front file (no hair layer without one; a note names the hair found by colour), "colour" without a
+    hair_front file the hair the automatic joints found by its colour (``detect_joints.hair_by_colour``, when it
+    covers HAIR_LAYER_MIN_SHARE of the silhouette or more; a note says so). Opt-in: on the test set it frees a
+    raised arm drawn against the hair (noisy_jpeg, bob_skirt_raised, pigtails_trousers_raised) but a partial
+    find draws long hair as a bob (long_trousers_raised) or drags a strand over the face (leaning_long_dress).
+    With joints from a char_cfg or a four-legged body plan, only a given file.
     """
 
     image: str = ""
@@ -53,7 +55,7 @@ class DrawingConfig:
     hair_right: str | None = None
     sdi_front: str | None = None
     sdi_back: str | None = None
-    hair_source: str = "auto"  # without hair_front: "auto" (found by colour), "given" (none)
+    hair_source: str = "given"  # "given": a hair_front file only; "colour": else the hair found by colour
     # segmentation of drawings on paper (foreground.segment_paper)
     seg_k_sigma: float = 4.0
     seg_min_contrast: float = 12.0
@@ -186,12 +188,18 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
                     joints_meta = {}
                 except InputError as exc:
                     raise InputError(f"drawing '{cfg.image}': {exc}") from None
-                if (hair_front is None and found is not None and cfg.hair_source == "auto"
+                if (hair_front is None and found is not None
                         and (found & mask).sum() >= HAIR_LAYER_MIN_SHARE * mask.sum()):
-                    hair_front, hair_source = found & mask, "colour"
-                    info(f"note: no hair mask given for drawing '{cfg.image}'; the hair found by its colour "
-                         f"({100 * hair_front.sum() / mask.sum():.0f}% of the character) is its hair layer. Give "
-                         f"--hair-front (255 = hair) to choose it, or drawing.hair_source: given for none")
+                    share = 100 * (found & mask).sum() / mask.sum()
+                    if cfg.hair_source == "colour":
+                        hair_front, hair_source = found & mask, "colour"
+                        info(f"note: no hair mask given for drawing '{cfg.image}'; the hair found by its colour "
+                             f"({share:.0f}% of the character) is its hair layer (drawing.hair_source: colour). "
+                             f"Give --hair-front (255 = hair) to choose it")
+                    else:
+                        info(f"note: drawing '{cfg.image}' shows hair ({share:.0f}% of the character, found by its "
+                             f"colour) but no hair mask was given: it is built without a hair layer. Give "
+                             f"--hair-front (255 = hair), or drawing.hair_source: colour to layer the hair found")
     with t("drawing.contours"):
         contour = detect_contours(paper, mask, cfg.line_max_width_px, cfg.line_min_darkness,
                                   color_tol=cfg.line_color_tol)
