@@ -23,7 +23,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from rig2wave.domain import Character
-from rig2wave.rig.cloth import TRUNK, cloth_sheet, skirt_mask
+from rig2wave.rig.cloth import TRUNK, cloth_sheet, skirt_mask, smoothstep
 
 HAIR, BODY = 1, 0
 
@@ -43,11 +43,6 @@ class Region:
         w = self.weight
         return {"name": self.name, "kind": self.kind, "source": self.source,
                 "vertices": int((w > 0).sum()), "mean_weight": round(float(w[w > 0].mean()), 4) if (w > 0).any() else 0.0}
-
-
-def smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
 
 
 def _edge_graph(faces: np.ndarray, verts: np.ndarray) -> sp.csr_matrix:

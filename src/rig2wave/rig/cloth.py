@@ -123,6 +123,7 @@ def cloth_sheet(vertices: np.ndarray, part: np.ndarray, sdi: np.ndarray, skeleto
 
 
 def smoothstep(x: np.ndarray) -> np.ndarray:
+    """3x^2 - 2x^3 of x clipped to [0, 1], elementwise: 0 -> 0, 1 -> 1, zero slope at both ends."""
     x = np.clip(x, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
 
