@@ -86,15 +86,6 @@ def estimate_line_width(rgb: np.ndarray, mask: np.ndarray, min_darkness: float =
     return max(2.0 * float(np.median(dt[axis])), 1.0)
 
 
-def _width(lines: np.ndarray) -> float:
-    """Binary stroke width (px): line pixels per medial-axis pixel (2.0 for fewer than 10 pixels, at least 1)."""
-    from skimage.morphology import skeletonize
-
-    if lines.sum() < 10:
-        return 2.0
-    return max(float(lines.sum()) / max(int(skeletonize(lines).sum()), 1), 1.0)
-
-
 #: Below this luminance step (0..255) between a stroke's surroundings and the line colour a pixel's coverage
 #: is not measurable; such pixels count as covered when they are line pixels, else not (see stroke_width).
 MIN_STROKE_CONTRAST = 20.0
@@ -127,7 +118,7 @@ def stroke_width(rgb: np.ndarray, lines: np.ndarray, line_rgb: np.ndarray) -> fl
     1 px), divided by the length of
     their medial axis (:func:`_axis_length`). Where B - Y_line < MIN_STROKE_CONTRAST a line pixel counts 1,
     another 0. Exact for solid strokes on a flat fill; an 0.75-px anti-aliased stroke measures ~0.75, where
-    the pixel count (:func:`_width`) gives 2-3. 2.0 for fewer than 10 line pixels.
+    the pixel count (line pixels per medial-axis pixel) gives 2-3. 2.0 for fewer than 10 line pixels.
     """
     from skimage.morphology import skeletonize
 
@@ -137,7 +128,7 @@ def stroke_width(rgb: np.ndarray, lines: np.ndarray, line_rgb: np.ndarray) -> fl
         return 2.0
     ys, xs = np.nonzero(lines)
     axis = skeletonize(lines[ys.min():ys.max() + 1, xs.min():xs.max() + 1])
-    w_bin = max(n / max(int(axis.sum()), 1), 1.0)  # _width
+    w_bin = max(n / max(int(axis.sum()), 1), 1.0)  # binary width: line pixels per medial-axis pixel
     r, ring = int(np.ceil(w_bin)) + 1, max(1, int(round(STROKE_EDGE * w_bin)))
     pad = 2 * r + 2
     y0, y1 = max(0, ys.min() - pad), min(lines.shape[0], ys.max() + pad + 1)
