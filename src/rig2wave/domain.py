@@ -267,6 +267,9 @@ class Mesh:
 PART_NAMES = {0: "body", 1: "hair", 2: "right arm in front", 3: "left arm in front"}
 #: Mesh part of an arm drawn over the body (reconstruct.limbs), per side.
 LIMB_PARTS = {"right": 2, "left": 3}
+#: Mesh parts from this one on are arms drawn over the body: the drawing shows their front, never their back, so
+#: they take the front texture all round (renderer, preview, GLB).
+FIRST_LIMB_PART = min(LIMB_PARTS.values())
 
 
 @dataclass

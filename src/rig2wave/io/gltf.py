@@ -35,7 +35,7 @@ from typing import Protocol
 
 import numpy as np
 
-from rig2wave.domain import Character
+from rig2wave.domain import FIRST_LIMB_PART, Character
 from rig2wave.errors import InputError
 from rig2wave.io.files import atomic_path
 
@@ -81,7 +81,7 @@ def split_by_side(character: Character, normals: np.ndarray | None = None):
     faces (F, 3) int64 into the exported vertices)."""
     mesh = character.mesh
     n_z = (mesh.vertex_normals() if normals is None else normals)[:, 2]
-    vside = ((n_z < 0) & (mesh.part < 2)).astype(np.int64)  # 1 = back; arms drawn over the body: front all round
+    vside = ((n_z < 0) & (mesh.part < FIRST_LIMB_PART)).astype(np.int64)  # 1 = back; arms drawn over the body: front all round
     fs = vside[mesh.faces]
     face_side = np.where(fs.min(axis=1) == fs.max(axis=1), fs[:, 0], (mesh.face_normals()[:, 2] < 0).astype(np.int64))
     key = mesh.faces.astype(np.int64) * 2 + face_side[:, None]

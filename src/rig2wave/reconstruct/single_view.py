@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from rig2wave.domain import CHARACTER_HEIGHT_M, Drawing, Framing, Mesh
+from rig2wave.domain import CHARACTER_HEIGHT_M, FIRST_LIMB_PART, Drawing, Framing, Mesh
 from rig2wave.errors import InputError
 from rig2wave.reconstruct import hlm, limbs
 from rig2wave.reconstruct.config import ReconstructConfig
@@ -252,7 +252,7 @@ def reconstruct(drawing: Drawing, cfg: ReconstructConfig | None = None) -> Recon
         "grid": [grid.ny, grid.nx, grid.nz],
         "voxel_px": float(grid.step),
         "vertices": {"body": int((mesh.part == 0).sum()), "hair": int((mesh.part == 1).sum()),
-                     "arms_in_front": int((mesh.part >= 2).sum())},
+                     "arms_in_front": int((mesh.part >= FIRST_LIMB_PART).sum())},
         "faces": int(len(mesh.faces)),
         "hlm": hair is not None,
         "hair_right": "given" if drawing.hair_right is not None else ("derived" if hair is not None else None),

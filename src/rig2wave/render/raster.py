@@ -37,6 +37,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from rig2wave.domain import FIRST_LIMB_PART
 from rig2wave.errors import ConfigError, MissingDependencyError, Rig2WaveError
 from rig2wave.render.camera import Camera
 
@@ -142,7 +143,7 @@ vec3 skinned() {
 void main() {
     vec4 cam = u_view * vec4(skinned(), 1.0);
     v_px = vec2(in_rest.x / u_metres_per_px + u_origin_px.x, u_origin_px.y - in_rest.y / u_metres_per_px);
-    v_side = in_part >= 2.0 ? abs(in_rest_normal.z) : in_rest_normal.z;  // arms drawn over the body: front all round
+    v_side = in_part >= %(LIMB).1f ? abs(in_rest_normal.z) : in_rest_normal.z;  // arms drawn over the body: front all round
     v_row = in_part == 0.0 ? 1.0 : 0.0;
 #if GEOM
     v_cam = cam.xyz;
@@ -358,7 +359,8 @@ class Rasterizer:
             if key not in self._programs:
                 head = (f"#version 330\n#define MODE {mode}\n" +
                         "".join(f"#define {n} {v}\n" for n, v in zip(("GEOM", "NORMAL", "LINE", "FACE"), variant)))
-                self._programs[key] = self.ctx.program(vertex_shader=head + _VERT % {"J": MAX_GPU_JOINTS},
+                vert = _VERT % {"J": MAX_GPU_JOINTS, "LIMB": FIRST_LIMB_PART}
+                self._programs[key] = self.ctx.program(vertex_shader=head + vert,
                                                        fragment_shader=head + _FRAG)
             prog = self._programs[key]
             self._vaos[key] = self.ctx.vertex_array(
@@ -506,7 +508,7 @@ class Rasterizer:
         ok = d is not None and d.contour_mask is not None and d.mask.shape == character.texture_front.shape[:2]
         lines = interior_lines(d) if ok else None
         body_lines = None
-        if lines is not None and (mesh.part >= 2).any():  # arms over the torso: the torso has no copy of
+        if lines is not None and (mesh.part >= FIRST_LIMB_PART).any():  # arms over the torso: the torso has no copy of
             from rig2wave.reconstruct.limbs import lines_off_arms  # their outlines (they move with the arms)
             body_lines = lines_off_arms(lines, d.mask, d.joints2d, 1.0, mesh.part, np.asarray(d.image)[..., :3],
                                         d.hair_front, d.contour_mask, float(d.line_width_px))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rig2wave.domain import Character
+from rig2wave.domain import FIRST_LIMB_PART, Character
 from rig2wave.rig.geometry import triangle_coverage
 
 #: view name -> (screen-x axis, depth axis) as rows of world axes (screen y is always world +Y);
@@ -59,7 +59,7 @@ def render_view(character: Character, view: str, size: int, scale: float, centre
         nn = np.einsum("nk,nkd->nd", bary[sel], n[tri])
         nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
         px = character.framing.to_pixels(p)
-        front = (nn[:, 2] >= 0) | (mesh.part[tri[:, 2]] >= 2)  # arms drawn over the body: front all round
+        front = (nn[:, 2] >= 0) | (mesh.part[tri[:, 2]] >= FIRST_LIMB_PART)  # arms drawn over the body: front all round
         col = np.where(front[:, None], _sample(character.texture_front, px), _sample(character.texture_back, px))
         if character.texture_body_front is not None and character.texture_body_back is not None:
             body = (mesh.part[tri[:, 2]] == 0)[:, None]  # the body layer's own textures, as the renderer
