@@ -119,11 +119,10 @@ def external(X: np.ndarray, xhat: np.ndarray, R: np.ndarray, p: ChainParams) -> 
     """(C, D, 3) acceleration of particles 1..D: spring to x^, gravity, shape holding (in the anchor's frame,
     or the ``hang`` share of it in the world frame), lateral links."""
     hold = np.einsum("cab,cb->ca", R, p.hold)
+    free = (p.gravity + hold)[:, None, :]
     if p.hang.size:  # g + (1 - w) R hold + w hold
-        w = p.hang[..., None]
-        free = (p.gravity + hold)[:, None, :] + w * (p.hold - hold)[:, None, :]
-        return p.K[..., None] * (xhat[:, 1:] - X[:, 1:]) + free + link_force(X, p)
-    return p.K[..., None] * (xhat[:, 1:] - X[:, 1:]) + (p.gravity + hold)[:, None, :] + link_force(X, p)
+        free = free + p.hang[..., None] * (p.hold - hold)[:, None, :]
+    return p.K[..., None] * (xhat[:, 1:] - X[:, 1:]) + free + link_force(X, p)
 
 
 def constrain(Y: np.ndarray, p: ChainParams, cap_a: np.ndarray | None, cap_b: np.ndarray | None,
