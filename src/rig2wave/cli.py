@@ -37,9 +37,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
 #: OpenCV and the GL context load (an exported value wins): llvmpipe rasterizes on the calling thread
 #: (``LP_NUM_THREADS=0``), OpenBLAS and OpenCV run single-threaded. ``animate`` already overlaps its stages on
 #: its own threads (render | lines | ffmpeg), and these libraries' extra workers spend CPU-s handing work over and
-#: spin-waiting on an idle core: the AnimatedDrawings-equivalent job (benchmarks/bench_animate.py) measured
-#: 18.0 -> 16.2 CPU-s under load, wall unchanged (README, Performance). Export e.g. ``LP_NUM_THREADS=2`` for the
-#: libraries' own defaults. The Python API leaves the environment alone.
+#: spin-waiting on an idle core (the AnimatedDrawings-equivalent job's figures before and after: README,
+#: Performance). Export e.g. ``LP_NUM_THREADS=2`` for the libraries' own defaults. The Python API leaves the
+#: environment alone; ``main`` removes what it set when the command returns.
 THREAD_DEFAULTS = {"LP_NUM_THREADS": "0", "OPENBLAS_NUM_THREADS": "1", "OPENCV_FOR_THREADS_NUM": "1"}
 
 #: The commands that get THREAD_DEFAULTS.

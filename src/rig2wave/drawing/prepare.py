@@ -188,9 +188,9 @@ def prepare_drawing(cfg: DrawingConfig, timings: Timings | None = None) -> Drawi
                     joints_meta = {}
                 except InputError as exc:
                     raise InputError(f"drawing '{cfg.image}': {exc}") from None
-                if (hair_front is None and found is not None
-                        and (found & mask).sum() >= HAIR_LAYER_MIN_SHARE * mask.sum()):
-                    share = 100 * (found & mask).sum() / mask.sum()
+                found_px = int((found & mask).sum()) if hair_front is None and found is not None else None
+                if found_px is not None and found_px >= HAIR_LAYER_MIN_SHARE * mask.sum():
+                    share = 100 * found_px / mask.sum()
                     if cfg.hair_source == "colour":
                         hair_front, hair_source = found & mask, "colour"
                         info(f"note: no hair mask given for drawing '{cfg.image}'; the hair found by its colour "
