@@ -291,17 +291,16 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
             px_per_m = mcam.height / mcam.view_height
             hair_w = np.where(ch.mesh.part == 1, res.weight, 0.0)
             cloth_w = np.where(ch.mesh.part == 0, res.weight, 0.0)
+            hc = hair_chains(res)
             if mname == "jumping_jacks":
                 row.update(arm_figures(ch, kin, world, raster, mcam, style))
                 for key, w in (("hair", hair_w), ("cloth", cloth_w)):
                     al = Q.amplitude_lag(dyn, kin, w, m.fps, px_per_m)
                     row[f"{key}_amp"], row[f"{key}_lag"] = al["amplitude_px"], al["lag_s"]
-                hc = hair_chains(res)
                 if hc is not None:
                     tips = hc[0][:, :, -1], hc[1][:, :, -1]
                     row["tip_lag"] = Q.strand_lag(*tips, m.fps)["lag_s"]
                     row["swing_lag"] = Q.strand_lag(*tips, m.fps, axes=(0,))["lag_s"]
-            hc = hair_chains(res)
             if hc is not None:
                 row["hair_fold"] = min(row.get("hair_fold", 1.0), Q.strand_fold(*hc))
             if (cloth_w >= 0.5).any():
@@ -316,10 +315,11 @@ def evaluate(name, dc, meta, args, sheets: Path) -> dict:
                 hard = [F // 4, F // 2]
             check = sorted(set(range(0, F, max(1, F // 8))) | set(hard))
             worst = (-1.0, None)  # the frame whose body shows the most hair colour is a hard frame too
-            if mname == "jumping_jacks" and (ch.mesh.part == 1).any():
+            kept = mname == "jumping_jacks" and bool((ch.mesh.part == 1).any())  # hair_kept's frames
+            if kept:
                 rigid_hair = [max(int((raster.render(kin[f], mcam, f, ("part",))["part"] == 1).sum()), 1) for f in check]
             for i, (f, (img, alpha, b)) in enumerate(zip(check, render_views(raster, ch, dyn, mcam, check, style))):
-                if mname == "jumping_jacks" and (ch.mesh.part == 1).any():
+                if kept:
                     row["hair_kept"] = min(row.get("hair_kept", np.inf), float((b["part"] == 1).sum()) / rigid_hair[i])
                 frag_m = max(frag_m, Q.line_fragments(img, d.line_color, alpha))
                 if hair_rgb is not None:
